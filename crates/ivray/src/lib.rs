@@ -1,0 +1,2 @@
+//! The embeddable facade: load an Inventor scene, lower it to a render scene, render, save.
+pub use inventor;

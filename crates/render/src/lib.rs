@@ -1,0 +1,1 @@
+//! The render core: no Inventor names, no I/O.
