@@ -1,1 +1,13 @@
-//! The render core: no Inventor names, no I/O.
+//! The render core: shapes, two-level BVH, cameras, lights, samplers, shading and film.
+//! No Inventor names and no I/O: the `ivray` crate lowers scenes into [`SceneDesc`].
+
+mod ray;
+mod scene;
+
+pub use ray::{Hit, Interaction, Ray};
+
+pub use scene::{
+    Camera, Cone, Cylinder, Environment, FogKind, Instance, Light, LightKind, LightSetId,
+    Lighting, Material, MaterialId, Mesh, MeshId, Projection, SceneDesc, Shape, Sidedness,
+    ViewportMapping,
+};
