@@ -1,10 +1,14 @@
 //! The render core: shapes, two-level BVH, cameras, lights, samplers, shading and film.
 //! No Inventor names and no I/O: the `ivray` crate lowers scenes into [`SceneDesc`].
 
+mod camera;
 mod ray;
+mod sampler;
 mod scene;
 
+pub use camera::{bounding_sphere, CameraError, RayGenerator};
 pub use ray::{Hit, Interaction, Ray};
+pub use sampler::{Sampler, SamplerError, SamplerKind, MAX_SPP};
 
 pub use scene::{
     Camera, Cone, Cylinder, Environment, FogKind, Instance, Light, LightKind, LightSetId,

@@ -1,0 +1,402 @@
+//! Sample placement inside a pixel, and the counter-based random numbers behind it.
+//!
+//! Every random number is a pure function of `(seed, pixel x, pixel y, sample index,
+//! dimension)` through [`hash`], so an image does not depend on thread count or tile order:
+//! there is no sampler state to share or to advance.
+
+use std::fmt;
+
+use glam::Vec2;
+
+/// How samples are placed inside a pixel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum SamplerKind {
+    /// Centres of a k×k grid of cells; one sample is exactly the pixel centre.
+    #[default]
+    Regular,
+    /// Stratified: one uniformly placed sample per cell of a k×k grid; for a non-square
+    /// count N, N strata per axis in Latin-hypercube style (x strata in order, y strata
+    /// shuffled per pixel).
+    Jittered,
+    /// Independent uniform positions.
+    Random,
+}
+
+/// Why a sampler can't be built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SamplerError {
+    /// Zero samples per pixel.
+    ZeroSamples,
+    /// More samples per pixel than [`MAX_SPP`].
+    TooManySamples { requested: u32 },
+}
+
+impl fmt::Display for SamplerError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SamplerError::ZeroSamples => write!(f, "samples per pixel must be at least 1"),
+            SamplerError::TooManySamples { requested } => write!(
+                f,
+                "{requested} samples per pixel is more than the limit of {MAX_SPP}"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for SamplerError {}
+
+/// The most samples per pixel accepted (a 256×256 grid).
+pub const MAX_SPP: u32 = 65_536;
+
+/// Random-number dimensions; fixed so adding a use never shifts the others.
+const DIM_X: u32 = 0;
+const DIM_Y: u32 = 1;
+/// The per-pixel Latin-hypercube shuffle uses its own dimension, indexed by step.
+const DIM_SHUFFLE: u32 = 2;
+
+/// A sample pattern with a fixed count per pixel and a seed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Sampler {
+    kind: SamplerKind,
+    requested: u32,
+    spp: u32,
+    /// Grid side for Regular and square Jittered; 0 for Latin-hypercube and Random.
+    k: u32,
+    seed: u64,
+}
+
+impl Sampler {
+    /// A sampler taking `requested` samples per pixel.
+    ///
+    /// Regular needs a perfect square: other counts are rounded up to the next one (k =
+    /// ⌈√N⌉), which [`Sampler::spp`] and [`Sampler::was_rounded`] report so the caller can
+    /// say so. Jittered and Random take any count.
+    ///
+    /// # Errors
+    /// [`SamplerError::ZeroSamples`], [`SamplerError::TooManySamples`].
+    pub fn new(kind: SamplerKind, requested: u32, seed: u64) -> Result<Sampler, SamplerError> {
+        if requested == 0 {
+            return Err(SamplerError::ZeroSamples);
+        }
+        if requested > MAX_SPP {
+            return Err(SamplerError::TooManySamples { requested });
+        }
+        let root = exact_sqrt(requested);
+        let (spp, k) = match kind {
+            SamplerKind::Regular => {
+                let k = root.unwrap_or_else(|| ceil_sqrt(requested));
+                (k * k, k)
+            }
+            SamplerKind::Jittered => (requested, root.unwrap_or(0)),
+            SamplerKind::Random => (requested, 0),
+        };
+        Ok(Sampler {
+            kind,
+            requested,
+            spp,
+            k,
+            seed,
+        })
+    }
+
+    /// The placement kind.
+    pub fn kind(&self) -> SamplerKind {
+        self.kind
+    }
+
+    /// Samples actually taken per pixel.
+    pub fn spp(&self) -> u32 {
+        self.spp
+    }
+
+    /// The count asked for.
+    pub fn requested(&self) -> u32 {
+        self.requested
+    }
+
+    /// Whether the count was rounded up to a perfect square (Regular only).
+    pub fn was_rounded(&self) -> bool {
+        self.spp != self.requested
+    }
+
+    /// The seed.
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// The sample offsets of pixel `(x, y)` inside the pixel, each in [0, 1)², appended to
+    /// `out` (cleared first) in sample-index order.
+    pub fn pixel_samples(&self, x: u32, y: u32, out: &mut Vec<Vec2>) {
+        out.clear();
+        let n = self.spp;
+        match self.kind {
+            SamplerKind::Regular => {
+                let inv = 1.0 / self.k as f32;
+                for s in 0..n {
+                    let (i, j) = (s % self.k, s / self.k);
+                    out.push(Vec2::new((i as f32 + 0.5) * inv, (j as f32 + 0.5) * inv));
+                }
+            }
+            SamplerKind::Jittered if self.k > 0 => {
+                let inv = 1.0 / self.k as f32;
+                for s in 0..n {
+                    let (i, j) = (s % self.k, s / self.k);
+                    let u = self.uniform(x, y, s, DIM_X);
+                    let v = self.uniform(x, y, s, DIM_Y);
+                    out.push(Vec2::new(
+                        stratum(i, u, inv, self.k),
+                        stratum(j, v, inv, self.k),
+                    ));
+                }
+            }
+            SamplerKind::Jittered => {
+                // Latin hypercube: sample s takes x stratum s and y stratum perm[s], so each
+                // of the N columns and N rows holds exactly one sample.
+                let inv = 1.0 / n as f32;
+                let start = out.len();
+                for s in 0..n {
+                    out.push(Vec2::new(s as f32, s as f32));
+                }
+                // Fisher–Yates over the y strata, its steps drawn from the hash.
+                for step in (1..n).rev() {
+                    let r = hash(self.seed, x, y, step, DIM_SHUFFLE);
+                    let other = (r % u64::from(step + 1)) as u32;
+                    let (a, b) = (start + step as usize, start + other as usize);
+                    let ya = out[a].y;
+                    out[a].y = out[b].y;
+                    out[b].y = ya;
+                }
+                for (s, p) in (0..n).zip(out.iter_mut()) {
+                    let u = self.uniform(x, y, s, DIM_X);
+                    let v = self.uniform(x, y, s, DIM_Y);
+                    *p = Vec2::new(stratum(s, u, inv, n), stratum(p.y as u32, v, inv, n));
+                }
+            }
+            SamplerKind::Random => {
+                for s in 0..n {
+                    out.push(Vec2::new(
+                        self.uniform(x, y, s, DIM_X),
+                        self.uniform(x, y, s, DIM_Y),
+                    ));
+                }
+            }
+        }
+    }
+
+    fn uniform(&self, x: u32, y: u32, sample: u32, dim: u32) -> f32 {
+        uniform(self.seed, x, y, sample, dim)
+    }
+}
+
+/// Position `u ∈ [0,1)` inside stratum `i` of `n`, kept strictly below the stratum's upper
+/// edge (float rounding of `(i + u)/n` could otherwise land on it).
+fn stratum(i: u32, u: f32, inv: f32, n: u32) -> f32 {
+    let p = (i as f32 + u) * inv;
+    let upper = (i + 1) as f32 * inv;
+    if p < upper || i + 1 == n {
+        p.min(ONE_MINUS_ULP)
+    } else {
+        next_below(upper)
+    }
+}
+
+/// The largest f32 below 1.
+const ONE_MINUS_ULP: f32 = 1.0 - f32::EPSILON / 2.0;
+
+/// The next float towards zero of a positive finite value (std's `next_down` needs a newer
+/// toolchain than the workspace's rust-version).
+fn next_below(x: f32) -> f32 {
+    if x > 0.0 {
+        f32::from_bits(x.to_bits() - 1)
+    } else {
+        x
+    }
+}
+
+fn exact_sqrt(n: u32) -> Option<u32> {
+    let k = ceil_sqrt(n);
+    (k * k == n).then_some(k)
+}
+
+/// ⌈√n⌉ for n ≤ [`MAX_SPP`], by integer correction of the float root.
+fn ceil_sqrt(n: u32) -> u32 {
+    let mut k = (n as f64).sqrt() as u32;
+    while k * k < n {
+        k += 1;
+    }
+    while k > 0 && (k - 1) * (k - 1) >= n {
+        k -= 1;
+    }
+    k
+}
+
+/// The 64-bit finaliser of SplitMix64 (Steele, Lea, Flood 2014): a bijection with full
+/// avalanche, so consecutive inputs give unrelated outputs.
+const fn mix64(mut z: u64) -> u64 {
+    z ^= z >> 30;
+    z = z.wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z ^= z >> 27;
+    z = z.wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// The golden-ratio increment of SplitMix64; added before each mix so that a zero state
+/// (a fixed point of [`mix64`]) can't propagate.
+const GOLDEN: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// A 64-bit hash of `(seed, x, y, sample, dim)`: three chained finaliser rounds, each
+/// absorbing 64 bits of input.
+pub fn hash(seed: u64, x: u32, y: u32, sample: u32, dim: u32) -> u64 {
+    let h = mix64(seed.wrapping_add(GOLDEN));
+    let h = mix64(h.wrapping_add(GOLDEN) ^ ((u64::from(x) << 32) | u64::from(y)));
+    mix64(h.wrapping_add(GOLDEN) ^ ((u64::from(sample) << 32) | u64::from(dim)))
+}
+
+/// A uniform number in [0, 1) from [`hash`]: its top 24 bits, so every value is an exact
+/// multiple of 2⁻²⁴ and never rounds up to 1.
+pub fn uniform(seed: u64, x: u32, y: u32, sample: u32, dim: u32) -> f32 {
+    (hash(seed, x, y, sample, dim) >> 40) as f32 * (1.0 / (1u32 << 24) as f32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn samples(s: &Sampler, x: u32, y: u32) -> Vec<Vec2> {
+        let mut v = Vec::new();
+        s.pixel_samples(x, y, &mut v);
+        v
+    }
+
+    #[test]
+    fn regular_one_sample_is_the_pixel_centre() {
+        let s = Sampler::new(SamplerKind::Regular, 1, 7).unwrap();
+        assert_eq!(samples(&s, 3, 9), vec![Vec2::new(0.5, 0.5)]);
+    }
+
+    #[test]
+    fn regular_grid_centres_and_rounding() {
+        // spp 4: k = 2, cell centres 0.25 and 0.75.
+        let s = Sampler::new(SamplerKind::Regular, 4, 0).unwrap();
+        assert_eq!(
+            samples(&s, 0, 0),
+            vec![
+                Vec2::new(0.25, 0.25),
+                Vec2::new(0.75, 0.25),
+                Vec2::new(0.25, 0.75),
+                Vec2::new(0.75, 0.75)
+            ]
+        );
+        assert!(!s.was_rounded());
+        // spp 5 → k = 3, 9 samples, reported as rounded.
+        let s = Sampler::new(SamplerKind::Regular, 5, 0).unwrap();
+        assert_eq!((s.spp(), s.requested(), s.was_rounded()), (9, 5, true));
+        assert_eq!(samples(&s, 0, 0)[4], Vec2::new(0.5, 0.5));
+        assert_eq!(Sampler::new(SamplerKind::Regular, 17, 0).unwrap().spp(), 25);
+        assert_eq!(
+            Sampler::new(SamplerKind::Jittered, 0, 0),
+            Err(SamplerError::ZeroSamples)
+        );
+        assert!(Sampler::new(SamplerKind::Random, MAX_SPP + 1, 0).is_err());
+    }
+
+    #[test]
+    fn ceil_sqrt_is_exact() {
+        for n in 1..=2000u32 {
+            let k = ceil_sqrt(n);
+            assert!(k * k >= n && (k - 1) * (k - 1) < n, "n = {n}, k = {k}");
+        }
+        assert_eq!(ceil_sqrt(MAX_SPP), 256);
+    }
+
+    #[test]
+    fn jittered_samples_stay_in_their_strata() {
+        // spp 16, k = 4: sample s = j·4 + i lies in [i/4, (i+1)/4) × [j/4, (j+1)/4).
+        let s = Sampler::new(SamplerKind::Jittered, 16, 42).unwrap();
+        for (px, py) in [(0, 0), (5, 3), (1000, 77)] {
+            let v = samples(&s, px, py);
+            assert_eq!(v.len(), 16);
+            for (idx, p) in v.iter().enumerate() {
+                let (i, j) = ((idx % 4) as f32, (idx / 4) as f32);
+                assert!(p.x >= i / 4.0 && p.x < (i + 1.0) / 4.0, "{idx}: {p}");
+                assert!(p.y >= j / 4.0 && p.y < (j + 1.0) / 4.0, "{idx}: {p}");
+            }
+        }
+        // Not merely the cell centres.
+        let v = samples(&s, 0, 0);
+        assert!(v.iter().any(|p| (p.x * 8.0).fract() != 0.0));
+    }
+
+    #[test]
+    fn latin_hypercube_for_non_square_counts() {
+        // spp 6: each of the 6 columns and each of the 6 rows holds exactly one sample.
+        let s = Sampler::new(SamplerKind::Jittered, 6, 1).unwrap();
+        assert_eq!(s.spp(), 6);
+        for (px, py) in [(0, 0), (2, 9), (31, 4)] {
+            let v = samples(&s, px, py);
+            let mut cols: Vec<u32> = v.iter().map(|p| (p.x * 6.0) as u32).collect();
+            let mut rows: Vec<u32> = v.iter().map(|p| (p.y * 6.0) as u32).collect();
+            cols.sort_unstable();
+            rows.sort_unstable();
+            assert_eq!(cols, vec![0, 1, 2, 3, 4, 5]);
+            assert_eq!(rows, vec![0, 1, 2, 3, 4, 5]);
+        }
+        // The shuffle differs between pixels (else x and y would be correlated everywhere).
+        let rows = |x| -> Vec<u32> {
+            samples(&s, x, 0)
+                .iter()
+                .map(|p| (p.y * 6.0) as u32)
+                .collect()
+        };
+        assert!((0..8).any(|x| rows(x) != rows(0)));
+    }
+
+    #[test]
+    fn samples_are_pure_functions_of_their_inputs() {
+        for kind in [SamplerKind::Jittered, SamplerKind::Random] {
+            let a = Sampler::new(kind, 8, 123).unwrap();
+            let b = Sampler::new(kind, 8, 123).unwrap();
+            let c = Sampler::new(kind, 8, 124).unwrap();
+            // Order of evaluation doesn't matter: compute pixels in opposite orders.
+            let fwd: Vec<_> = (0..20).map(|x| samples(&a, x, 3)).collect();
+            let mut rev: Vec<_> = (0..20).rev().map(|x| samples(&b, x, 3)).collect();
+            rev.reverse();
+            assert_eq!(fwd, rev);
+            assert_ne!(samples(&a, 0, 0), samples(&c, 0, 0), "seed must matter");
+            assert_ne!(samples(&a, 0, 0), samples(&a, 1, 0), "pixel must matter");
+            for v in &fwd {
+                assert!(v
+                    .iter()
+                    .all(|p| p.cmpge(Vec2::ZERO).all() && p.cmplt(Vec2::ONE).all()));
+            }
+        }
+    }
+
+    #[test]
+    fn uniform_is_roughly_uniform_and_below_one() {
+        // 4096 draws into 16 bins: expected 256 each; a ±30% band fails only a broken hash.
+        let mut bins = [0u32; 16];
+        for i in 0..4096u32 {
+            let u = uniform(9, i % 64, i / 64, 0, 0);
+            assert!((0.0..1.0).contains(&u));
+            bins[(u * 16.0) as usize] += 1;
+        }
+        assert!(bins.iter().all(|&b| (180..=332).contains(&b)), "{bins:?}");
+        // Neighbouring dimensions are unrelated.
+        assert_ne!(hash(0, 0, 0, 0, 0), hash(0, 0, 0, 0, 1));
+        assert_ne!(hash(0, 0, 0, 0, 0), 0);
+    }
+
+    #[test]
+    fn stratum_never_reaches_the_upper_edge() {
+        let almost = 1.0 - 1.0 / (1u32 << 24) as f32;
+        for n in [3u32, 6, 7, 255] {
+            let inv = 1.0 / n as f32;
+            for i in 0..n {
+                let p = stratum(i, almost, inv, n);
+                assert!(p < (i + 1) as f32 * inv || (i + 1 == n && p < 1.0));
+                assert!(p >= i as f32 * inv);
+            }
+        }
+    }
+}
