@@ -120,6 +120,11 @@ impl RayGenerator {
         -self.forward
     }
 
+    /// Whether the rays are parallel (orthographic projection).
+    pub fn is_orthographic(&self) -> bool {
+        self.orthographic
+    }
+
     /// The rotation from camera to world space.
     pub fn world_from_camera(&self) -> Mat3 {
         Mat3::from_cols(self.right, self.up, -self.forward)

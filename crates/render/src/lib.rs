@@ -5,10 +5,12 @@ mod camera;
 mod ray;
 mod sampler;
 mod scene;
+mod shade;
 
 pub use camera::{bounding_sphere, CameraError, RayGenerator};
 pub use ray::{Hit, Interaction, Ray};
 pub use sampler::{Sampler, SamplerError, SamplerKind, MAX_SPP};
+pub use shade::{fog_factor, orient_normal, spot_factor, ShadeContext, Shading, SurfaceColor};
 
 pub use scene::{
     Camera, Cone, Cylinder, Environment, FogKind, Instance, Light, LightKind, LightSetId,
