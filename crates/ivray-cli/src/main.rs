@@ -1,1 +1,57 @@
-fn main() {}
+//! `ivray`: the command line of the ivray ray caster for Open Inventor scenes.
+//!
+//! Each subcommand lives in its own module with an `Args` struct (clap derive) and a
+//! `run(&Args) -> Result<(), Failure>`; the [`subcommands!`] list below ties them together, so a
+//! new subcommand is one module plus one line there.
+
+mod common;
+
+use clap::Parser;
+use std::process::ExitCode;
+
+/// Declares the subcommand modules, the clap enum of subcommands and its dispatch, from one list
+/// of `Variant => module` pairs.
+macro_rules! subcommands {
+    ($($(#[$doc:meta])* $variant:ident => $module:ident),* $(,)?) => {
+        $(mod $module;)*
+
+        #[derive(clap::Subcommand, Debug)]
+        enum Command {
+            $($(#[$doc])* $variant($module::Args),)*
+        }
+
+        impl Command {
+            fn run(&self) -> Result<(), common::Failure> {
+                match self {
+                    $(Command::$variant(args) => $module::run(args),)*
+                }
+            }
+        }
+    };
+}
+
+subcommands! {
+    /// Convert a scene (ASCII, binary or gzip) to canonical `#Inventor V2.1 ascii` text.
+    Cat => cat,
+    /// Describe a scene: header, encoding, node counts by class, DEF/USE, shapes, includes.
+    Info => info,
+}
+
+/// Ray caster for Open Inventor (.iv) scene files.
+#[derive(Parser, Debug)]
+#[command(name = "ivray", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command.run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(failure) => {
+            eprintln!("error: {failure}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,184 @@
+//! End-to-end tests of the `ivray` binary: `cat` and `info`, files and stdin, and errors.
+
+use ivray::inventor;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+
+const BIN: &str = env!("CARGO_BIN_EXE_ivray");
+
+fn lecture() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/lecture.iv")
+}
+
+fn ivray(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().expect("run ivray")
+}
+
+fn ivray_stdin(args: &[&str], input: &[u8]) -> Output {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run ivray");
+    child
+        .stdin
+        .take()
+        .expect("stdin is piped")
+        .write_all(input)
+        .expect("write stdin");
+    child.wait_with_output().expect("ivray finishes")
+}
+
+/// A scratch folder for this test process.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ivray-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("create a scratch folder");
+    dir
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn cat_writes_canonical_ascii_that_reads_back_the_same() {
+    let path = lecture();
+    let out = ivray(&["cat", path.to_str().expect("utf-8 path")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    assert!(out.stdout.starts_with(b"#Inventor V2.1 ascii\n\n"));
+    let text = String::from_utf8(out.stdout.clone()).expect("ASCII output");
+    assert!(text.contains("PerspectiveCamera {"), "{text}");
+    assert!(text.contains("coordIndex [ 0, 1, 2, 3, 4, -1 ]"), "{text}");
+    let original = inventor::read_file(&path, &Default::default()).expect("lecture.iv reads");
+    let again = inventor::parse(&out.stdout, &Default::default()).expect("cat output reads");
+    assert_eq!(original, again);
+}
+
+#[test]
+fn cat_reads_stdin_and_writes_a_file() {
+    let path = lecture();
+    let bytes = std::fs::read(&path).expect("read lecture.iv");
+    let from_file = ivray(&["cat", path.to_str().expect("utf-8 path")]);
+    let from_stdin = ivray_stdin(&["cat", "-"], &bytes);
+    assert!(from_stdin.status.success(), "{}", stderr(&from_stdin));
+    assert_eq!(from_stdin.stdout, from_file.stdout);
+
+    let out_path = scratch("cat").join("out.iv");
+    let out_arg = out_path.to_str().expect("utf-8 path");
+    let to_file = ivray_stdin(&["cat", "-", "-o", out_arg], &bytes);
+    assert!(to_file.status.success(), "{}", stderr(&to_file));
+    assert!(to_file.stdout.is_empty());
+    assert_eq!(
+        std::fs::read(&out_path).expect("output written"),
+        from_file.stdout
+    );
+}
+
+#[test]
+fn info_json_has_the_counts() {
+    let path = lecture();
+    let out = ivray(&["info", "--json", path.to_str().expect("utf-8 path")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    // Camera, light, 3 Separators; Transform+Material+Sphere, MatrixTransform+Material+Cube,
+    // Transform+Material+Coordinate3+IndexedFaceSet: 5 + 3 + 3 + 4 = 15.
+    assert_eq!(v["nodes"], 15);
+    assert_eq!(v["defs"], 0);
+    assert_eq!(v["uses"], 0);
+    assert_eq!(v["shapes"], 3);
+    assert_eq!(v["includes"], 0);
+    assert_eq!(v["encoding"], "ascii");
+    assert_eq!(v["version"], "2.1");
+    assert_eq!(v["gzipped"], false);
+    assert_eq!(v["header"], "#Inventor V2.1 ascii");
+    let size = std::fs::metadata(&path).expect("stat").len();
+    assert_eq!(v["size_bytes"], size);
+    let classes = v["classes"].as_array().expect("classes is a list");
+    assert_eq!(classes[0]["class"], "Material");
+    assert_eq!(classes[0]["count"], 3);
+    let total: u64 = classes
+        .iter()
+        .map(|c| c["count"].as_u64().expect("a count"))
+        .sum();
+    assert_eq!(total, 15);
+}
+
+#[test]
+fn info_text_names_the_encoding() {
+    let path = lecture();
+    let out = ivray(&["info", path.to_str().expect("utf-8 path")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("ascii, version 2.1"), "{text}");
+    assert!(text.contains("IndexedFaceSet"), "{text}");
+}
+
+/// The smallest binary sample with DEF and USE (SGI `inventor-data`): 46 nodes, 3 of them
+/// DEF'd, 5 further references (`sample-files.tsv`).
+#[test]
+fn info_json_on_a_binary_sample() {
+    let path = Path::new("/usr/share/inventor/data/models/buildings/windmill.iv");
+    if !path.is_file() {
+        panic!(
+            "\n\n*** {} not found ***\nInstall the SGI samples: sudo apt-get install -y inventor-data inventor-clients\n\n",
+            path.display()
+        );
+    }
+    let out = ivray(&["info", "--json", path.to_str().expect("utf-8 path")]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["encoding"], "binary");
+    assert_eq!(v["version"], "2.1");
+    assert_eq!(v["size_bytes"], 2844);
+    assert_eq!(v["nodes"], 46);
+    assert_eq!(v["defs"], 3);
+    assert_eq!(v["uses"], 5);
+}
+
+#[test]
+fn a_broken_file_fails_with_its_location_and_a_caret() {
+    let path = scratch("broken").join("broken.iv");
+    std::fs::write(
+        &path,
+        "#Inventor V2.1 ascii\n\nSeparator {\n    Cube { widht 2 }\n}\n",
+    )
+    .expect("write broken.iv");
+    let out = ivray(&["cat", path.to_str().expect("utf-8 path")]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(out.stdout.is_empty());
+    let err = stderr(&out);
+    assert!(err.starts_with("error: "), "{err}");
+    // `widht` is on line 4 at column 12.
+    assert!(err.contains("broken.iv:4:12:"), "{err}");
+    assert!(err.contains("widht"), "{err}");
+    let lines: Vec<&str> = err.lines().collect();
+    let at = lines
+        .iter()
+        .position(|l| {
+            l.trim_end() == "    Cube { widht 2 }".trim_end() || l.ends_with("Cube { widht 2 }")
+        })
+        .unwrap_or_else(|| panic!("the offending line is shown: {err}"));
+    let caret = lines
+        .get(at + 1)
+        .unwrap_or_else(|| panic!("a caret line: {err}"));
+    let text_col = lines[at]
+        .find("widht")
+        .expect("the token is on the shown line");
+    assert_eq!(
+        caret.find('^'),
+        Some(text_col),
+        "caret under `widht`:\n{err}"
+    );
+}
+
+#[test]
+fn a_missing_file_fails() {
+    let out = ivray(&["info", "/nonexistent/scene.iv"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = stderr(&out);
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(err.contains("/nonexistent/scene.iv"), "{err}");
+}
