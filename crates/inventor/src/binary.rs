@@ -1,9 +1,53 @@
-//! Binary reader (spec §3). To be written: see issue 2.
+//! Binary reader (spec §3): `#Inventor V2.1 binary` and `#Inventor V2.0 binary`.
+//!
+//! The data is a stream of big-endian 4-byte words. Built-in fields are not described in the
+//! file, so every field is decoded with the type from [`crate::schema`]; extension nodes carry
+//! their own descriptions (spec §3.3, §3.8). The reader is strict: the format has no
+//! separators, so anything unexpected means the rest of the file cannot be decoded, and the
+//! error names the offending word's offset, what was expected there and what was found.
+//!
+//! Hostile input: every count is checked against the bytes left *before* anything is
+//! allocated for it, nesting goes through [`Context::enter`], and no index is taken on file
+//! data without a bound check.
 
-use crate::document::{Document, NodeId};
-use crate::error::ParseError;
+use crate::document::{Connection, Document, Extension, Field, Node, NodeId, Span, Warning};
+use crate::error::{ErrorKind, ParseError};
 use crate::read::{Context, SourceInfo};
+use crate::schema::{self, FieldSpec, NodeClass};
+use crate::value::{FieldType, Image, IvString, Value};
+use std::collections::HashMap;
 
+/// ioFlags bit: the record is an engine (spec §3.3).
+const IS_ENGINE: u32 = 0x1;
+/// ioFlags bit: a child count and children follow the fields.
+const IS_GROUP: u32 = 0x2;
+/// Field-word bit: field descriptions (type, name) follow the field word.
+const NOT_BUILTIN: u32 = 0x4000;
+/// Field flags (spec §3.5).
+const FIELD_IGNORED: u32 = 0x1;
+const FIELD_CONNECTED: u32 = 0x2;
+const FIELD_DEFAULT: u32 = 0x4;
+/// The smallest node record: a one-byte class name string, padded (8 bytes). Used to bound
+/// child and MFNode counts.
+const MIN_NODE: usize = 8;
+/// The smallest string: its length word.
+const MIN_STRING: usize = 4;
+/// Vectors whose elements are larger in memory than in the file (strings, nodes) are
+/// pre-allocated at most this much; they grow as elements are actually read.
+const MAX_PREALLOC: usize = 4096;
+
+/// Errors inside the reader are boxed: the happy path then moves 16-byte results, and
+/// recursion frames stay small (deep files must not overflow the stack).
+type Res<T> = Result<T, Box<ParseError>>;
+
+fn fail(at: usize, kind: ErrorKind) -> Box<ParseError> {
+    Box::new(ParseError::binary(at, kind))
+}
+
+/// Reads the binary body of one file (from `body`, the byte after the header's `\n`) into
+/// `doc` and returns its top-level nodes.
+// The signature is the one `read.rs` dispatches to; inside, errors are boxed (`Res`).
+#[allow(clippy::result_large_err)]
 pub(crate) fn read(
     doc: &mut Document,
     bytes: &[u8],
@@ -11,6 +55,953 @@ pub(crate) fn read(
     src: &SourceInfo,
     ctx: &mut Context,
 ) -> Result<Vec<NodeId>, ParseError> {
-    let _ = (doc, bytes, body, src, ctx);
-    todo!("issue 2: binary reader")
+    let version = src.header.version;
+    if version < 20 {
+        return Err(ParseError::binary(
+            body,
+            ErrorKind::Unsupported {
+                what: "V1.0 binary files (they need the V1 class upgraders; no sample uses \
+                       them): convert the file to ASCII with SGI `ivcat` first"
+                    .into(),
+            },
+        ));
+    }
+    if let Some(found) = text_after_header(bytes, body) {
+        return Err(ParseError::binary(
+            body,
+            ErrorKind::Expected {
+                expected: "binary data after the binary header (a big-endian string length)".into(),
+                found,
+            },
+        ));
+    }
+    let mut r = Reader {
+        doc,
+        bytes,
+        pos: body,
+        v21: version >= 21,
+        src,
+        ctx,
+        defs: HashMap::new(),
+        open: Vec::new(),
+    };
+    let mut roots = Vec::new();
+    while r.pos < bytes.len() {
+        let at = r.pos;
+        match r.node(false).map_err(|e| *e)? {
+            Some(id) => roots.push(id),
+            None => return Err(*r.expected(at, "a top-level node", "NULL".into())),
+        }
+    }
+    Ok(roots)
+}
+
+/// A header that says binary followed by text (a file whose header lies, or an ASCII file
+/// with a wrong header): a real binary body starts with a string length, whose first byte
+/// is 0 for any sane class name.
+fn text_after_header(bytes: &[u8], body: usize) -> Option<String> {
+    let head = bytes.get(body..body.checked_add(4)?)?;
+    let texty = |b: &u8| b.is_ascii_graphic() || matches!(b, b' ' | b'\t' | b'\r' | b'\n');
+    if head[0] == 0 || !head.iter().all(texty) {
+        return None;
+    }
+    let rest = bytes.get(body..).unwrap_or(&[]);
+    let line: Vec<u8> = rest.iter().copied().take_while(texty).take(40).collect();
+    Some(format!("ASCII text {}", show(&line)))
+}
+
+/// True for an Inventor identifier: a letter or `_` first, then letters, digits or `_`.
+fn is_ident(s: &[u8]) -> bool {
+    match s.first() {
+        Some(c) if c.is_ascii_alphabetic() || *c == b'_' => {
+            s.iter().all(|c| c.is_ascii_alphanumeric() || *c == b'_')
+        }
+        _ => false,
+    }
+}
+
+/// Bytes from the file as they appear in a message: back-quoted, lossy UTF-8, control
+/// characters escaped, long strings cut.
+fn show(s: &[u8]) -> String {
+    if s.is_empty() {
+        return "an empty string".into();
+    }
+    let text = String::from_utf8_lossy(s);
+    let mut out: String = text.chars().take(60).flat_map(char::escape_debug).collect();
+    if text.chars().count() > 60 {
+        out.push_str("...");
+    }
+    format!("`{out}`")
+}
+
+fn be_u32(w: &[u8]) -> u32 {
+    // Callers pass exact 4-byte chunks; the fallback keeps this panic-free regardless.
+    match w {
+        [a, b, c, d] => u32::from_be_bytes([*a, *b, *c, *d]),
+        _ => 0,
+    }
+}
+
+fn be_f32(w: &[u8]) -> f32 {
+    f32::from_bits(be_u32(w))
+}
+
+fn be_f64(w: &[u8]) -> f64 {
+    match w {
+        [a, b, c, d, e, f, g, h] => f64::from_be_bytes([*a, *b, *c, *d, *e, *f, *g, *h]),
+        _ => 0.0,
+    }
+}
+
+/// `K` floats from `4 * K` bytes.
+fn floats_of<const K: usize>(c: &[u8]) -> [f32; K] {
+    let mut a = [0f32; K];
+    for (x, w) in a.iter_mut().zip(c.chunks_exact(4)) {
+        *x = be_f32(w);
+    }
+    a
+}
+
+/// Where the type of a field comes from: the class table or an extension's description.
+#[derive(Clone, Copy)]
+enum Class<'t> {
+    Builtin(&'static NodeClass),
+    Extension(&'t [(FieldType, String)]),
+}
+
+/// The state of one binary read: a cursor over the bytes plus this file's DEF dictionary.
+struct Reader<'r, 'o> {
+    doc: &'r mut Document,
+    bytes: &'r [u8],
+    pos: usize,
+    /// V2.1 (ioFlags and field word) rather than V2.0.
+    v21: bool,
+    src: &'r SourceInfo<'r>,
+    ctx: &'r mut Context<'o>,
+    /// DEF name (bytes, as written) to node; local to this file (spec §2.4).
+    defs: HashMap<Vec<u8>, NodeId>,
+    /// DEF'd nodes whose records are still being read: `USE` of one is a cycle.
+    open: Vec<NodeId>,
+}
+
+impl<'r> Reader<'r, '_> {
+    // ---- errors --------------------------------------------------------------------------
+
+    fn expected(&self, at: usize, expected: impl Into<String>, found: String) -> Box<ParseError> {
+        fail(
+            at,
+            ErrorKind::Expected {
+                expected: expected.into(),
+                found,
+            },
+        )
+    }
+
+    fn location(&self, at: usize) -> String {
+        let name = self
+            .src
+            .path
+            .map_or_else(|| "<input>".to_string(), |p| p.display().to_string());
+        format!("{name}: byte 0x{at:x}")
+    }
+
+    // ---- cursor ----------------------------------------------------------------------------
+
+    fn remaining(&self) -> usize {
+        self.bytes.len().saturating_sub(self.pos)
+    }
+
+    /// The next `n` bytes.
+    fn take(&mut self, n: usize) -> Res<&'r [u8]> {
+        let bytes = self.bytes;
+        match self
+            .pos
+            .checked_add(n)
+            .and_then(|end| bytes.get(self.pos..end))
+        {
+            Some(s) => {
+                self.pos += n;
+                Ok(s)
+            }
+            None => Err(fail(
+                self.pos,
+                ErrorKind::Truncated {
+                    needed: n,
+                    available: self.remaining(),
+                },
+            )),
+        }
+    }
+
+    fn u32(&mut self) -> Res<u32> {
+        self.take(4).map(be_u32)
+    }
+
+    fn i32(&mut self) -> Res<i32> {
+        self.u32().map(|w| w as i32)
+    }
+
+    fn f32(&mut self) -> Res<f32> {
+        self.take(4).map(be_f32)
+    }
+
+    fn f64(&mut self) -> Res<f64> {
+        self.take(8).map(be_f64)
+    }
+
+    /// A count word whose `count * elem` bytes must still be in the file.
+    fn count(&mut self, elem: usize, what: impl FnOnce() -> String) -> Res<usize> {
+        let at = self.pos;
+        let n = self.i32()?;
+        if n < 0 {
+            return Err(self.expected(
+                at,
+                format!("{} (a non-negative int32)", what()),
+                n.to_string(),
+            ));
+        }
+        let max = self.remaining() / elem.max(1);
+        if n as usize > max {
+            return Err(fail(
+                at,
+                ErrorKind::CountTooLarge {
+                    what: what(),
+                    count: n as i64,
+                    max: max as u64,
+                },
+            ));
+        }
+        Ok(n as usize)
+    }
+
+    /// A string: length word, bytes, zero padding to a multiple of 4 (spec §3.1).
+    fn string(&mut self) -> Res<&'r [u8]> {
+        let at = self.pos;
+        let n = self.i32()?;
+        if n < 0 {
+            return Err(self.expected(at, "a string (a non-negative byte count)", n.to_string()));
+        }
+        let n = n as usize;
+        let available = self.remaining();
+        if n > available {
+            return Err(fail(
+                at,
+                ErrorKind::CountTooLarge {
+                    what: "string length".into(),
+                    count: n as i64,
+                    max: available as u64,
+                },
+            ));
+        }
+        let padded = (n + 3) & !3;
+        if padded > available {
+            return Err(fail(
+                at,
+                ErrorKind::Truncated {
+                    needed: padded,
+                    available,
+                },
+            ));
+        }
+        let s = self.take(padded)?;
+        Ok(s.get(..n).unwrap_or(s))
+    }
+
+    /// A string that must be an identifier (class, field or output name).
+    fn ident(&mut self, what: impl FnOnce() -> String) -> Res<&'r str> {
+        let at = self.pos;
+        let s = self.string()?;
+        match std::str::from_utf8(s) {
+            Ok(t) if is_ident(s) => Ok(t),
+            _ => Err(self.expected(at, what(), show(s))),
+        }
+    }
+
+    // ---- nodes -----------------------------------------------------------------------------
+
+    /// A node record (spec §3.3): `NULL` (`None`, only where `null_ok`), `USE name`, or a
+    /// node with an optional `DEF name`.
+    fn node(&mut self, null_ok: bool) -> Res<Option<NodeId>> {
+        let start = self.pos;
+        let name = self.string()?;
+        match name {
+            b"NULL" if null_ok => return Ok(None),
+            b"NULL" => {
+                return Err(self.expected(
+                    start,
+                    "a node (NULL is allowed only as an SFNode or MFNode value)",
+                    "NULL".into(),
+                ))
+            }
+            b"USE" => {
+                let at = self.pos;
+                let r = self.string()?;
+                return self.lookup(at, r).map(Some);
+            }
+            _ => {}
+        }
+        let (def, class_at, class_bytes) = if name == b"DEF" {
+            let def_at = self.pos;
+            let def = self.string()?;
+            if def.is_empty() {
+                return Err(self.expected(def_at, "a DEF name", show(def)));
+            }
+            let class_at = self.pos;
+            (Some(def), class_at, self.string()?)
+        } else {
+            (None, start, name)
+        };
+        let class = match std::str::from_utf8(class_bytes) {
+            Ok(t) if is_ident(class_bytes) => t,
+            _ => {
+                return Err(self.expected(
+                    class_at,
+                    if def.is_some() {
+                        "a node class name after the DEF name"
+                    } else {
+                        "a node class name, DEF, USE or NULL"
+                    },
+                    show(class_bytes),
+                ))
+            }
+        };
+        self.ctx.enter().map_err(|kind| fail(start, kind))?;
+        let result = self.node_body(start, def, class_at, class);
+        self.ctx.leave();
+        result.map(Some)
+    }
+
+    /// A node record that may not be `NULL` (a child, a connection source).
+    fn node_required(&mut self, what: &str) -> Res<NodeId> {
+        let at = self.pos;
+        match self.node(false)? {
+            Some(id) => Ok(id),
+            None => Err(self.expected(at, what, "NULL".into())),
+        }
+    }
+
+    fn lookup(&self, at: usize, name: &[u8]) -> Res<NodeId> {
+        let shown = String::from_utf8_lossy(name).into_owned();
+        match self.defs.get(name) {
+            Some(id) if self.open.contains(id) => Err(fail(at, ErrorKind::SelfUse { name: shown })),
+            Some(&id) => Ok(id),
+            None => Err(fail(at, ErrorKind::UndefinedName { name: shown })),
+        }
+    }
+
+    /// Everything after the class name: ioFlags, field word, descriptions, fields, children.
+    #[inline(never)]
+    fn node_body(
+        &mut self,
+        start: usize,
+        def: Option<&'r [u8]>,
+        class_at: usize,
+        class: &'r str,
+    ) -> Res<NodeId> {
+        let io_at = self.pos;
+        let io_flags = if self.v21 {
+            self.u32()? & 0xffff
+        } else {
+            // V2.0 has no ioFlags: children follow whenever the class is a group (§3.8).
+            IS_GROUP
+        };
+        if io_flags & IS_ENGINE != 0 {
+            return Err(fail(
+                io_at,
+                ErrorKind::Unsupported {
+                    what: format!("engines in binary files (`{class}` is written as an engine)"),
+                },
+            ));
+        }
+        // Abstract classes cannot be instantiated; SGI reads them as unknown nodes.
+        let builtin = schema::class(class).filter(|c| !c.is_abstract);
+
+        if !self.v21 && builtin.is_none() {
+            // V2.0 extension: the keyword "fields" (or "inputs" for an engine) first.
+            let at = self.pos;
+            let keyword = self.string()?;
+            match keyword {
+                b"fields" => {}
+                b"inputs" => {
+                    return Err(fail(
+                        at,
+                        ErrorKind::Unsupported {
+                            what: format!("engines in binary files (`{class}` declares inputs)"),
+                        },
+                    ))
+                }
+                _ => {
+                    return Err(fail(
+                        class_at,
+                        ErrorKind::UnknownClass {
+                            class: class.into(),
+                        },
+                    ))
+                }
+            }
+        }
+
+        // Pre-order: the node gets its id before anything inside it (spec task: ids follow
+        // file order, as in the ASCII reader).
+        let id = self.doc.push(Node {
+            class: class.to_string(),
+            def_name: def.map(|d| String::from_utf8_lossy(d).into_owned()),
+            fields: Vec::new(),
+            children: Vec::new(),
+            extension: None,
+            span: Span::new(self.src.id, start, start),
+        });
+        if let Some(d) = def {
+            // Registered before the contents, so that a later DEF of the same name replaces
+            // it and a USE inside is caught as a cycle (spec §2.4).
+            self.defs.insert(d.to_vec(), id);
+            self.open.push(id);
+        }
+
+        // Field count and descriptions.
+        let mut declarations: Vec<(FieldType, String)> = Vec::new();
+        let num_fields;
+        if self.v21 {
+            let at = self.pos;
+            let word = self.u32()? & 0xffff;
+            num_fields = (word & 0x3fff) as usize;
+            if word & NOT_BUILTIN != 0 {
+                if num_fields > self.remaining() / (2 * MIN_STRING) {
+                    return Err(fail(
+                        at,
+                        ErrorKind::CountTooLarge {
+                            what: format!("number of field descriptions of `{class}`"),
+                            count: num_fields as i64,
+                            max: (self.remaining() / (2 * MIN_STRING)) as u64,
+                        },
+                    ));
+                }
+                declarations = self.descriptions(num_fields, class)?;
+            } else if builtin.is_none() {
+                return Err(fail(
+                    class_at,
+                    ErrorKind::UnknownClass {
+                        class: class.into(),
+                    },
+                ));
+            }
+            let max = self.remaining() / (MIN_STRING + 4);
+            if num_fields > max {
+                return Err(fail(
+                    at,
+                    ErrorKind::CountTooLarge {
+                        what: format!("number of fields written for `{class}`"),
+                        count: num_fields as i64,
+                        max: max as u64,
+                    },
+                ));
+            }
+        } else {
+            if builtin.is_none() {
+                let n = self.count(2 * MIN_STRING, || {
+                    format!("number of field descriptions of `{class}`")
+                })?;
+                declarations = self.descriptions(n, class)?;
+            }
+            // Zero-field classes have no field-count word in V2.0 (§3.8).
+            let has_fields = match builtin {
+                Some(c) => !c.fields.is_empty(),
+                None => !declarations.is_empty(),
+            };
+            num_fields = if has_fields {
+                self.count(MIN_STRING + 4, || {
+                    format!("number of fields written for `{class}`")
+                })?
+            } else {
+                0
+            };
+        }
+
+        let table = match builtin {
+            Some(c) => Class::Builtin(c),
+            None => Class::Extension(&declarations),
+        };
+        let mut fields: Vec<Field> = Vec::with_capacity(num_fields);
+        for _ in 0..num_fields {
+            if let Some(f) = self.field(class, table)? {
+                match fields.iter_mut().find(|g| g.name == f.name) {
+                    Some(g) => *g = f,
+                    None => fields.push(f),
+                }
+            }
+        }
+
+        let mut children = Vec::new();
+        let is_group = match builtin {
+            Some(c) => c.is_group,
+            None => true, // unknown nodes keep their (hidden) children
+        };
+        if is_group && io_flags & IS_GROUP != 0 {
+            let n = self.count(MIN_NODE, || format!("number of children of `{class}`"))?;
+            children.reserve(n.min(MAX_PREALLOC));
+            for _ in 0..n {
+                children.push(self.node_required("a child node")?);
+            }
+        }
+
+        if builtin.is_some() && class == "File" {
+            let name = fields
+                .iter()
+                .find(|f| f.name == "name")
+                .and_then(|f| match &f.value {
+                    Value::String(s) => Some(s.to_string_lossy()),
+                    _ => None,
+                });
+            if let Some(name) = name {
+                match crate::read::include(self.doc, &name, self.src, self.ctx)? {
+                    Ok(roots) => children = roots,
+                    Err(kind) => return Err(fail(start, kind)),
+                }
+            }
+        }
+
+        let extension = builtin.is_none().then(|| Extension {
+            declarations,
+            is_engine: false,
+            outputs: Vec::new(),
+        });
+        let end = self.pos;
+        if let Some(node) = self.doc.nodes.get_mut(id.index()) {
+            node.fields = fields;
+            node.children = children;
+            node.extension = extension;
+            node.span.end = Span::new(self.src.id, start, end).end;
+        }
+        if def.is_some() {
+            self.open.pop();
+        }
+        Ok(id)
+    }
+
+    /// `n` field descriptions: (type name, field name) string pairs.
+    #[inline(never)]
+    fn descriptions(&mut self, n: usize, class: &str) -> Res<Vec<(FieldType, String)>> {
+        let mut out = Vec::with_capacity(n.min(MAX_PREALLOC));
+        for _ in 0..n {
+            let at = self.pos;
+            let ty_name = self.string()?;
+            let ty = std::str::from_utf8(ty_name)
+                .ok()
+                .and_then(FieldType::from_name)
+                .ok_or_else(|| {
+                    self.expected(
+                        at,
+                        format!("a field type name (SFFloat, MFVec3f, ...) in the field descriptions of `{class}`"),
+                        show(ty_name),
+                    )
+                })?;
+            let name =
+                self.ident(|| format!("a field name in the field descriptions of `{class}`"))?;
+            out.push((ty, name.to_string()));
+        }
+        Ok(out)
+    }
+
+    /// One field record (spec §3.5). `None` for a field flagged DEFAULT and not ignored: SGI's
+    /// ASCII writer omits those, so they count as not written.
+    #[inline(never)]
+    fn field(&mut self, class: &str, table: Class) -> Res<Option<Field>> {
+        let at = self.pos;
+        let name = self.ident(|| format!("a field name of `{class}`"))?;
+        let (ty, spec) = match table {
+            Class::Builtin(c) => match c.field(name) {
+                Some(spec) => (spec.ty, Some(spec)),
+                None => {
+                    let names: Vec<&str> = c.fields.iter().map(|f| f.name.as_str()).collect();
+                    return Err(self.unknown_field(at, class, &names, name));
+                }
+            },
+            Class::Extension(decls) => match decls.iter().find(|(_, n)| n == name) {
+                Some(&(ty, _)) => (ty, None),
+                None => {
+                    let names: Vec<&str> = decls.iter().map(|(_, n)| n.as_str()).collect();
+                    return Err(self.unknown_field(at, class, &names, name));
+                }
+            },
+        };
+        let value = self.value(ty, spec, name)?;
+        let flags_at = self.pos;
+        let flags = self.u32()?;
+        if flags & !(FIELD_IGNORED | FIELD_CONNECTED | FIELD_DEFAULT) != 0 {
+            return Err(self.expected(
+                flags_at,
+                format!(
+                    "the flags of field `{name}` of `{class}` (0 to 7: IGNORED 1, CONNECTED 2, DEFAULT 4)"
+                ),
+                format!("0x{flags:08x}"),
+            ));
+        }
+        let connection = if flags & FIELD_CONNECTED != 0 {
+            let source = self.node_required("the source node of a field connection")?;
+            let output = self.ident(|| "the output or field name of a connection".into())?;
+            self.doc.warnings.push(Warning {
+                message: format!(
+                    "field `{name}` of `{class}` is connected to `.{output}`: connections are \
+                     parsed, not evaluated"
+                ),
+                location: self.location(at),
+            });
+            Some(Connection {
+                source,
+                output: output.to_string(),
+            })
+        } else {
+            None
+        };
+        let ignored = flags & FIELD_IGNORED != 0;
+        let is_default = flags & FIELD_DEFAULT != 0;
+        if is_default && !ignored && connection.is_none() {
+            return Ok(None);
+        }
+        Ok(Some(Field {
+            name: name.to_string(),
+            ty,
+            value,
+            ignored,
+            is_default,
+            connection,
+            span: Span::new(self.src.id, at, self.pos),
+        }))
+    }
+
+    #[inline(never)]
+    fn unknown_field(
+        &self,
+        at: usize,
+        class: &str,
+        names: &[&str],
+        found: &str,
+    ) -> Box<ParseError> {
+        let list = if names.is_empty() {
+            "it has none".to_string()
+        } else {
+            names.join(", ")
+        };
+        self.expected(
+            at,
+            format!("a field of `{class}` ({list})"),
+            format!("`{found}`"),
+        )
+    }
+
+    // ---- values ----------------------------------------------------------------------------
+
+    /// One value of type `ty` (spec §3.6). `spec` gives the enum names of built-in fields.
+    #[inline(never)]
+    fn value(&mut self, ty: FieldType, spec: Option<&FieldSpec>, field: &str) -> Res<Value> {
+        use FieldType::*;
+        let what = || format!("number of values of {} field `{field}`", ty.name());
+        Ok(match ty {
+            SFFloat => Value::Float(self.f32()?),
+            SFVec2f => Value::Vec2(self.floats()?),
+            SFVec3f => Value::Vec3(self.floats()?),
+            SFVec4f => Value::Vec4(self.floats()?),
+            SFColor => Value::Color(self.floats()?),
+            SFRotation => Value::Rotation(self.floats()?),
+            SFPlane => Value::Plane(self.floats()?),
+            SFMatrix => Value::Matrix(self.floats()?),
+            SFInt32 | SFLong => Value::Int32(self.i32()?),
+            // Shorts are written as int32; narrowed as SGI's reader does.
+            SFShort => Value::Int32(self.i32()? as i16 as i32),
+            SFUShort => Value::Int32(self.i32()? as u16 as i32),
+            SFUInt32 | SFULong => Value::UInt32(self.u32()?),
+            SFBool => Value::Bool(self.bool(field)?),
+            SFTime => Value::Time(self.f64()?),
+            SFEnum => Value::Enum(self.enum_name(spec, field)?.to_string()),
+            SFBitMask => Value::BitMask(self.bitmask(spec, field)?),
+            SFString => Value::String(IvString(self.string()?.to_vec())),
+            SFName => Value::Name(IvString(self.string()?.to_vec())),
+            SFNode | SFEngine => Value::Node(self.node(true)?),
+            SFPath => Value::Node(self.path(field)?),
+            SFImage => Value::Image(self.image(field)?),
+            SFTrigger => Value::Trigger,
+            MFFloat => {
+                let n = self.count(4, what)?;
+                Value::MFloat(self.take(n * 4)?.chunks_exact(4).map(be_f32).collect())
+            }
+            MFVec2f => Value::MVec2(self.mf_floats(what)?),
+            MFVec3f => Value::MVec3(self.mf_floats(what)?),
+            MFVec4f => Value::MVec4(self.mf_floats(what)?),
+            MFColor => Value::MColor(self.mf_floats(what)?),
+            MFRotation => Value::MRotation(self.mf_floats(what)?),
+            MFPlane => Value::MPlane(self.mf_floats(what)?),
+            MFMatrix => Value::MMatrix(self.mf_floats(what)?),
+            MFInt32 | MFLong | MFShort | MFUShort => {
+                let n = self.count(4, what)?;
+                let words = self.take(n * 4)?.chunks_exact(4).map(be_u32);
+                Value::MInt32(match ty {
+                    MFShort => words.map(|w| w as i16 as i32).collect(),
+                    MFUShort => words.map(|w| w as u16 as i32).collect(),
+                    _ => words.map(|w| w as i32).collect(),
+                })
+            }
+            MFUInt32 | MFULong => {
+                let n = self.count(4, what)?;
+                Value::MUInt32(self.take(n * 4)?.chunks_exact(4).map(be_u32).collect())
+            }
+            MFBool => {
+                let n = self.count(4, what)?;
+                let mut v = Vec::with_capacity(n);
+                for _ in 0..n {
+                    v.push(self.bool(field)?);
+                }
+                Value::MBool(v)
+            }
+            MFTime => {
+                let n = self.count(8, what)?;
+                Value::MTime(self.take(n * 8)?.chunks_exact(8).map(be_f64).collect())
+            }
+            MFEnum => {
+                let n = self.count(MIN_STRING, what)?;
+                let mut v = Vec::with_capacity(n.min(MAX_PREALLOC));
+                for _ in 0..n {
+                    v.push(self.enum_name(spec, field)?.to_string());
+                }
+                Value::MEnum(v)
+            }
+            MFBitMask => {
+                let n = self.count(MIN_STRING, what)?;
+                let mut v = Vec::with_capacity(n.min(MAX_PREALLOC));
+                for _ in 0..n {
+                    v.push(self.bitmask(spec, field)?);
+                }
+                Value::MBitMask(v)
+            }
+            MFString | MFName => {
+                let n = self.count(MIN_STRING, what)?;
+                let mut v = Vec::with_capacity(n.min(MAX_PREALLOC));
+                for _ in 0..n {
+                    v.push(IvString(self.string()?.to_vec()));
+                }
+                if ty == MFString {
+                    Value::MString(v)
+                } else {
+                    Value::MName(v)
+                }
+            }
+            MFNode | MFEngine => {
+                let n = self.count(MIN_NODE, what)?;
+                let mut v = Vec::with_capacity(n.min(MAX_PREALLOC));
+                for _ in 0..n {
+                    v.push(self.node(true)?);
+                }
+                Value::MNode(v)
+            }
+            MFPath => {
+                let n = self.count(MIN_STRING, what)?;
+                let mut v = Vec::with_capacity(n.min(MAX_PREALLOC));
+                for _ in 0..n {
+                    v.push(self.path(field)?);
+                }
+                Value::MNode(v)
+            }
+        })
+    }
+
+    /// `K` floats.
+    fn floats<const K: usize>(&mut self) -> Res<[f32; K]> {
+        self.take(4 * K).map(floats_of::<K>)
+    }
+
+    /// An MF array of `K`-float values: count, then packed words.
+    fn mf_floats<const K: usize>(&mut self, what: impl FnOnce() -> String) -> Res<Vec<[f32; K]>> {
+        let n = self.count(4 * K, what)?;
+        Ok(self
+            .take(n * 4 * K)?
+            .chunks_exact(4 * K)
+            .map(floats_of::<K>)
+            .collect())
+    }
+
+    fn bool(&mut self, field: &str) -> Res<bool> {
+        let at = self.pos;
+        match self.i32()? {
+            0 => Ok(false),
+            1 => Ok(true),
+            n => Err(fail(
+                at,
+                ErrorKind::BadNumber {
+                    text: n.to_string(),
+                    expected: format!("a boolean (0 or 1) for field `{field}`"),
+                },
+            )),
+        }
+    }
+
+    /// An enum value: its name as a string, checked against the field's names when known.
+    fn enum_name(&mut self, spec: Option<&FieldSpec>, field: &str) -> Res<&'r str> {
+        let at = self.pos;
+        let name = self.ident(|| format!("an enum value name for field `{field}`"))?;
+        self.check_enum(at, spec, field, name)?;
+        Ok(name)
+    }
+
+    fn check_enum(&self, at: usize, spec: Option<&FieldSpec>, field: &str, name: &str) -> Res<()> {
+        match spec {
+            Some(s) if !s.enums.is_empty() && s.enum_value(name).is_none() => Err(fail(
+                at,
+                ErrorKind::UnknownEnum {
+                    field: field.into(),
+                    value: name.into(),
+                    expected: s.enums.iter().map(|(n, _)| n.clone()).collect(),
+                },
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// A bitmask: names until an empty string (spec §3.6).
+    #[inline(never)]
+    fn bitmask(&mut self, spec: Option<&FieldSpec>, field: &str) -> Res<Vec<String>> {
+        let mut names = Vec::new();
+        loop {
+            // Each round consumes at least one word, so this ends at the end of the data.
+            let at = self.pos;
+            let s = self.string()?;
+            if s.is_empty() {
+                return Ok(names);
+            }
+            let name = match std::str::from_utf8(s) {
+                Ok(t) if is_ident(s) => t,
+                _ => {
+                    return Err(self.expected(
+                        at,
+                        format!(
+                        "a bitmask value name for field `{field}` (or an empty string to end it)"
+                    ),
+                        show(s),
+                    ))
+                }
+            };
+            self.check_enum(at, spec, field, name)?;
+            names.push(name.to_string());
+        }
+    }
+
+    /// An SFPath value: only `NULL` is read (paths are not needed to render).
+    fn path(&mut self, field: &str) -> Res<Option<NodeId>> {
+        let at = self.pos;
+        match self.string()? {
+            b"NULL" => Ok(None),
+            _ => Err(fail(
+                at,
+                ErrorKind::Unsupported {
+                    what: format!("path values in binary files (field `{field}`)"),
+                },
+            )),
+        }
+    }
+
+    /// An SFImage (spec §3.9): width, height, components, then the pixels: in V2.1 raw
+    /// bytes, unpadded as SGI writes them (Coin's padded layout is recognised too); in V2.0
+    /// one word per pixel.
+    #[inline(never)]
+    fn image(&mut self, field: &str) -> Res<Image> {
+        let at = self.pos;
+        let w = self.i32()?;
+        let h = self.i32()?;
+        let c = self.i32()?;
+        if w < 0 || h < 0 || !(0..=4).contains(&c) {
+            return Err(self.expected(
+                at,
+                format!("the size of image `{field}` (width and height >= 0, 0 to 4 components)"),
+                format!("{w} {h} {c}"),
+            ));
+        }
+        let pixels = w as u64 * h as u64;
+        let n_bytes = pixels * c as u64;
+        let too_large = |what: &str, count: u64, max: usize| {
+            fail(
+                at,
+                ErrorKind::CountTooLarge {
+                    what: format!("{what} of image `{field}` ({w} x {h} x {c})"),
+                    count: i64::try_from(count).unwrap_or(i64::MAX),
+                    max: max as u64,
+                },
+            )
+        };
+        let data = if n_bytes == 0 {
+            Vec::new()
+        } else if self.v21 {
+            let available = self.remaining();
+            if n_bytes > available as u64 {
+                return Err(too_large("byte count", n_bytes, available));
+            }
+            let n = n_bytes as usize;
+            let data = self.take(n)?.to_vec();
+            if n & 3 != 0 {
+                self.pick_image_end(n);
+            }
+            data
+        } else {
+            let max = self.remaining() / 4;
+            if pixels > max as u64 {
+                return Err(too_large("pixel count", pixels, max));
+            }
+            let k = c as usize;
+            let words = self.take(pixels as usize * 4)?;
+            let mut data = Vec::with_capacity(n_bytes as usize);
+            for word in words.chunks_exact(4) {
+                // 0xRRGGBB: the low `k` bytes, most significant first.
+                data.extend_from_slice(word.get(4 - k..).unwrap_or(&[]));
+            }
+            data
+        };
+        Ok(Image {
+            width: w as u32,
+            height: h as u32,
+            components: c as u32,
+            pixels: data,
+        })
+    }
+
+    /// After `n` image bytes (`n % 4 != 0`), chooses between SGI's unpadded layout (the
+    /// cursor is there now) and Coin's padded one, by which is followed by a plausible
+    /// flags word and record (spec §3.9). A candidate whose flags word is followed by an
+    /// identifier string (a field, class, DEF/USE/NULL) beats one followed only by some
+    /// other possible word (a child count, an enclosing field's flags); SGI's wins ties.
+    fn pick_image_end(&mut self, n: usize) {
+        let sgi = self.pos;
+        let coin = sgi + ((n + 3) & !3) - n;
+        if self.plausibility(coin) > self.plausibility(sgi) {
+            self.pos = coin;
+            self.doc.warnings.push(Warning {
+                message: "image bytes are padded to a multiple of 4 (Coin's layout, not SGI's)"
+                    .into(),
+                location: self.location(sgi),
+            });
+        }
+    }
+
+    /// 0: no flags word at `p`; 1: a flags word followed by some possible word; 2: a flags
+    /// word followed by an identifier string or the end of the data.
+    fn plausibility(&self, p: usize) -> u8 {
+        let word = |q: usize| self.bytes.get(q..q.checked_add(4)?).map(be_u32);
+        match word(p) {
+            Some(flags) if flags <= 7 => {}
+            _ => return 0,
+        }
+        let q = p + 4;
+        if q == self.bytes.len() {
+            return 2;
+        }
+        let Some(next) = word(q) else {
+            return 0;
+        };
+        let n = next as usize;
+        let ident_follows =
+            (1..1000).contains(&n) && self.bytes.get(q + 4..q + 4 + n).is_some_and(is_ident);
+        if ident_follows {
+            2
+        } else if (next as i32) >= 0 && n <= (self.bytes.len() - q - 4) / MIN_NODE || next <= 7 {
+            1
+        } else {
+            0
+        }
+    }
 }
