@@ -631,6 +631,11 @@ impl<'a> Lexer<'a> {
             match self.peek() {
                 Some(b']') => {
                     self.pos += 1;
+                    // Doubling growth leaves up to half the capacity unused; give back a
+                    // large slack (for big arrays the allocator resizes in place).
+                    if v.capacity() - v.len() > 256 {
+                        v.shrink_to_fit();
+                    }
                     return Ok(v);
                 }
                 None => {

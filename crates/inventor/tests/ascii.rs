@@ -1619,3 +1619,83 @@ fn spans_cover_nodes_and_fields() {
     let w = &c.fields[0];
     assert_eq!((w.span.start, w.span.end), (28, 35));
 }
+
+/// Token soup and raw bytes after a valid header: the reader returns, never panics.
+mod never_panics {
+    use super::*;
+    use proptest::prelude::*;
+
+    const VOCAB: &[&str] = &[
+        "Separator",
+        "{",
+        "}",
+        "[",
+        "]",
+        "(",
+        ")",
+        "|",
+        "~",
+        "=",
+        ".",
+        ",",
+        "DEF",
+        "USE",
+        "NULL",
+        "a",
+        "a.b",
+        "Cube",
+        "width",
+        "1",
+        "-0x2",
+        "0.5e3",
+        "nan",
+        "\"s\"",
+        "\"",
+        "#c\n",
+        "Texture2",
+        "image",
+        "2",
+        "1",
+        "3",
+        "0xff",
+        "fields",
+        "inputs",
+        "outputs",
+        "SFFloat",
+        "MFNode",
+        "k",
+        "Thing",
+        "Unknown",
+        "File",
+        "name",
+        "Cylinder",
+        "parts",
+        "SIDES",
+        "Material",
+        "diffuseColor",
+        "IndexedFaceSet",
+        "vertexProperty",
+        "VertexProperty",
+        "Transform",
+        "translation",
+        "\u{e9}",
+        "\r",
+        "\0",
+    ];
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+
+        #[test]
+        fn token_soup(toks in prop::collection::vec(prop::sample::select(VOCAB), 0..80)) {
+            let body = toks.join(" ");
+            let _ = parse_v(21, body.as_bytes());
+            let _ = parse_v(10, body.as_bytes());
+        }
+
+        #[test]
+        fn raw_bytes(bytes in prop::collection::vec(any::<u8>(), 0..300)) {
+            let _ = parse_v(21, &bytes);
+        }
+    }
+}
