@@ -5,8 +5,9 @@
 //! #Inventor V2.1 ascii
 //! DEF Body Separator {
 //!     Material { diffuseColor [ 1 0 0, 0 1 0 ] shininess 0.5 ~ }
-//!     Cube { width 2 }
-//!     USE Body.children            # (a connection source would look like this)
+//!     DEF Box Cube { width 2 }
+//!     Transform { translation 0 0 0 = USE Box.width }   # a connection: parsed, not evaluated
+//!     USE Box                                           # the same node again (a DAG)
 //! }
 //! ```
 //!
