@@ -9,6 +9,8 @@
 //! - Floats are written in the shortest form that reads back as the same `f32` (Rust's
 //!   shortest round-trip formatting), so nothing is lost.
 //! - Strings are quoted; `"` is escaped as `\"`, every other byte is written as is (§2.2).
+//!   The format has no escape for a backslash, so a string whose data ends in `\` or holds
+//!   `\"` cannot be written exactly (SGI's writer has the same limit).
 //!
 //! Nodes are written in pre-order: a node, then the nodes in its fields (in field order, a
 //! connection source after the field's value), then its children. That is the order in which
@@ -786,5 +788,49 @@ mod tests {
             s.contains("IndexedFaceSet {\n    vertexProperty VertexProperty {\n    }\n}"),
             "{s}"
         );
+    }
+
+    mod round_trip {
+        use super::*;
+        use proptest::prelude::*;
+
+        fn finite() -> impl Strategy<Value = f32> {
+            any::<f32>().prop_filter("finite", |x| x.is_finite())
+        }
+
+        /// Bytes that survive quoting: a backslash at the end or before a `"` cannot be written
+        /// (§2.2 has no escape for a backslash), so those strings are left out.
+        fn string() -> impl Strategy<Value = Vec<u8>> {
+            proptest::collection::vec(any::<u8>(), 0..40)
+                .prop_filter("no backslash before a quote or the end", |b| {
+                    !b.ends_with(b"\\") && !b.windows(2).any(|w| w == b"\\\"")
+                })
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+
+            /// Any finite floats, ints and strings read back exactly as written.
+            #[test]
+            fn values_read_back_exactly(
+                points in proptest::collection::vec([finite(), finite(), finite()], 0..6),
+                index in proptest::collection::vec(any::<i32>(), 0..12),
+                width in finite(),
+                text in string(),
+                rgba in proptest::collection::vec(any::<u32>(), 0..4),
+            ) {
+                let mut doc = Document::default();
+                let c = doc.push(node("Coordinate3", vec![field("point", FieldType::MFVec3f, Value::MVec3(points))], vec![]));
+                let f = doc.push(node("IndexedFaceSet", vec![field("coordIndex", FieldType::MFInt32, Value::MInt32(index))], vec![]));
+                let cube = doc.push(node("Cube", vec![field("width", FieldType::SFFloat, Value::Float(width))], vec![]));
+                let info = doc.push(node("Info", vec![field("string", FieldType::SFString, Value::String(IvString(text)))], vec![]));
+                let vp = doc.push(node("VertexProperty", vec![field("orderedRGBA", FieldType::MFUInt32, Value::MUInt32(rgba))], vec![]));
+                doc.roots = vec![c, f, cube, info, vp];
+                let text = write_ascii(&doc);
+                let again = crate::parse(&text, &Default::default())
+                    .map_err(|e| TestCaseError::fail(e.report()))?;
+                prop_assert_eq!(&again, &doc, "{}", String::from_utf8_lossy(&text));
+            }
+        }
     }
 }
