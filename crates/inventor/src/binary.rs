@@ -156,10 +156,24 @@ fn be_f64(w: &[u8]) -> f64 {
 /// `K` floats from `4 * K` bytes.
 fn floats_of<const K: usize>(c: &[u8]) -> [f32; K] {
     let mut a = [0f32; K];
-    for (x, w) in a.iter_mut().zip(c.chunks_exact(4)) {
-        *x = be_f32(w);
-    }
+    words_into(&mut a, c, f32::from_bits);
     a
+}
+
+/// Decodes big-endian words of `data` into `out`, one per element, through `f`. This is the
+/// hot loop of big files (MF coordinates, normals, indices): a flat, branch-free pass that
+/// the compiler turns into vector byte swaps.
+fn words_into<T>(out: &mut [T], data: &[u8], f: impl Fn(u32) -> T) {
+    for (x, w) in out.iter_mut().zip(data.chunks_exact(4)) {
+        *x = f(u32::from_be_bytes([w[0], w[1], w[2], w[3]]));
+    }
+}
+
+/// `data.len() / 4` words decoded into a new vector.
+fn words_vec<T: Copy + Default>(data: &[u8], f: impl Fn(u32) -> T) -> Vec<T> {
+    let mut v = vec![T::default(); data.len() / 4];
+    words_into(&mut v, data, f);
+    v
 }
 
 /// Where the type of a field comes from: the class table or an extension's description.
@@ -522,9 +536,19 @@ impl<'r> Reader<'r, '_> {
             None => Class::Extension(&declarations),
         };
         let mut fields: Vec<Field> = Vec::with_capacity(num_fields);
+        // Which table fields were stored already: a field written twice keeps its first
+        // place and its last value. A bitmask avoids comparing names for every field.
+        let mut seen: u128 = 0;
         for _ in 0..num_fields {
-            if let Some(f) = self.field(class, table)? {
-                match fields.iter_mut().find(|g| g.name == f.name) {
+            if let Some((index, f)) = self.field(class, table)? {
+                let bit = 1u128.checked_shl(index as u32).unwrap_or(0);
+                let dup = if bit != 0 {
+                    seen & bit != 0
+                } else {
+                    fields.iter().any(|g| g.name == f.name)
+                };
+                seen |= bit;
+                match fields.iter_mut().find(|g| dup && g.name == f.name) {
                     Some(g) => *g = f,
                     None => fields.push(f),
                 }
@@ -605,19 +629,19 @@ impl<'r> Reader<'r, '_> {
     /// One field record (spec §3.5). `None` for a field flagged DEFAULT and not ignored: SGI's
     /// ASCII writer omits those, so they count as not written.
     #[inline(never)]
-    fn field(&mut self, class: &str, table: Class) -> Res<Option<Field>> {
+    fn field(&mut self, class: &str, table: Class) -> Res<Option<(usize, Field)>> {
         let at = self.pos;
         let name = self.ident(|| format!("a field name of `{class}`"))?;
-        let (ty, spec) = match table {
-            Class::Builtin(c) => match c.field(name) {
-                Some(spec) => (spec.ty, Some(spec)),
+        let (index, ty, spec) = match table {
+            Class::Builtin(c) => match c.fields.iter().position(|f| f.name == name) {
+                Some(i) => (i, c.fields[i].ty, c.fields.get(i)),
                 None => {
                     let names: Vec<&str> = c.fields.iter().map(|f| f.name.as_str()).collect();
                     return Err(self.unknown_field(at, class, &names, name));
                 }
             },
-            Class::Extension(decls) => match decls.iter().find(|(_, n)| n == name) {
-                Some(&(ty, _)) => (ty, None),
+            Class::Extension(decls) => match decls.iter().position(|(_, n)| n == name) {
+                Some(i) => (i, decls[i].0, None),
                 None => {
                     let names: Vec<&str> = decls.iter().map(|(_, n)| n.as_str()).collect();
                     return Err(self.unknown_field(at, class, &names, name));
@@ -658,15 +682,18 @@ impl<'r> Reader<'r, '_> {
         if is_default && !ignored && connection.is_none() {
             return Ok(None);
         }
-        Ok(Some(Field {
-            name: name.to_string(),
-            ty,
-            value,
-            ignored,
-            is_default,
-            connection,
-            span: Span::new(self.src.id, at, self.pos),
-        }))
+        Ok(Some((
+            index,
+            Field {
+                name: name.to_string(),
+                ty,
+                value,
+                ignored,
+                is_default,
+                connection,
+                span: Span::new(self.src.id, at, self.pos),
+            },
+        )))
     }
 
     #[inline(never)]
@@ -722,7 +749,7 @@ impl<'r> Reader<'r, '_> {
             SFTrigger => Value::Trigger,
             MFFloat => {
                 let n = self.count(4, what)?;
-                Value::MFloat(self.take(n * 4)?.chunks_exact(4).map(be_f32).collect())
+                Value::MFloat(words_vec(self.take(n * 4)?, f32::from_bits))
             }
             MFVec2f => Value::MVec2(self.mf_floats(what)?),
             MFVec3f => Value::MVec3(self.mf_floats(what)?),
@@ -733,16 +760,16 @@ impl<'r> Reader<'r, '_> {
             MFMatrix => Value::MMatrix(self.mf_floats(what)?),
             MFInt32 | MFLong | MFShort | MFUShort => {
                 let n = self.count(4, what)?;
-                let words = self.take(n * 4)?.chunks_exact(4).map(be_u32);
+                let data = self.take(n * 4)?;
                 Value::MInt32(match ty {
-                    MFShort => words.map(|w| w as i16 as i32).collect(),
-                    MFUShort => words.map(|w| w as u16 as i32).collect(),
-                    _ => words.map(|w| w as i32).collect(),
+                    MFShort => words_vec(data, |w| w as i16 as i32),
+                    MFUShort => words_vec(data, |w| w as u16 as i32),
+                    _ => words_vec(data, |w| w as i32),
                 })
             }
             MFUInt32 | MFULong => {
                 let n = self.count(4, what)?;
-                Value::MUInt32(self.take(n * 4)?.chunks_exact(4).map(be_u32).collect())
+                Value::MUInt32(words_vec(self.take(n * 4)?, |w| w))
             }
             MFBool => {
                 let n = self.count(4, what)?;
@@ -808,14 +835,13 @@ impl<'r> Reader<'r, '_> {
         self.take(4 * K).map(floats_of::<K>)
     }
 
-    /// An MF array of `K`-float values: count, then packed words.
+    /// An MF array of `K`-float values: count, then packed words, decoded in one flat pass.
     fn mf_floats<const K: usize>(&mut self, what: impl FnOnce() -> String) -> Res<Vec<[f32; K]>> {
         let n = self.count(4 * K, what)?;
-        Ok(self
-            .take(n * 4 * K)?
-            .chunks_exact(4 * K)
-            .map(floats_of::<K>)
-            .collect())
+        let data = self.take(n * 4 * K)?;
+        let mut v = vec![[0f32; K]; n];
+        words_into(v.as_flattened_mut(), data, f32::from_bits);
+        Ok(v)
     }
 
     fn bool(&mut self, field: &str) -> Res<bool> {
