@@ -32,11 +32,27 @@ fn ivray_stdin(args: &[&str], input: &[u8]) -> Output {
     child.wait_with_output().expect("ivray finishes")
 }
 
-/// A scratch folder for this test process.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ivray-cli-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("create a scratch folder");
-    dir
+/// A scratch folder for one test, removed when the test passes (kept for a look otherwise).
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(name: &str) -> Scratch {
+        let dir = std::env::temp_dir().join(format!("ivray-cli-{}-{name}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("create a scratch folder");
+        Scratch(dir)
+    }
+
+    fn join(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if !std::thread::panicking() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 fn stderr(o: &Output) -> String {
@@ -66,7 +82,8 @@ fn cat_reads_stdin_and_writes_a_file() {
     assert!(from_stdin.status.success(), "{}", stderr(&from_stdin));
     assert_eq!(from_stdin.stdout, from_file.stdout);
 
-    let out_path = scratch("cat").join("out.iv");
+    let scratch = Scratch::new("cat");
+    let out_path = scratch.join("out.iv");
     let out_arg = out_path.to_str().expect("utf-8 path");
     let to_file = ivray_stdin(&["cat", "-", "-o", out_arg], &bytes);
     assert!(to_file.status.success(), "{}", stderr(&to_file));
@@ -140,7 +157,8 @@ fn info_json_on_a_binary_sample() {
 
 #[test]
 fn a_broken_file_fails_with_its_location_and_a_caret() {
-    let path = scratch("broken").join("broken.iv");
+    let scratch = Scratch::new("broken");
+    let path = scratch.join("broken.iv");
     std::fs::write(
         &path,
         "#Inventor V2.1 ascii\n\nSeparator {\n    Cube { widht 2 }\n}\n",
