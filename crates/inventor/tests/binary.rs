@@ -860,16 +860,19 @@ fn expected_kind(e: &ParseError) -> (&str, &str) {
 
 #[test]
 fn truncated_at_every_offset() {
-    let bytes = std::fs::read(models().join("machines/simpleMonitor.iv")).unwrap();
-    assert!(parse(&bytes, &no_includes()).is_ok());
-    for k in 0..bytes.len() {
-        match parse(&bytes[..k], &no_includes()) {
-            // A header alone (or a prefix of it) is an empty scene.
-            Ok(doc) => assert!(k <= 24 && doc.nodes.is_empty(), "cut at {k}"),
-            Err(e) => {
-                if k > 24 {
-                    let at = offset(&e);
-                    assert!(at <= k, "cut at {k}: error at {at}: {e}");
+    // One V2.1 and one V2.0 sample, cut at every byte.
+    for name in ["machines/simpleMonitor.iv", "scenes/curtain.iv"] {
+        let bytes = std::fs::read(models().join(name)).unwrap();
+        assert!(parse(&bytes, &no_includes()).is_ok(), "{name}");
+        for k in 0..bytes.len() {
+            match parse(&bytes[..k], &no_includes()) {
+                // A header alone (or a prefix of it) is an empty scene.
+                Ok(doc) => assert!(k <= 24 && doc.nodes.is_empty(), "{name} cut at {k}"),
+                Err(e) => {
+                    if k > 24 {
+                        let at = offset(&e);
+                        assert!(at <= k, "{name} cut at {k}: error at {at}: {e}");
+                    }
                 }
             }
         }
