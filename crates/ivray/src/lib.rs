@@ -1,2 +1,4 @@
 //! The embeddable facade: load an Inventor scene, lower it to a render scene, render, save.
 pub use inventor;
+mod lower;
+pub use lower::{lower, read_env, EnvFile, LowerError, LowerOptions, LowerStats, Lowered};

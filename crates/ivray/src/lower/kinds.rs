@@ -1,0 +1,306 @@
+//! What each node class does in the traversal, shared by the budget estimate and the
+//! traversal itself so that both walk exactly the same graph.
+
+use super::fields::View;
+use inventor::schema;
+use inventor::{Document, NodeId, Value};
+
+/// The behaviour of a node class. Subclasses take their ancestor's kind (Rotor is a Rotation,
+/// Blinker a Switch, Selection a Separator), and an extension node the kind of its `isA`
+/// class.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Kind {
+    Separator,
+    TransformSeparator,
+    Group,
+    Switch,
+    Array,
+    MultipleCopy,
+    /// LOD and LevelOfDetail: child 0 for a still image.
+    Lod,
+    WwwInline,
+    Transform,
+    Translation,
+    Rotation,
+    RotationXyz,
+    Scale,
+    MatrixTransform,
+    ResetTransform,
+    Units,
+    Material,
+    BaseColor,
+    PackedColor,
+    MaterialBinding,
+    NormalBinding,
+    Coordinate3,
+    Coordinate4,
+    Normal,
+    VertexProperty,
+    ShapeHints,
+    LightModel,
+    DrawStyle,
+    Environment,
+    Texture,
+    Sphere,
+    Cube,
+    Cone,
+    Cylinder,
+    IndexedFaceSet,
+    FaceSet,
+    TriangleStripSet,
+    IndexedTriangleStripSet,
+    QuadMesh,
+    NurbsSurface,
+    IndexedNurbsSurface,
+    /// Lines, points and text: never drawn.
+    NonSurface,
+    DirectionalLight,
+    PointLight,
+    SpotLight,
+    Camera,
+    ShapeKit,
+    SeparatorKit,
+    WrapperKit,
+    SceneKit,
+    LightKit,
+    CameraKit,
+    AppearanceKit,
+    NodeKitListPart,
+    /// Anything else: a group's children are traversed, other nodes do nothing.
+    Other {
+        group: bool,
+    },
+}
+
+impl Kind {
+    /// True for shapes that can be drawn.
+    pub fn is_surface(self) -> bool {
+        matches!(
+            self,
+            Kind::Sphere
+                | Kind::Cube
+                | Kind::Cone
+                | Kind::Cylinder
+                | Kind::IndexedFaceSet
+                | Kind::FaceSet
+                | Kind::TriangleStripSet
+                | Kind::IndexedTriangleStripSet
+                | Kind::QuadMesh
+                | Kind::NurbsSurface
+                | Kind::IndexedNurbsSurface
+        )
+    }
+}
+
+fn by_name(name: &str) -> Option<Kind> {
+    Some(match name {
+        "Separator" => Kind::Separator,
+        "TransformSeparator" => Kind::TransformSeparator,
+        "Group" | "File" => Kind::Group,
+        "Switch" => Kind::Switch,
+        "Array" => Kind::Array,
+        "MultipleCopy" => Kind::MultipleCopy,
+        "LOD" | "LevelOfDetail" => Kind::Lod,
+        "WWWInline" => Kind::WwwInline,
+        "Transform" => Kind::Transform,
+        "Translation" => Kind::Translation,
+        "Rotation" => Kind::Rotation,
+        "RotationXYZ" => Kind::RotationXyz,
+        "Scale" => Kind::Scale,
+        "MatrixTransform" => Kind::MatrixTransform,
+        "ResetTransform" => Kind::ResetTransform,
+        "Units" => Kind::Units,
+        "Material" => Kind::Material,
+        "BaseColor" => Kind::BaseColor,
+        "PackedColor" => Kind::PackedColor,
+        "MaterialBinding" => Kind::MaterialBinding,
+        "NormalBinding" => Kind::NormalBinding,
+        "Coordinate3" => Kind::Coordinate3,
+        "Coordinate4" => Kind::Coordinate4,
+        "Normal" => Kind::Normal,
+        "VertexProperty" => Kind::VertexProperty,
+        "ShapeHints" => Kind::ShapeHints,
+        "LightModel" => Kind::LightModel,
+        "DrawStyle" => Kind::DrawStyle,
+        "Environment" => Kind::Environment,
+        "Texture2" => Kind::Texture,
+        "Sphere" => Kind::Sphere,
+        "Cube" => Kind::Cube,
+        "Cone" => Kind::Cone,
+        "Cylinder" => Kind::Cylinder,
+        "IndexedFaceSet" => Kind::IndexedFaceSet,
+        "FaceSet" => Kind::FaceSet,
+        "TriangleStripSet" => Kind::TriangleStripSet,
+        "IndexedTriangleStripSet" => Kind::IndexedTriangleStripSet,
+        "QuadMesh" => Kind::QuadMesh,
+        "NurbsSurface" => Kind::NurbsSurface,
+        "IndexedNurbsSurface" => Kind::IndexedNurbsSurface,
+        "LineSet" | "IndexedLineSet" | "PointSet" | "Text2" | "Text3" | "AsciiText"
+        | "NurbsCurve" | "IndexedNurbsCurve" | "MarkerSet" | "IndexedMarkerSet" => Kind::NonSurface,
+        "DirectionalLight" => Kind::DirectionalLight,
+        "PointLight" => Kind::PointLight,
+        "SpotLight" => Kind::SpotLight,
+        "PerspectiveCamera" | "OrthographicCamera" => Kind::Camera,
+        "ShapeKit" => Kind::ShapeKit,
+        "SeparatorKit" => Kind::SeparatorKit,
+        "WrapperKit" => Kind::WrapperKit,
+        "SceneKit" => Kind::SceneKit,
+        "LightKit" => Kind::LightKit,
+        "CameraKit" => Kind::CameraKit,
+        "AppearanceKit" => Kind::AppearanceKit,
+        "NodeKitListPart" => Kind::NodeKitListPart,
+        _ => return None,
+    })
+}
+
+/// What a node id stands for.
+pub(crate) enum Resolved<'a> {
+    Node(View<'a>, Kind),
+    /// An extension node drawn as its `alternateRep`.
+    AlternateRep(NodeId),
+    /// An extension node with neither `alternateRep` nor a known `isA` class (or a bad id).
+    Nothing,
+}
+
+/// Resolves a node to its class and kind (spec §2.9 for extension nodes).
+pub(crate) fn resolve(doc: &Document, id: NodeId) -> Resolved<'_> {
+    let Some(node) = doc.nodes.get(id.index()) else {
+        return Resolved::Nothing;
+    };
+    let class = match schema::class(&node.class) {
+        Some(c) => c,
+        None => {
+            if let Some(Value::Node(Some(alt))) = node.value("alternateRep") {
+                return Resolved::AlternateRep(*alt);
+            }
+            let is_a = match node.value("isA") {
+                Some(Value::MString(names)) => names
+                    .iter()
+                    .find_map(|n| n.as_str().and_then(schema::class)),
+                _ => None,
+            };
+            match is_a {
+                Some(c) => c,
+                None => return Resolved::Nothing,
+            }
+        }
+    };
+    let mut kind = None;
+    let mut cur = Some(class);
+    while let Some(c) = cur {
+        if let Some(k) = by_name(&c.name) {
+            kind = Some(k);
+            break;
+        }
+        cur = c.parent.as_deref().and_then(schema::class);
+    }
+    let kind = kind.unwrap_or(Kind::Other {
+        group: class.is_group,
+    });
+    Resolved::Node(
+        View {
+            id,
+            node,
+            class: class.name.as_str(),
+        },
+        kind,
+    )
+}
+
+/// Part order of SeparatorKit's topSeparator (spec §4.2.8).
+pub(crate) const SEPARATOR_KIT_PARTS: &[&str] = &[
+    "pickStyle",
+    "appearance",
+    "units",
+    "transform",
+    "texture2Transform",
+    "childList",
+];
+
+/// Part order of ShapeKit's topSeparator, before its shapeSeparator { shape }.
+pub(crate) const SHAPE_KIT_PARTS: &[&str] = &[
+    "pickStyle",
+    "appearance",
+    "units",
+    "transform",
+    "texture2Transform",
+    "materialBinding",
+    "normalBinding",
+    "textureCoordinateBinding",
+    "shapeHints",
+    "coordinate3",
+    "coordinate4",
+    "normal",
+    "textureCoordinate2",
+    "profileCoordinate2",
+    "profileCoordinate3",
+    "profileList",
+    "childList",
+    "textureCoordinateFunction",
+    "localTransform",
+];
+
+/// WrapperKit: SeparatorKit's parts, then localTransform and contents.
+pub(crate) const WRAPPER_KIT_PARTS: &[&str] = &[
+    "pickStyle",
+    "appearance",
+    "units",
+    "transform",
+    "texture2Transform",
+    "childList",
+    "localTransform",
+    "contents",
+];
+
+pub(crate) const SCENE_KIT_PARTS: &[&str] = &["cameraList", "lightList", "childList"];
+
+/// AppearanceKit parts, traversed like a Group (they set state for the kit around them).
+pub(crate) const APPEARANCE_KIT_PARTS: &[&str] = &[
+    "lightModel",
+    "environment",
+    "drawStyle",
+    "material",
+    "complexity",
+    "texture2",
+    "font",
+];
+
+/// LightKit and CameraKit: a TransformSeparator over these parts.
+pub(crate) const LIGHT_KIT_PARTS: &[&str] = &["transform", "light", "icon"];
+pub(crate) const CAMERA_KIT_PARTS: &[&str] = &["transform", "camera"];
+
+/// The nodes a kit traverses, in order, for kits without a shape part.
+pub(crate) fn kit_parts(kind: Kind) -> &'static [&'static str] {
+    match kind {
+        Kind::ShapeKit => SHAPE_KIT_PARTS,
+        Kind::SeparatorKit => SEPARATOR_KIT_PARTS,
+        Kind::WrapperKit => WRAPPER_KIT_PARTS,
+        Kind::SceneKit => SCENE_KIT_PARTS,
+        Kind::AppearanceKit => APPEARANCE_KIT_PARTS,
+        Kind::LightKit => LIGHT_KIT_PARTS,
+        Kind::CameraKit => CAMERA_KIT_PARTS,
+        _ => &[],
+    }
+}
+
+/// The children of a NodeKitListPart: its container node, or (if it has none) its own
+/// children.
+pub(crate) fn list_part_children(v: &View) -> Vec<NodeId> {
+    match v.node("containerNode") {
+        Some(c) => vec![c],
+        None => v.node.children.clone(),
+    }
+}
+
+/// Whether a ShapeKit draws its default Cube: the `shape` part was never written.
+pub(crate) fn kit_default_cube(v: &View) -> bool {
+    v.written("shape").is_none()
+}
+
+/// The shape part of a ShapeKit, when set.
+pub(crate) fn kit_shape(v: &View) -> Option<NodeId> {
+    match v.written("shape").map(|f| &f.value) {
+        Some(Value::Node(n)) => *n,
+        _ => None,
+    }
+}

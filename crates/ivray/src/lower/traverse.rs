@@ -1,0 +1,1378 @@
+//! The traversal: a depth-first walk with a state stack, emitting instances, materials, light
+//! sets and the first camera (spec §4.1–§4.11).
+
+use super::budget::{self, Estimator, MAX_DEPTH};
+use super::camera::camera;
+use super::fields::{as_mfloat, as_muint, as_mvec3, View};
+use super::kinds::{self, resolve, Kind, Resolved};
+use super::shapes::{self, Attrs, Finish, Issues, NormalSource};
+use super::state::{Binding, Coords, Diffuse, Ordering, Src, State, Style, DEFAULT_SRC};
+use super::{normals, nurbs, xform};
+use super::{LowerError, LowerOptions, LowerStats, Lowered};
+use glam::{Affine3A, DMat3, DMat4, DVec3, DVec4, Vec3};
+use inventor::{Document, NodeId, Value};
+use render::{
+    Camera, Environment, FogKind, Instance, Light, LightKind, LightSetId, Lighting, Material,
+    MaterialId, MeshId, SceneDesc, Shape, Sidedness,
+};
+use std::collections::{BTreeSet, HashMap, HashSet};
+use std::rc::Rc;
+
+/// Stack for the traversal thread: [`MAX_DEPTH`] nested visits with room to spare, whatever
+/// the caller's own stack.
+const STACK_BYTES: usize = 256 << 20;
+
+/// Runs the lowering on a thread with a stack large enough for [`MAX_DEPTH`].
+pub(crate) fn run(doc: &Document, opts: &LowerOptions) -> Result<Lowered, LowerError> {
+    std::thread::scope(|s| {
+        let spawned = std::thread::Builder::new()
+            .name("ivray-lower".into())
+            .stack_size(STACK_BYTES)
+            .spawn_scoped(s, || run_here(doc, opts));
+        match spawned {
+            Ok(handle) => match handle.join() {
+                Ok(r) => r,
+                Err(panic) => std::panic::resume_unwind(panic),
+            },
+            // No thread available: try on the caller's stack.
+            Err(_) => run_here(doc, opts),
+        }
+    })
+}
+
+fn run_here(doc: &Document, opts: &LowerOptions) -> Result<Lowered, LowerError> {
+    let mut est = Estimator::new(doc);
+    let total = est.of_list(&doc.roots, 0)?;
+    if total.instances > opts.max_instances {
+        return Err(LowerError::TooLarge {
+            what: "instances",
+            needed: total.instances,
+            limit: opts.max_instances,
+        });
+    }
+    if total.visits > opts.max_node_visits {
+        return Err(LowerError::TooLarge {
+            what: "node visits",
+            needed: total.visits,
+            limit: opts.max_node_visits,
+        });
+    }
+    let mut l = Lowerer {
+        doc,
+        opts,
+        est,
+        desc: SceneDesc::default(),
+        camera: None,
+        warnings: Warnings::default(),
+        stats: LowerStats::default(),
+        meshes: HashMap::new(),
+        unique: HashSet::new(),
+        materials: HashMap::new(),
+        light_sets: HashMap::new(),
+        on_path: vec![false; doc.nodes.len()],
+        visits: 0,
+        environment_set: false,
+        skipped_classes: BTreeSet::new(),
+    };
+    let mut st = State::new();
+    // The top-level nodes are the children of an implicit Separator.
+    for &root in &doc.roots {
+        l.node(root, &mut st, 0)?;
+    }
+    l.finish()
+}
+
+/// Distinct warnings in the order first met, with counts.
+#[derive(Default)]
+struct Warnings {
+    list: Vec<(String, u64)>,
+    index: HashMap<String, usize>,
+}
+
+impl Warnings {
+    fn add(&mut self, msg: String, n: u64) {
+        if n == 0 {
+            return;
+        }
+        match self.index.get(&msg) {
+            Some(&i) => self.list[i].1 += n,
+            None => {
+                self.index.insert(msg.clone(), self.list.len());
+                self.list.push((msg, n));
+            }
+        }
+    }
+
+    fn into_vec(self) -> Vec<String> {
+        self.list
+            .into_iter()
+            .map(|(m, n)| {
+                if n == 1 {
+                    m
+                } else {
+                    format!("{m} ({n} times)")
+                }
+            })
+            .collect()
+    }
+}
+
+/// Identity of a shape's geometry: the node and every state element the mesh depends on.
+/// Elements the shape does not use are left at their defaults, so that e.g. a USE'd mesh with
+/// OVERALL colours is shared across different Materials.
+#[derive(Clone, Copy, PartialEq, Eq, Hash, Debug)]
+struct GeomKey {
+    node: u32,
+    coords: Src,
+    normals: Src,
+    normal_binding: Option<Binding>,
+    colors: Src,
+    transparency: Src,
+    material_binding: Option<Binding>,
+    ordering: Ordering,
+    convex: bool,
+    crease_bits: u32,
+}
+
+impl GeomKey {
+    fn analytic(node: NodeId) -> GeomKey {
+        GeomKey {
+            node: node.0,
+            coords: DEFAULT_SRC,
+            normals: DEFAULT_SRC,
+            normal_binding: None,
+            colors: DEFAULT_SRC,
+            transparency: DEFAULT_SRC,
+            material_binding: None,
+            ordering: Ordering::Unknown,
+            convex: true,
+            crease_bits: 0,
+        }
+    }
+}
+
+/// The sources of a shape's attributes, next to the attributes themselves.
+struct ShapeAttrs<'a> {
+    attrs: Attrs<'a>,
+    coords_src: Src,
+    normals_src: Src,
+    diffuse_src: Src,
+    transparency_src: Src,
+}
+
+/// Which analytic part scheme a primitive uses for per-part colours.
+#[derive(Clone, Copy)]
+enum Parts {
+    None,
+    Cube,
+    Cone,
+    Cylinder,
+}
+
+struct Lowerer<'a> {
+    doc: &'a Document,
+    opts: &'a LowerOptions,
+    est: Estimator<'a>,
+    desc: SceneDesc,
+    camera: Option<Camera>,
+    warnings: Warnings,
+    stats: LowerStats,
+    /// Built meshes (None: nothing drawable came out) and their triangle counts.
+    meshes: HashMap<GeomKey, Option<(MeshId, u64)>>,
+    unique: HashSet<GeomKey>,
+    materials: HashMap<Vec<u32>, MaterialId>,
+    light_sets: HashMap<Vec<[u32; 12]>, u32>,
+    on_path: Vec<bool>,
+    visits: u64,
+    environment_set: bool,
+    skipped_classes: BTreeSet<String>,
+}
+
+fn dvec3(v: [f32; 3]) -> DVec3 {
+    DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64)
+}
+
+/// A light node under `model`, or `None` when it is off or has no usable direction.
+pub(crate) fn light(v: &View, kind: Kind, model: DMat4) -> Option<Light> {
+    if !v.bool_or("on", true) {
+        return None;
+    }
+    let color = Vec3::from(v.vec3_or("color", [1.0; 3])) * v.f32_or("intensity", 1.0);
+    if !color.is_finite() {
+        return None;
+    }
+    let direction = || {
+        let d = model
+            .transform_vector3(dvec3(v.vec3_or("direction", [0.0, 0.0, -1.0])))
+            .normalize_or_zero();
+        (d != DVec3::ZERO && d.is_finite()).then(|| d.as_vec3())
+    };
+    let position = || {
+        let p = model.transform_point3(dvec3(v.vec3_or("location", [0.0, 0.0, 1.0])));
+        p.is_finite().then(|| p.as_vec3())
+    };
+    let kind = match kind {
+        Kind::DirectionalLight => LightKind::Directional {
+            direction: direction()?,
+        },
+        Kind::PointLight => LightKind::Point {
+            position: position()?,
+        },
+        Kind::SpotLight => {
+            let drop = v.f32_or("dropOffRate", 0.0);
+            LightKind::Spot {
+                position: position()?,
+                direction: direction()?,
+                exponent: if drop > 0.0 { drop * 128.0 } else { 0.01 },
+                cut_off: v.f32_or("cutOffAngle", std::f32::consts::FRAC_PI_4),
+            }
+        }
+        _ => return None,
+    };
+    Some(Light { kind, color })
+}
+
+/// An Environment node's settings; ignored fields keep their defaults.
+pub(crate) fn environment(v: &View) -> Environment {
+    let mut e = Environment::default();
+    let intensity = v
+        .prop("ambientIntensity")
+        .map_or(0.2, |_| v.f32_or("ambientIntensity", 0.2));
+    let color = v
+        .prop("ambientColor")
+        .map_or([1.0; 3], |_| v.vec3_or("ambientColor", [1.0; 3]));
+    e.ambient = Vec3::from(color) * intensity;
+    if v.prop("attenuation").is_some() {
+        e.attenuation = Vec3::from(v.vec3_or("attenuation", [0.0, 0.0, 1.0]));
+    }
+    if let Some(fog) = v.enum_prop("fogType") {
+        e.fog = match fog {
+            "HAZE" => FogKind::Haze,
+            "FOG" => FogKind::Fog,
+            "SMOKE" => FogKind::Smoke,
+            _ => FogKind::None,
+        };
+    }
+    if v.prop("fogColor").is_some() {
+        e.fog_color = Vec3::from(v.vec3_or("fogColor", [1.0; 3]));
+    }
+    if v.prop("fogVisibility").is_some() {
+        e.fog_visibility = v.f32_or("fogVisibility", 0.0);
+    }
+    e
+}
+
+/// Sidedness from ShapeHints (spec §4.9).
+fn sidedness(st: &State) -> Sidedness {
+    match (st.hints.ordering, st.hints.solid) {
+        (Ordering::Unknown, _) => Sidedness::AsIs,
+        (_, true) => Sidedness::CullBack,
+        (_, false) => Sidedness::TwoSided,
+    }
+}
+
+/// The instance material: entry 0 of every list (only diffuse and transparency are indexed,
+/// spec §4.4).
+fn base_material(st: &State, m: &super::state::MaterialState) -> Material {
+    let first = |l: &[[f32; 3]], d: f32| Vec3::from(l.first().copied().unwrap_or([d; 3]));
+    let d = m.entry(0);
+    Material {
+        ambient: first(m.ambient, 0.2),
+        diffuse: Vec3::new(d[0], d[1], d[2]),
+        specular: first(m.specular, 0.0),
+        emissive: first(m.emissive, 0.0),
+        shininess: m.shininess.first().copied().unwrap_or(0.2).clamp(0.0, 1.0),
+        transparency: d[3],
+        part_colors: Vec::new(),
+        lighting: if st.base_color_lighting {
+            Lighting::BaseColor
+        } else {
+            Lighting::Phong
+        },
+    }
+}
+
+fn material_key(m: &Material) -> Vec<u32> {
+    let mut k: Vec<u32> = [m.ambient, m.diffuse, m.specular, m.emissive]
+        .iter()
+        .flat_map(|v| v.to_array())
+        .chain([m.shininess, m.transparency])
+        .map(f32::to_bits)
+        .collect();
+    k.push(m.lighting as u32);
+    k.extend(m.part_colors.iter().flatten().map(|x| x.to_bits()));
+    k
+}
+
+fn light_key(l: &Light) -> [u32; 12] {
+    let mut k = [0f32; 12];
+    k[..3].copy_from_slice(&l.color.to_array());
+    match l.kind {
+        LightKind::Directional { direction } => {
+            k[3] = 1.0;
+            k[4..7].copy_from_slice(&direction.to_array());
+        }
+        LightKind::Point { position } => {
+            k[3] = 2.0;
+            k[4..7].copy_from_slice(&position.to_array());
+        }
+        LightKind::Spot {
+            position,
+            direction,
+            exponent,
+            cut_off,
+        } => {
+            k[3] = 3.0;
+            k[4..7].copy_from_slice(&position.to_array());
+            k[7..10].copy_from_slice(&direction.to_array());
+            k[10] = exponent;
+            k[11] = cut_off;
+        }
+    }
+    k.map(f32::to_bits)
+}
+
+fn nonempty3(v: Option<&Value>) -> Option<&[[f32; 3]]> {
+    Some(as_mvec3(v)).filter(|l| !l.is_empty() && v.is_some())
+}
+
+fn nonempty_f(v: Option<&Value>) -> Option<&[f32]> {
+    Some(as_mfloat(v)).filter(|l| !l.is_empty() && v.is_some())
+}
+
+/// Applies a VertexProperty's non-empty lists to a state (spec §4.5). VertexProperty has no
+/// ignore flags.
+fn apply_vertex_property<'a>(v: &View<'a>, st: &mut State<'a>) {
+    let id = v.id.0;
+    let vertex = v.mvec3("vertex");
+    if !vertex.is_empty() {
+        st.coords = Coords::V3(vertex);
+        st.coords_src = id;
+    }
+    let normal = v.mvec3("normal");
+    if !normal.is_empty() {
+        st.normals = normal;
+        st.normals_src = id;
+        st.normal_binding = v
+            .enum_name("normalBinding")
+            .and_then(|n| Binding::from_name(n, Binding::PerVertexIndexed))
+            .unwrap_or(Binding::PerVertexIndexed);
+    }
+    let rgba = v.muint("orderedRGBA");
+    if !rgba.is_empty() {
+        st.material.diffuse = Diffuse::Packed(rgba);
+        st.material.diffuse_src = id;
+        st.material.transparency_src = id;
+        st.material_binding = v
+            .enum_name("materialBinding")
+            .and_then(|n| Binding::from_name(n, Binding::Overall))
+            .unwrap_or(Binding::Overall);
+    }
+}
+
+impl<'a> Lowerer<'a> {
+    fn warn(&mut self, msg: impl Into<String>) {
+        self.warnings.add(msg.into(), 1);
+    }
+
+    fn node(&mut self, id: NodeId, st: &mut State<'a>, depth: usize) -> Result<(), LowerError> {
+        self.visits += 1;
+        if self.visits > self.opts.max_node_visits {
+            return Err(LowerError::TooLarge {
+                what: "node visits",
+                needed: self.visits,
+                limit: self.opts.max_node_visits,
+            });
+        }
+        if depth > MAX_DEPTH {
+            return Err(LowerError::TooDeep { limit: MAX_DEPTH });
+        }
+        let i = id.index();
+        if i >= self.on_path.len() {
+            self.warn("a reference to a node that does not exist was ignored");
+            return Ok(());
+        }
+        if self.on_path[i] {
+            let node = &self.doc.nodes[i];
+            return Err(LowerError::Cycle {
+                class: node.class.clone(),
+                name: node.name().map(str::to_string),
+            });
+        }
+        self.on_path[i] = true;
+        let r = match resolve(self.doc, id) {
+            Resolved::Nothing => {
+                let class = &self.doc.nodes[i].class;
+                self.warn(format!(
+                    "unknown node class {class} ignored (it has no alternateRep and no known isA)"
+                ));
+                Ok(())
+            }
+            Resolved::AlternateRep(alt) => self.node(alt, st, depth + 1),
+            Resolved::Node(v, kind) => self.visit(v, kind, st, depth + 1),
+        };
+        self.on_path[i] = false;
+        r
+    }
+
+    fn children(
+        &mut self,
+        ids: &[NodeId],
+        st: &mut State<'a>,
+        depth: usize,
+    ) -> Result<(), LowerError> {
+        for &c in ids {
+            self.node(c, st, depth)?;
+        }
+        Ok(())
+    }
+
+    fn parts(
+        &mut self,
+        v: &View<'a>,
+        names: &[&str],
+        st: &mut State<'a>,
+        depth: usize,
+    ) -> Result<(), LowerError> {
+        for name in names {
+            if let Some(part) = v.node(name) {
+                self.node(part, st, depth)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// False for a scoped subgraph that can change nothing outside itself.
+    fn worth(&self, id: NodeId) -> bool {
+        self.est.get(id).effect
+    }
+
+    fn visit(
+        &mut self,
+        v: View<'a>,
+        kind: Kind,
+        st: &mut State<'a>,
+        depth: usize,
+    ) -> Result<(), LowerError> {
+        let children = &v.node.children;
+        let scoped = matches!(
+            kind,
+            Kind::Separator
+                | Kind::MultipleCopy
+                | Kind::ShapeKit
+                | Kind::SeparatorKit
+                | Kind::WrapperKit
+                | Kind::SceneKit
+        );
+        if scoped && !self.worth(v.id) {
+            return Ok(());
+        }
+        match kind {
+            Kind::Separator => {
+                let mut inner = st.clone();
+                self.children(children, &mut inner, depth)?;
+            }
+            Kind::TransformSeparator => {
+                let saved = st.model;
+                let r = self.children(children, st, depth);
+                st.model = saved;
+                r?;
+            }
+            Kind::Group | Kind::Other { group: true } => self.children(children, st, depth)?,
+            Kind::WwwInline => {
+                if children.is_empty() {
+                    if let Some(alt) = v.node("alternateRep") {
+                        self.node(alt, st, depth)?;
+                    }
+                } else {
+                    self.children(children, st, depth)?;
+                }
+            }
+            Kind::Lod => {
+                if let Some(&c) = children.first() {
+                    self.node(c, st, depth)?;
+                }
+            }
+            Kind::Switch => self.switch(&v, st, depth)?,
+            Kind::Array => self.array(&v, st, depth)?,
+            Kind::MultipleCopy => {
+                for (k, m) in v.mmatrix("matrix").iter().enumerate() {
+                    let mut inner = st.clone();
+                    inner.model = st.model * xform::matrix(*m);
+                    inner.switch_value = i32::try_from(k).unwrap_or(i32::MAX);
+                    self.children(children, &mut inner, depth)?;
+                }
+            }
+            Kind::ShapeKit => {
+                let mut inner = st.clone();
+                self.parts(&v, kinds::SHAPE_KIT_PARTS, &mut inner, depth)?;
+                let mut shape_state = inner.clone();
+                if let Some(s) = kinds::kit_shape(&v) {
+                    self.node(s, &mut shape_state, depth)?;
+                } else if kinds::kit_default_cube(&v) {
+                    self.stats.shape_visits += 1;
+                    if self.drawable(&shape_state) {
+                        self.analytic(
+                            v.id,
+                            Shape::Cuboid { half: Vec3::ONE },
+                            Parts::Cube,
+                            &mut shape_state,
+                        )?;
+                    }
+                }
+            }
+            Kind::SeparatorKit | Kind::WrapperKit | Kind::SceneKit => {
+                let mut inner = st.clone();
+                self.parts(&v, kinds::kit_parts(kind), &mut inner, depth)?;
+            }
+            Kind::LightKit | Kind::CameraKit => {
+                let saved = st.model;
+                let r = self.parts(&v, kinds::kit_parts(kind), st, depth);
+                st.model = saved;
+                r?;
+            }
+            Kind::AppearanceKit => self.parts(&v, kinds::APPEARANCE_KIT_PARTS, st, depth)?,
+            Kind::NodeKitListPart => {
+                let ids = kinds::list_part_children(&v);
+                self.children(&ids, st, depth)?;
+            }
+            Kind::Transform => st.model *= xform::transform(&v),
+            Kind::Translation => st.model *= xform::translation(&v),
+            Kind::Rotation => st.model *= xform::rotation_node(&v),
+            Kind::RotationXyz => st.model *= xform::rotation_xyz(&v),
+            Kind::Scale => st.model *= xform::scale(&v),
+            Kind::MatrixTransform => st.model *= matrix_node(&v),
+            Kind::ResetTransform if resets_transform(&v) => st.model = DMat4::IDENTITY,
+            Kind::Units => {
+                if let Some(m) = v.enum_prop("units").and_then(xform::unit_metres) {
+                    let factor = m / st.unit_m;
+                    st.model *= DMat4::from_scale(DVec3::splat(factor));
+                    st.unit_m = m;
+                }
+            }
+            Kind::Material
+            | Kind::BaseColor
+            | Kind::PackedColor
+            | Kind::MaterialBinding
+            | Kind::NormalBinding
+            | Kind::Coordinate3
+            | Kind::Coordinate4
+            | Kind::Normal
+            | Kind::VertexProperty
+            | Kind::ShapeHints
+            | Kind::LightModel
+            | Kind::DrawStyle => property(&v, kind, st),
+            Kind::Environment => {
+                if !self.environment_set {
+                    self.desc.environment = environment(&v);
+                    self.environment_set = true;
+                } else if environment(&v) != self.desc.environment {
+                    self.warn("only the first Environment node is used; a later, different one was ignored");
+                }
+            }
+            Kind::Texture => {
+                let has_image = matches!(v.value("image"), Some(Value::Image(i)) if i.width > 0 && i.height > 0);
+                let has_file =
+                    matches!(v.value("filename"), Some(Value::String(s)) if !s.0.is_empty());
+                if has_image || has_file {
+                    self.warn(
+                        "textures are not rendered: textured shapes show their material colours",
+                    );
+                }
+            }
+            Kind::DirectionalLight | Kind::PointLight | Kind::SpotLight => {
+                match light(&v, kind, st.model) {
+                    Some(l) => {
+                        Rc::make_mut(&mut st.lights).push(l);
+                        st.light_set = None;
+                    }
+                    None => {
+                        if v.bool_or("on", true) {
+                            self.warn(format!(
+                                "{} with a zero or invalid direction, position or colour ignored",
+                                v.class
+                            ));
+                        }
+                    }
+                }
+            }
+            Kind::Camera if self.camera.is_none() => {
+                let (cam, note) = camera(&v, st.model);
+                self.camera = Some(cam);
+                if let Some(n) = note {
+                    self.warn(n);
+                }
+            }
+            Kind::NonSurface => {
+                self.stats.non_surface_skipped += 1;
+                self.skipped_classes.insert(v.class.to_string());
+                let what = if v.class.contains("Text") {
+                    "text is"
+                } else if v.class.contains("Point") || v.class.contains("Marker") {
+                    "points are"
+                } else {
+                    "lines are"
+                };
+                self.warn(format!("{} skipped: {what} not rendered", v.class));
+            }
+            k if k.is_surface() => self.shape(&v, k, st)?,
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn switch(&mut self, v: &View<'a>, st: &mut State<'a>, depth: usize) -> Result<(), LowerError> {
+        let children = &v.node.children;
+        let n = children.len();
+        let w = budget::which_child(v);
+        let mut chosen = w;
+        if w == -2 {
+            chosen = st.switch_value;
+            if n > 0 && chosen >= n as i32 {
+                chosen %= n as i32;
+            }
+        } else {
+            st.switch_value = w;
+        }
+        if chosen == -3 {
+            self.children(children, st, depth)?;
+        } else if chosen >= 0 {
+            if let Some(&c) = children.get(chosen as usize) {
+                self.node(c, st, depth)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn array(&mut self, v: &View<'a>, st: &mut State<'a>, depth: usize) -> Result<(), LowerError> {
+        if !self.worth(v.id) {
+            return Ok(());
+        }
+        let n = budget::array_counts(v);
+        let sep = [
+            dvec3(v.vec3_or("separation1", [1.0, 0.0, 0.0])),
+            dvec3(v.vec3_or("separation2", [0.0, 1.0, 0.0])),
+            dvec3(v.vec3_or("separation3", [0.0, 0.0, 1.0])),
+        ];
+        let span: DVec3 = (0..3).map(|k| sep[k] * n[k].saturating_sub(1) as f64).sum();
+        let origin = match v.enum_name("origin").unwrap_or("FIRST") {
+            "CENTER" => -0.5 * span,
+            "LAST" => -span,
+            _ => DVec3::ZERO,
+        };
+        let mut index = 0i32;
+        for i3 in 0..n[2] {
+            for i2 in 0..n[1] {
+                for i1 in 0..n[0] {
+                    let offset =
+                        origin + sep[0] * i1 as f64 + sep[1] * i2 as f64 + sep[2] * i3 as f64;
+                    let mut inner = st.clone();
+                    inner.model = st.model * DMat4::from_translation(offset);
+                    inner.switch_value = index;
+                    index = index.saturating_add(1);
+                    self.children(&v.node.children, &mut inner, depth)?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Counts a shape under a non-FILLED DrawStyle; true when it is to be drawn.
+    fn drawable(&mut self, st: &State) -> bool {
+        let style = match st.style {
+            Style::Filled => return true,
+            Style::Lines => "LINES",
+            Style::Points => "POINTS",
+            Style::Invisible => "INVISIBLE",
+        };
+        self.stats.drawstyle_skipped += 1;
+        if st.style != Style::Invisible {
+            self.warn(format!(
+                "shapes under DrawStyle {style} are not drawn (lines and points are not rendered)"
+            ));
+        }
+        false
+    }
+
+    fn shape(&mut self, v: &View<'a>, kind: Kind, st: &mut State<'a>) -> Result<(), LowerError> {
+        self.stats.shape_visits += 1;
+        if !self.drawable(st) {
+            return Ok(());
+        }
+        match kind {
+            Kind::Sphere => {
+                let radius = v.f32_or("radius", 1.0).abs();
+                if radius > 0.0 && radius.is_finite() {
+                    self.analytic(v.id, Shape::Sphere { radius }, Parts::None, st)?;
+                } else {
+                    self.degenerate(v.class);
+                }
+            }
+            Kind::Cube => {
+                let half = Vec3::new(
+                    v.f32_or("width", 2.0),
+                    v.f32_or("height", 2.0),
+                    v.f32_or("depth", 2.0),
+                )
+                .abs()
+                    * 0.5;
+                if half.is_finite() && half.max_element() > 0.0 {
+                    self.analytic(v.id, Shape::Cuboid { half }, Parts::Cube, st)?;
+                } else {
+                    self.degenerate(v.class);
+                }
+            }
+            Kind::Cone => {
+                let parts = self.parts_mask(v, 3);
+                let bottom_radius = v.f32_or("bottomRadius", 1.0).abs();
+                let height = v.f32_or("height", 2.0).abs();
+                if parts != 0
+                    && bottom_radius > 0.0
+                    && height > 0.0
+                    && bottom_radius.is_finite()
+                    && height.is_finite()
+                {
+                    let shape = Shape::Cone(render::Cone {
+                        bottom_radius,
+                        height,
+                        parts,
+                    });
+                    self.analytic(v.id, shape, Parts::Cone, st)?;
+                } else {
+                    self.degenerate(v.class);
+                }
+            }
+            Kind::Cylinder => {
+                let parts = self.parts_mask(v, 7);
+                let radius = v.f32_or("radius", 1.0).abs();
+                let height = v.f32_or("height", 2.0).abs();
+                if parts != 0
+                    && radius > 0.0
+                    && height > 0.0
+                    && radius.is_finite()
+                    && height.is_finite()
+                {
+                    let shape = Shape::Cylinder(render::Cylinder {
+                        radius,
+                        height,
+                        parts,
+                    });
+                    self.analytic(v.id, shape, Parts::Cylinder, st)?;
+                } else {
+                    self.degenerate(v.class);
+                }
+            }
+            Kind::NurbsSurface | Kind::IndexedNurbsSurface => self.nurbs(v, kind, st)?,
+            _ => self.mesh_shape(v, kind, st)?,
+        }
+        Ok(())
+    }
+
+    /// The parts bitmask of a Cone or Cylinder; an ignored field means ALL (spec §2.7).
+    fn parts_mask(&self, v: &View, all: u8) -> u8 {
+        if v.ignored("parts") {
+            return all;
+        }
+        (v.bitmask("parts").unwrap_or(all as u32) & all as u32) as u8
+    }
+
+    fn degenerate(&mut self, class: &str) {
+        self.stats.degenerate_skipped += 1;
+        self.warn(format!(
+            "{class} with zero, negative-only or invalid size skipped"
+        ));
+    }
+
+    fn analytic(
+        &mut self,
+        node: NodeId,
+        shape: Shape,
+        parts: Parts,
+        st: &mut State<'a>,
+    ) -> Result<(), LowerError> {
+        let mut material = base_material(st, &st.material);
+        let b = st.material_binding;
+        let count = match parts {
+            Parts::Cube
+                if matches!(
+                    b,
+                    Binding::PerPart
+                        | Binding::PerPartIndexed
+                        | Binding::PerFace
+                        | Binding::PerFaceIndexed
+                ) =>
+            {
+                6
+            }
+            Parts::Cone if matches!(b, Binding::PerPart | Binding::PerPartIndexed) => 2,
+            Parts::Cylinder if matches!(b, Binding::PerPart | Binding::PerPartIndexed) => 3,
+            _ => 0,
+        };
+        if count > 0 {
+            let len = st.material.len();
+            if len < count {
+                self.warn(format!(
+                    "a primitive with per-part materials has {len} of its {count} colours; the last is repeated"
+                ));
+            }
+            material.part_colors = (0..count)
+                .map(|k| st.material.entry(k.min(len.max(1) - 1)))
+                .collect();
+        }
+        self.emit(
+            shape,
+            GeomKey::analytic(node),
+            material,
+            sidedness(st),
+            0,
+            st,
+        )
+    }
+
+    /// The attributes a vertex-based shape uses: the state, overridden by its VertexProperty.
+    fn shape_attrs(&self, v: &View<'a>, st: &State<'a>) -> ShapeAttrs<'a> {
+        let mut s = st.clone();
+        if let Some(vp) = v.node("vertexProperty") {
+            if let Resolved::Node(vpv, Kind::VertexProperty) = resolve(self.doc, vp) {
+                apply_vertex_property(&vpv, &mut s);
+            }
+        }
+        ShapeAttrs {
+            attrs: Attrs {
+                coords: s.coords,
+                normals: s.normals,
+                normal_binding: s.normal_binding,
+                material: s.material,
+                material_binding: s.material_binding,
+            },
+            coords_src: s.coords_src,
+            normals_src: s.normals_src,
+            diffuse_src: s.material.diffuse_src,
+            transparency_src: s.material.transparency_src,
+        }
+    }
+
+    fn mesh_key(&self, v: &View, sa: &ShapeAttrs, st: &State) -> GeomKey {
+        let a = &sa.attrs;
+        let (colors, transparency, material_binding) = if a.has_colors() {
+            (
+                sa.diffuse_src,
+                sa.transparency_src,
+                Some(a.material_binding),
+            )
+        } else {
+            (DEFAULT_SRC, DEFAULT_SRC, None)
+        };
+        let (normals, normal_binding, crease) = if a.has_normals() {
+            (sa.normals_src, Some(a.normal_binding), 0.0)
+        } else {
+            (DEFAULT_SRC, None, st.hints.crease_angle)
+        };
+        GeomKey {
+            node: v.id.0,
+            coords: sa.coords_src,
+            normals,
+            normal_binding,
+            colors,
+            transparency,
+            material_binding,
+            ordering: st.hints.ordering,
+            convex: st.hints.convex,
+            crease_bits: crease.to_bits(),
+        }
+    }
+
+    fn check_triangles(&self, more: u64) -> Result<(), LowerError> {
+        let needed = self.stats.triangles.saturating_add(more);
+        if needed > self.opts.max_triangles {
+            return Err(LowerError::TooLarge {
+                what: "triangles",
+                needed,
+                limit: self.opts.max_triangles,
+            });
+        }
+        Ok(())
+    }
+
+    fn mesh_shape(
+        &mut self,
+        v: &View<'a>,
+        kind: Kind,
+        st: &mut State<'a>,
+    ) -> Result<(), LowerError> {
+        let sa = self.shape_attrs(v, st);
+        let key = self.mesh_key(v, &sa, st);
+        let a = sa.attrs;
+        let entry = match self.meshes.get(&key) {
+            Some(e) => *e,
+            None => {
+                let coord_index = v.mint("coordIndex");
+                let start = v.i32_or("startIndex", 0);
+                let num_vertices = v.mint("numVertices");
+                let rows = v.i32_or("verticesPerColumn", 1).max(0) as usize;
+                let cols = v.i32_or("verticesPerRow", 1).max(0) as usize;
+                let estimate = match kind {
+                    Kind::IndexedFaceSet | Kind::IndexedTriangleStripSet => {
+                        shapes::estimate_indexed(coord_index)
+                    }
+                    Kind::FaceSet | Kind::TriangleStripSet => {
+                        shapes::estimate_runs(num_vertices, start, a.coords.len())
+                    }
+                    _ => {
+                        let avail =
+                            a.coords.len().saturating_sub(start.max(0) as usize) / cols.max(1);
+                        2 * (rows.min(avail) as u64) * cols as u64
+                    }
+                };
+                self.check_triangles(estimate)?;
+                let mut issues = Issues::default();
+                let clockwise = st.hints.ordering == Ordering::Clockwise;
+                let mut normals = if a.has_normals() {
+                    NormalSource::Given(a.normals)
+                } else {
+                    NormalSource::Generate
+                };
+                let soup = match kind {
+                    Kind::IndexedFaceSet => shapes::indexed_face_set(
+                        &a,
+                        coord_index,
+                        v.mint("materialIndex"),
+                        v.mint("normalIndex"),
+                        &mut issues,
+                    ),
+                    Kind::IndexedTriangleStripSet => shapes::indexed_triangle_strip_set(
+                        &a,
+                        coord_index,
+                        v.mint("materialIndex"),
+                        v.mint("normalIndex"),
+                        &mut issues,
+                    ),
+                    Kind::FaceSet => shapes::face_set(&a, start, num_vertices, &mut issues),
+                    Kind::TriangleStripSet => {
+                        shapes::triangle_strip_set(&a, start, num_vertices, &mut issues)
+                    }
+                    _ => {
+                        let generate = !a.has_normals();
+                        let (soup, rows) =
+                            shapes::quad_mesh(&a, start, rows, cols, generate, &mut issues);
+                        if generate {
+                            let base = start.max(0) as usize;
+                            let coords = a.coords;
+                            let p = move |r: usize, c: usize| coords.point(base + r * cols + c);
+                            normals = NormalSource::Computed(normals::quad_mesh(
+                                &p, rows, cols, clockwise,
+                            ));
+                        }
+                        soup
+                    }
+                };
+                let fin = Finish {
+                    coords: a.coords,
+                    normals,
+                    colors: a.has_colors().then_some(a.material),
+                    convex: st.hints.convex,
+                    ordering: st.hints.ordering,
+                    crease_angle: st.hints.crease_angle,
+                };
+                let mesh = shapes::finish(&soup, &fin, &mut issues);
+                self.report(v.class, &issues);
+                let e = if mesh.triangles.is_empty() {
+                    None
+                } else {
+                    let tris = mesh.triangles.len() as u64;
+                    self.stats.triangles += tris;
+                    self.desc.meshes.push(mesh);
+                    Some((MeshId((self.desc.meshes.len() - 1) as u32), tris))
+                };
+                self.meshes.insert(key, e);
+                e
+            }
+        };
+        match entry {
+            Some((id, tris)) => {
+                let material = base_material(st, &a.material);
+                self.emit(Shape::Mesh(id), key, material, sidedness(st), tris, st)
+            }
+            None => {
+                self.stats.degenerate_skipped += 1;
+                self.warn(format!("{} with no drawable polygons skipped", v.class));
+                Ok(())
+            }
+        }
+    }
+
+    fn report(&mut self, class: &str, i: &Issues) {
+        let w = &mut self.warnings;
+        w.add(
+            format!("{class}: coordinate index out of range, clamped to the last coordinate"),
+            i.coord_range,
+        );
+        w.add(
+            format!("{class}: material index out of range, clamped to the last colour"),
+            i.color_range,
+        );
+        w.add(
+            format!("{class}: normal index out of range, clamped to the last normal"),
+            i.normal_range,
+        );
+        w.add(
+            format!("{class}: materialIndex or normalIndex is shorter than the binding needs; its last entry is repeated"),
+            i.index_short,
+        );
+        w.add(
+            format!("{class}: triangles with NaN or infinite coordinates dropped"),
+            i.nan,
+        );
+        w.add(
+            format!("{class}: zero-length normals replaced by the geometric normal"),
+            i.zero_normals,
+        );
+        w.add(
+            format!("{class}: polygons with more than 4096 vertices fan-triangulated, which is wrong if they are concave"),
+            i.big_polygons,
+        );
+        w.add(
+            format!("{class}: no coordinates to draw polygons with"),
+            i.no_coords,
+        );
+        self.stats.degenerate_skipped += i.nan + i.degenerate;
+    }
+
+    fn nurbs(&mut self, v: &View<'a>, kind: Kind, st: &mut State<'a>) -> Result<(), LowerError> {
+        let nu = v.i32_or("numUControlPoints", 0).max(0) as usize;
+        let nv = v.i32_or("numVControlPoints", 0).max(0) as usize;
+        let u = nurbs::Dir {
+            knots: v.mfloat("uKnotVector"),
+            count: nu,
+        };
+        let vd = nurbs::Dir {
+            knots: v.mfloat("vKnotVector"),
+            count: nv,
+        };
+        let (pu, pv) = match (nurbs::check(&u), nurbs::check(&vd)) {
+            (Ok(pu), Ok(pv)) => (pu, pv),
+            (Err(e), _) | (_, Err(e)) => {
+                self.stats.degenerate_skipped += 1;
+                self.warn(format!("{} skipped: {e}", v.class));
+                return Ok(());
+            }
+        };
+        let coords = st.coords;
+        let coord_index: &[i32] = if kind == Kind::IndexedNurbsSurface {
+            v.mint("coordIndex")
+        } else {
+            &[]
+        };
+        let need = nu.saturating_mul(nv);
+        let have = if kind == Kind::IndexedNurbsSurface {
+            coord_index.len()
+        } else {
+            coords.len()
+        };
+        if have < need || coords.len() == 0 {
+            self.stats.degenerate_skipped += 1;
+            self.warn(format!(
+                "{} skipped: it needs {need} control points and has {have}",
+                v.class
+            ));
+            return Ok(());
+        }
+        let mut key = GeomKey::analytic(v.id);
+        key.coords = st.coords_src;
+        let entry = match self.meshes.get(&key) {
+            Some(e) => *e,
+            None => {
+                let segments = self.opts.nurbs_segments.clamp(1, 1024) as usize;
+                self.check_triangles(nurbs::triangle_count(&u, pu, &vd, pv, segments))?;
+                let n = coords.len();
+                let mut clamped = 0u64;
+                let index: Vec<usize> = (0..need)
+                    .map(|k| {
+                        let raw = if kind == Kind::IndexedNurbsSurface {
+                            coord_index[k] as i64
+                        } else {
+                            k as i64
+                        };
+                        if raw < 0 || raw as usize >= n {
+                            clamped += 1;
+                            raw.clamp(0, n as i64 - 1) as usize
+                        } else {
+                            raw as usize
+                        }
+                    })
+                    .collect();
+                self.warnings.add(
+                    format!(
+                        "{}: coordinate index out of range, clamped to the last coordinate",
+                        v.class
+                    ),
+                    clamped,
+                );
+                let ctrl = |i: usize, j: usize| coords.homogeneous(index[j * nu + i]);
+                let surface = nurbs::Surface {
+                    u,
+                    v: vd,
+                    pu,
+                    pv,
+                    ctrl: &ctrl,
+                };
+                let (mesh, nan) = nurbs::tessellate(&surface, segments);
+                self.stats.nurbs_surfaces += 1;
+                if nan > 0 {
+                    self.stats.degenerate_skipped += nan;
+                    self.warnings.add(
+                        format!("{}: triangles with NaN or infinite points dropped", v.class),
+                        nan,
+                    );
+                }
+                let e = if mesh.triangles.is_empty() {
+                    None
+                } else {
+                    let tris = mesh.triangles.len() as u64;
+                    self.stats.triangles += tris;
+                    self.desc.meshes.push(mesh);
+                    Some((MeshId((self.desc.meshes.len() - 1) as u32), tris))
+                };
+                self.meshes.insert(key, e);
+                e
+            }
+        };
+        let Some((id, tris)) = entry else {
+            self.stats.degenerate_skipped += 1;
+            return Ok(());
+        };
+        let material = base_material(st, &st.material);
+        // Which side of a NURBS surface is its front depends on how its control points were
+        // laid out (the teapot's normals point inwards); with an unknown ordering both sides
+        // are lit, as a viewer user would expect.
+        let side = match sidedness(st) {
+            Sidedness::AsIs => Sidedness::TwoSided,
+            s => s,
+        };
+        self.emit(Shape::Mesh(id), key, material, side, tris, st)
+    }
+
+    fn light_set(&mut self, st: &mut State<'a>) -> LightSetId {
+        if let Some(id) = st.light_set {
+            return LightSetId(id);
+        }
+        let key: Vec<[u32; 12]> = st.lights.iter().map(light_key).collect();
+        let next = self.desc.light_sets.len() as u32;
+        let id = *self.light_sets.entry(key).or_insert(next);
+        if id == next {
+            self.desc.light_sets.push(st.lights.as_ref().clone());
+        }
+        st.light_set = Some(id);
+        LightSetId(id)
+    }
+
+    fn emit(
+        &mut self,
+        shape: Shape,
+        key: GeomKey,
+        material: Material,
+        sidedness: Sidedness,
+        triangles: u64,
+        st: &mut State<'a>,
+    ) -> Result<(), LowerError> {
+        let m = st.model;
+        let det = DMat3::from_mat4(m).determinant();
+        let affine = Affine3A::from_mat4(m.as_mat4());
+        let det32 = affine.matrix3.determinant();
+        if !(m.is_finite() && det.is_finite() && det != 0.0 && det32.is_finite() && det32 != 0.0) {
+            self.stats.degenerate_skipped += 1;
+            self.warn("shapes under a singular (zero-scale) or invalid transform skipped");
+            return Ok(());
+        }
+        if m.row(3) != DVec4::new(0.0, 0.0, 0.0, 1.0) {
+            self.warn("the projective part of a MatrixTransform was ignored");
+        }
+        let next = self.desc.materials.len() as u32;
+        let mkey = material_key(&material);
+        let mid = *self.materials.entry(mkey).or_insert(MaterialId(next));
+        if mid.0 == next {
+            self.desc.materials.push(material);
+        }
+        let lights = self.light_set(st);
+        self.desc.instances.push(Instance {
+            shape,
+            world_from_object: affine,
+            material: mid,
+            lights,
+            sidedness,
+        });
+        self.stats.instances += 1;
+        self.stats.triangles_rendered += triangles;
+        self.unique.insert(key);
+        if self.stats.instances > self.opts.max_instances {
+            return Err(LowerError::TooLarge {
+                what: "instances",
+                needed: self.stats.instances,
+                limit: self.opts.max_instances,
+            });
+        }
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<Lowered, LowerError> {
+        if self.desc.instances.is_empty() {
+            let reason = if !self.skipped_classes.is_empty() {
+                let list: Vec<&str> = self.skipped_classes.iter().map(String::as_str).collect();
+                format!(
+                    "it has only lines, points or text ({}), which are not rendered",
+                    list.join(", ")
+                )
+            } else if self.stats.drawstyle_skipped > 0 {
+                "all its shapes are under a DrawStyle other than FILLED".to_string()
+            } else if self.stats.shape_visits > 0 {
+                "all its shapes are degenerate (zero size, no polygons or a singular transform)"
+                    .to_string()
+            } else {
+                "no shape is reached by the traversal".to_string()
+            };
+            return Err(LowerError::NoGeometry {
+                message: format!("the scene has no surfaces to render: {reason}"),
+            });
+        }
+        self.desc.headlight = self.opts.headlight;
+        self.stats.unique_meshes = self.desc.meshes.len() as u64;
+        self.stats.unique_shapes = self.unique.len() as u64;
+        self.stats.light_sets = self.desc.light_sets.len() as u64;
+        let distinct: HashSet<[u32; 12]> = self
+            .desc
+            .light_sets
+            .iter()
+            .flatten()
+            .map(light_key)
+            .collect();
+        self.stats.lights = distinct.len() as u64;
+        Ok(Lowered {
+            desc: self.desc,
+            camera: self.camera,
+            warnings: self.warnings.into_vec(),
+            stats: self.stats,
+        })
+    }
+}
+
+/// A MatrixTransform's matrix (identity when ignored).
+fn matrix_node(v: &View) -> DMat4 {
+    match (v.prop("matrix"), v.value("matrix")) {
+        (Some(_), Some(Value::Matrix(m))) => xform::matrix(*m),
+        _ => DMat4::IDENTITY,
+    }
+}
+
+/// True for a ResetTransform whose whatToReset includes TRANSFORM.
+fn resets_transform(v: &View) -> bool {
+    v.prop("whatToReset").is_some() && v.bitmask("whatToReset").unwrap_or(1) & 1 != 0
+}
+
+/// Applies a property node to the state (spec §4.4, §4.5, §4.9). Each field takes effect only
+/// if it is not ignored; material lists also only if non-empty.
+fn property<'a>(v: &View<'a>, kind: Kind, st: &mut State<'a>) {
+    let id = v.id.0;
+    match kind {
+        Kind::Material => {
+            let m = &mut st.material;
+            if let Some(c) = nonempty3(v.prop("ambientColor")) {
+                m.ambient = c;
+            }
+            if let Some(c) = nonempty3(v.prop("diffuseColor")) {
+                m.diffuse = Diffuse::Rgb(c);
+                m.diffuse_src = id;
+            }
+            if let Some(c) = nonempty3(v.prop("specularColor")) {
+                m.specular = c;
+            }
+            if let Some(c) = nonempty3(v.prop("emissiveColor")) {
+                m.emissive = c;
+            }
+            if let Some(s) = nonempty_f(v.prop("shininess")) {
+                m.shininess = s;
+            }
+            if let Some(t) = nonempty_f(v.prop("transparency")) {
+                m.transparency = t;
+                m.transparency_src = id;
+            }
+        }
+        Kind::BaseColor => {
+            if let Some(c) = nonempty3(v.prop("rgb")) {
+                st.material.diffuse = Diffuse::Rgb(c);
+                st.material.diffuse_src = id;
+            }
+        }
+        Kind::PackedColor => {
+            let c = as_muint(v.prop("orderedRGBA"));
+            if !c.is_empty() {
+                st.material.diffuse = Diffuse::Packed(c);
+                st.material.diffuse_src = id;
+                st.material.transparency_src = id;
+            }
+        }
+        Kind::MaterialBinding => {
+            if let Some(b) = v
+                .enum_prop("value")
+                .and_then(|n| Binding::from_name(n, Binding::Overall))
+            {
+                st.material_binding = b;
+            }
+        }
+        Kind::NormalBinding => {
+            if let Some(b) = v
+                .enum_prop("value")
+                .and_then(|n| Binding::from_name(n, Binding::PerVertexIndexed))
+            {
+                st.normal_binding = b;
+            }
+        }
+        Kind::Coordinate3 if v.prop("point").is_some() => {
+            st.coords = Coords::V3(v.mvec3("point"));
+            st.coords_src = id;
+        }
+        Kind::Coordinate4 if v.prop("point").is_some() => {
+            st.coords = Coords::V4(v.mvec4("point"));
+            st.coords_src = id;
+        }
+        Kind::Normal if v.prop("vector").is_some() => {
+            st.normals = v.mvec3("vector");
+            st.normals_src = id;
+        }
+        Kind::VertexProperty => apply_vertex_property(v, st),
+        Kind::ShapeHints => {
+            if let Some(o) = v.enum_prop("vertexOrdering") {
+                st.hints.ordering = match o {
+                    "CLOCKWISE" => Ordering::Clockwise,
+                    "COUNTERCLOCKWISE" => Ordering::CounterClockwise,
+                    _ => Ordering::Unknown,
+                };
+            }
+            if let Some(s) = v.enum_prop("shapeType") {
+                st.hints.solid = s == "SOLID";
+            }
+            if let Some(f) = v.enum_prop("faceType") {
+                st.hints.convex = f != "UNKNOWN_FACE_TYPE";
+            }
+            if v.prop("creaseAngle").is_some() {
+                let a = v.f32_or("creaseAngle", 0.0);
+                st.hints.crease_angle = if a.is_finite() { a } else { 0.0 };
+            }
+        }
+        Kind::LightModel => {
+            if let Some(m) = v.enum_prop("model") {
+                st.base_color_lighting = m == "BASE_COLOR";
+            }
+        }
+        Kind::DrawStyle => {
+            if let Some(s) = v.enum_prop("style") {
+                st.style = match s {
+                    "LINES" => Style::Lines,
+                    "POINTS" => Style::Points,
+                    "INVISIBLE" => Style::Invisible,
+                    _ => Style::Filled,
+                };
+            }
+        }
+        _ => {}
+    }
+}
