@@ -120,6 +120,7 @@ pub struct LowerStats {
 /// The result of [`lower`].
 #[derive(Clone, Debug)]
 pub struct Lowered {
+    /// Meshes, materials, light sets, instances, environment and headlight.
     pub desc: SceneDesc,
     /// The first camera in traversal order (Switches honoured), its model matrix applied.
     /// `None` means the caller should compute a viewer-style view-all (spec §4.13).
@@ -138,16 +139,31 @@ pub enum LowerError {
         what: &'static str,
         /// How many the scene needs (at least; an upper bound for instances).
         needed: u64,
+        /// The limit set in [`LowerOptions`].
         limit: u64,
     },
     /// Nothing drawable was reached. The message says what was skipped.
-    NoGeometry { message: String },
+    NoGeometry {
+        /// "the scene has no surfaces to render: …".
+        message: String,
+    },
     /// A node is reachable from itself (a `USE` inside its own `DEF`).
-    Cycle { class: String, name: Option<String> },
+    Cycle {
+        /// The node's class.
+        class: String,
+        /// Its DEF name, if it has one.
+        name: Option<String>,
+    },
     /// The graph nests deeper than the traversal allows (long `USE` chains).
-    TooDeep { limit: usize },
+    TooDeep {
+        /// The deepest path followed.
+        limit: usize,
+    },
     /// A SceneViewer environment file that is not one (spec §4.13).
-    NotAnEnvFile { reason: String },
+    NotAnEnvFile {
+        /// What is missing.
+        reason: String,
+    },
 }
 
 impl std::fmt::Display for LowerError {

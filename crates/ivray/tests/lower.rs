@@ -1,5 +1,9 @@
 //! Lowering tests: small ASCII scenes with exact expected results, and every sample model.
 
+// Corner loops index several parallel per-triangle arrays by corner number, and the corner
+// tuples are local to the binding tests.
+#![allow(clippy::needless_range_loop, clippy::type_complexity)]
+
 use glam::{Affine3A, Vec3};
 use inventor::{Document, Node, NodeId, Span};
 use ivray::{lower, read_env, LowerError, LowerOptions, Lowered};
@@ -20,7 +24,10 @@ fn run(src: &str) -> Lowered {
 
 fn run_err(src: &str, opts: &LowerOptions) -> LowerError {
     match lower(&parse(src), opts) {
-        Ok(l) => panic!("expected an error, got {} instances", l.desc.instances.len()),
+        Ok(l) => panic!(
+            "expected an error, got {} instances",
+            l.desc.instances.len()
+        ),
         Err(e) => e,
     }
 }
@@ -83,7 +90,10 @@ const COLORS8: &str = "Material { diffuseColor [ 0 1 0.5, 0.1 0.9 0.5, 0.2 0.8 0
 fn color_index(c: Option<[f32; 4]>) -> usize {
     let c = c.expect("corner colours");
     let k = (c[0] * 10.0).round() as usize;
-    assert!((c[1] - (1.0 - k as f32 / 10.0)).abs() < 1e-6 && c[2] == 0.5 && c[3] == 0.0, "{c:?}");
+    assert!(
+        (c[1] - (1.0 - k as f32 / 10.0)).abs() < 1e-6 && c[2] == 0.5 && c[3] == 0.0,
+        "{c:?}"
+    );
     k
 }
 
@@ -94,34 +104,58 @@ fn transform_applies_center_and_scale_orientation_in_inventor_order() {
     // M = T(t)·T(c)·R(r)·R(so)·S(s)·R(so)⁻¹·T(−c). With t = (10,0,0), c = (1,0,0), r = 90° about
     // z, s = (2,1,1), no scaleOrientation: (2,0,0) −c→ (1,0,0) ·s→ (2,0,0) ·r→ (0,2,0)
     // +c→ (1,2,0) +t→ (11,2,0).
-    let l = run("Transform { translation 10 0 0 rotation 0 0 1 1.5707963 scaleFactor 2 1 1 \
-                 center 1 0 0 } Sphere { }");
-    assert_close(xf(&l, 0).transform_point3(Vec3::new(2.0, 0.0, 0.0)), Vec3::new(11.0, 2.0, 0.0));
-    assert_close(xf(&l, 0).transform_point3(Vec3::new(1.0, 0.0, 0.0)), Vec3::new(11.0, 0.0, 0.0));
+    let l = run(
+        "Transform { translation 10 0 0 rotation 0 0 1 1.5707963 scaleFactor 2 1 1 \
+                 center 1 0 0 } Sphere { }",
+    );
+    assert_close(
+        xf(&l, 0).transform_point3(Vec3::new(2.0, 0.0, 0.0)),
+        Vec3::new(11.0, 2.0, 0.0),
+    );
+    assert_close(
+        xf(&l, 0).transform_point3(Vec3::new(1.0, 0.0, 0.0)),
+        Vec3::new(11.0, 0.0, 0.0),
+    );
 
     // scaleOrientation 30° about z turns a scale along x into a scale by 2 along
     // d = (cos 30°, sin 30°): p + (p·d)·d, so (1,0,0) → (1 + 0.75, 0.433, 0).
     let l = run("Transform { scaleFactor 2 1 1 scaleOrientation 0 0 1 0.52359878 } Sphere { }");
     let (c, s) = (30f32.to_radians().cos(), 30f32.to_radians().sin());
-    assert_close(xf(&l, 0).transform_point3(Vec3::X), Vec3::new(1.0 + c * c, c * s, 0.0));
+    assert_close(
+        xf(&l, 0).transform_point3(Vec3::X),
+        Vec3::new(1.0 + c * c, c * s, 0.0),
+    );
 
     // Ignored components are skipped.
     let l = run("Transform { translation 5 0 0 ~ scaleFactor 3 3 3 } Sphere { }");
-    assert_close(xf(&l, 0).transform_point3(Vec3::X), Vec3::new(3.0, 0.0, 0.0));
+    assert_close(
+        xf(&l, 0).transform_point3(Vec3::X),
+        Vec3::new(3.0, 0.0, 0.0),
+    );
 }
 
 #[test]
 fn later_transforms_act_first_on_geometry() {
     // world = T · S: (1,0,0) → S → (2,0,0) → T → (3,0,0), not (4,0,0).
     let l = run("Translation { translation 1 0 0 } Scale { scaleFactor 2 2 2 } Sphere { }");
-    assert_close(xf(&l, 0).transform_point3(Vec3::X), Vec3::new(3.0, 0.0, 0.0));
+    assert_close(
+        xf(&l, 0).transform_point3(Vec3::X),
+        Vec3::new(3.0, 0.0, 0.0),
+    );
     // RotationXYZ and Rotation with an unnormalised axis; a zero axis is the identity.
-    let l = run("RotationXYZ { axis Z angle 1.5707963 } Rotation { rotation 0 0 5 1.5707963 } \
-                 Rotation { rotation 0 0 0 1 } Sphere { }");
-    assert_close(xf(&l, 0).transform_point3(Vec3::X), Vec3::new(-1.0, 0.0, 0.0));
+    let l = run(
+        "RotationXYZ { axis Z angle 1.5707963 } Rotation { rotation 0 0 5 1.5707963 } \
+                 Rotation { rotation 0 0 0 1 } Sphere { }",
+    );
+    assert_close(
+        xf(&l, 0).transform_point3(Vec3::X),
+        Vec3::new(-1.0, 0.0, 0.0),
+    );
     // ResetTransform and Units (centimetres: 100 units are 1 m).
-    let l = run("Translation { translation 7 7 7 } ResetTransform { } Units { units CENTIMETERS } \
-                 Sphere { }");
+    let l = run(
+        "Translation { translation 7 7 7 } ResetTransform { } Units { units CENTIMETERS } \
+                 Sphere { }",
+    );
     assert_close(xf(&l, 0).transform_point3(Vec3::splat(100.0)), Vec3::ONE);
 }
 
@@ -129,23 +163,37 @@ fn later_transforms_act_first_on_geometry() {
 fn matrix_transform_is_row_major_with_translation_in_the_fourth_row() {
     // p' = p·M: the first row is where x goes ((0,1,0)), the fourth row is the translation.
     let l = run("MatrixTransform { matrix 0 1 0 0  -1 0 0 0  0 0 1 0  5 6 7 1 } Sphere { }");
-    assert_close(xf(&l, 0).transform_point3(Vec3::X), Vec3::new(5.0, 7.0, 7.0));
-    assert_close(xf(&l, 0).transform_point3(Vec3::Y), Vec3::new(4.0, 6.0, 7.0));
+    assert_close(
+        xf(&l, 0).transform_point3(Vec3::X),
+        Vec3::new(5.0, 7.0, 7.0),
+    );
+    assert_close(
+        xf(&l, 0).transform_point3(Vec3::Y),
+        Vec3::new(4.0, 6.0, 7.0),
+    );
 }
 
 #[test]
 fn separator_scopes_state_and_group_leaks_it() {
-    let l = run("Group { Translation { translation 1 0 0 } Material { diffuseColor 1 0 0 } } Cube { }");
+    let l =
+        run("Group { Translation { translation 1 0 0 } Material { diffuseColor 1 0 0 } } Cube { }");
     assert_close(origin_of(&l, 0), Vec3::X);
-    assert_eq!(l.desc.materials[l.desc.instances[0].material.0 as usize].diffuse, Vec3::X);
+    assert_eq!(
+        l.desc.materials[l.desc.instances[0].material.0 as usize].diffuse,
+        Vec3::X
+    );
 
-    let l = run("Separator { Translation { translation 1 0 0 } Material { diffuseColor 1 0 0 } } Cube { }");
+    let l = run(
+        "Separator { Translation { translation 1 0 0 } Material { diffuseColor 1 0 0 } } Cube { }",
+    );
     assert_close(origin_of(&l, 0), Vec3::ZERO);
     assert_eq!(l.desc.materials[0].diffuse, Vec3::splat(0.8));
 
     // TransformSeparator keeps only the matrix.
-    let l = run("TransformSeparator { Translation { translation 1 0 0 } Material { diffuseColor 1 0 0 } } \
-                 Cube { }");
+    let l = run(
+        "TransformSeparator { Translation { translation 1 0 0 } Material { diffuseColor 1 0 0 } } \
+                 Cube { }",
+    );
     assert_close(origin_of(&l, 0), Vec3::ZERO);
     assert_eq!(l.desc.materials[0].diffuse, Vec3::X);
 
@@ -188,18 +236,30 @@ fn switch_inherit_picks_the_child_set_by_an_earlier_switch() {
                  Switch { whichChild 7 Cone { } }");
     // The first PIECES sees the default −1 (nothing); 4 mod 2 = 0; the bare USE after the
     // Separators sees −1 again; an ignored whichChild is −1; 7 is out of range.
-    assert_eq!(shape_names(&l), ["sphere", "cube", "cube", "cone", "cylinder"]);
+    assert_eq!(
+        shape_names(&l),
+        ["sphere", "cube", "cube", "cone", "cylinder"]
+    );
 }
 
 #[test]
 fn array_center_offsets_and_switch_state_per_copy() {
-    let l = run("Array { numElements1 3 separation1 2 0 0 numElements2 2 separation2 0 4 0 origin CENTER \
-                 Sphere { } }");
+    let l = run(
+        "Array { numElements1 3 separation1 2 0 0 numElements2 2 separation2 0 4 0 origin CENTER \
+                 Sphere { } }",
+    );
     let got: Vec<Vec3> = (0..6).map(|i| origin_of(&l, i)).collect();
-    let want: Vec<Vec3> = [(-2., -2.), (0., -2.), (2., -2.), (-2., 2.), (0., 2.), (2., 2.)]
-        .iter()
-        .map(|&(x, y)| Vec3::new(x, y, 0.0))
-        .collect();
+    let want: Vec<Vec3> = [
+        (-2., -2.),
+        (0., -2.),
+        (2., -2.),
+        (-2., 2.),
+        (0., 2.),
+        (2., 2.),
+    ]
+    .iter()
+    .map(|&(x, y)| Vec3::new(x, y, 0.0))
+    .collect();
     for (g, w) in got.iter().zip(&want) {
         assert_close(*g, *w);
     }
@@ -228,8 +288,14 @@ fn shape_kit_parts_follow_the_catalog_order() {
                  ShapeKit { appearance AppearanceKit { material Material { diffuseColor 0 0 1 } } }
                  Cube { }");
     assert_eq!(shape_names(&l), ["cone", "sphere", "cube", "cube"]);
-    assert_close(xf(&l, 0).transform_point3(Vec3::X), Vec3::new(2.0, 0.0, 0.0));
-    assert_close(xf(&l, 1).transform_point3(Vec3::X), Vec3::new(3.0, 0.0, 0.0));
+    assert_close(
+        xf(&l, 0).transform_point3(Vec3::X),
+        Vec3::new(2.0, 0.0, 0.0),
+    );
+    assert_close(
+        xf(&l, 1).transform_point3(Vec3::X),
+        Vec3::new(3.0, 0.0, 0.0),
+    );
     // A ShapeKit without a shape part draws its default Cube, and its appearance stays inside.
     let mat = |i: usize| l.desc.materials[l.desc.instances[i].material.0 as usize].diffuse;
     assert_eq!(mat(2), Vec3::Z);
@@ -245,7 +311,11 @@ fn extension_nodes_use_alternate_rep_or_is_a() {
                  Cube { }");
     assert_eq!(shape_names(&l), ["cone", "cube"]);
     assert_close(origin_of(&l, 1), Vec3::X);
-    assert!(l.warnings.iter().any(|w| w.contains("Mystery")), "{:?}", l.warnings);
+    assert!(
+        l.warnings.iter().any(|w| w.contains("Mystery")),
+        "{:?}",
+        l.warnings
+    );
 }
 
 // ---------------------------------------------------------------- appearance
@@ -255,18 +325,36 @@ fn material_fields_apply_only_when_present_and_not_ignored() {
     // Material 2 has an empty diffuse list (keeps red) and writes shininess; its unwritten
     // fields are at their defaults and do apply (SGI: every non-ignored, non-empty field), so
     // the specular green of material 1 is reset. Material 3's diffuse is ignored.
-    let l = run("Material { diffuseColor 1 0 0 specularColor 0 1 0 emissiveColor 0 0 1 }
+    let l = run(
+        "Material { diffuseColor 1 0 0 specularColor 0 1 0 emissiveColor 0 0 1 }
                  Material { diffuseColor [ ] shininess 0.7 emissiveColor 0.5 0.5 0.5 ~ }
                  Cube { }
                  Material { diffuseColor 0 0 1 ~ transparency [ ] ambientColor 0.1 0.2 0.3 }
-                 Cube { }");
+                 Cube { }",
+    );
     let m = &l.desc.materials[l.desc.instances[0].material.0 as usize];
-    assert_eq!(m.diffuse, Vec3::X, "an empty diffuseColor leaves the state alone");
-    assert_eq!(m.emissive, Vec3::Z, "an ignored emissiveColor leaves the state alone");
+    assert_eq!(
+        m.diffuse,
+        Vec3::X,
+        "an empty diffuseColor leaves the state alone"
+    );
+    assert_eq!(
+        m.emissive,
+        Vec3::Z,
+        "an ignored emissiveColor leaves the state alone"
+    );
     assert_eq!(m.shininess, 0.7);
-    assert_eq!(m.specular, Vec3::ZERO, "an unwritten field applies its default");
+    assert_eq!(
+        m.specular,
+        Vec3::ZERO,
+        "an unwritten field applies its default"
+    );
     let m = &l.desc.materials[l.desc.instances[1].material.0 as usize];
-    assert_eq!(m.diffuse, Vec3::X, "an ignored diffuseColor leaves the state alone");
+    assert_eq!(
+        m.diffuse,
+        Vec3::X,
+        "an ignored diffuseColor leaves the state alone"
+    );
     assert_eq!(m.ambient, Vec3::new(0.1, 0.2, 0.3));
     assert_eq!(m.emissive, Vec3::ZERO);
     assert_eq!(m.shininess, 0.2);
@@ -279,8 +367,10 @@ fn material_fields_apply_only_when_present_and_not_ignored() {
     assert_eq!(packed.diffuse, Vec3::X);
     assert!((packed.transparency - (1.0 - 128.0 / 255.0)).abs() < 1e-6);
     // LightModel BASE_COLOR; DrawStyle LINES skips shapes.
-    let l = run("LightModel { model BASE_COLOR } Cube { } DrawStyle { style LINES } Sphere { } \
-                 DrawStyle { style INVISIBLE } Sphere { }");
+    let l = run(
+        "LightModel { model BASE_COLOR } Cube { } DrawStyle { style LINES } Sphere { } \
+                 DrawStyle { style INVISIBLE } Sphere { }",
+    );
     assert_eq!(l.desc.instances.len(), 1);
     assert_eq!(l.desc.materials[0].lighting, Lighting::BaseColor);
     assert_eq!(l.stats.drawstyle_skipped, 2);
@@ -294,19 +384,27 @@ fn primitive_part_colours_follow_their_bindings() {
         "{six} MaterialBinding {{ value PER_FACE }} Cube {{ }} Cone {{ }} Sphere {{ }}
          MaterialBinding {{ value PER_PART_INDEXED }} Cylinder {{ }} Cone {{ }}"
     ));
-    let parts = |i: usize| l.desc.materials[l.desc.instances[i].material.0 as usize].part_colors.clone();
+    let parts = |i: usize| {
+        l.desc.materials[l.desc.instances[i].material.0 as usize]
+            .part_colors
+            .clone()
+    };
     let cube = parts(0);
     assert_eq!(cube.len(), 6);
     // Transparency is per entry only when its list is as long as the diffuse list.
     assert_eq!(cube[1], [0.0, 1.0, 0.0, 0.0]);
     assert_eq!(cube[5], [1.0, 0.0, 1.0, 0.0]);
-    assert!(parts(1).is_empty(), "Cone is per part only for PER_PART(_INDEXED)");
+    assert!(
+        parts(1).is_empty(),
+        "Cone is per part only for PER_PART(_INDEXED)"
+    );
     assert!(parts(2).is_empty());
     assert_eq!(parts(3).len(), 3);
     assert_eq!(parts(3)[2], [0.0, 0.0, 1.0, 0.0]);
     assert_eq!(parts(4).len(), 2);
     // Cylinder parts: bitmask, and ignored means ALL.
-    let l = run("Cylinder { parts ( SIDES | TOP ) } Cylinder { parts BOTTOM ~ } Cone { parts BOTTOM }");
+    let l =
+        run("Cylinder { parts ( SIDES | TOP ) } Cylinder { parts BOTTOM ~ } Cone { parts BOTTOM }");
     let p: Vec<u8> = l
         .desc
         .instances
@@ -322,16 +420,23 @@ fn primitive_part_colours_follow_their_bindings() {
 
 #[test]
 fn shape_hints_give_sidedness() {
-    let l = run("Cube { } ShapeHints { vertexOrdering COUNTERCLOCKWISE } Cube { } \
-                 ShapeHints { vertexOrdering CLOCKWISE shapeType SOLID } Cube { }");
+    let l = run(
+        "Cube { } ShapeHints { vertexOrdering COUNTERCLOCKWISE } Cube { } \
+                 ShapeHints { vertexOrdering CLOCKWISE shapeType SOLID } Cube { }",
+    );
     let s: Vec<Sidedness> = l.desc.instances.iter().map(|i| i.sidedness).collect();
-    assert_eq!(s, [Sidedness::AsIs, Sidedness::TwoSided, Sidedness::CullBack]);
+    assert_eq!(
+        s,
+        [Sidedness::AsIs, Sidedness::TwoSided, Sidedness::CullBack]
+    );
 }
 
 #[test]
 fn environment_sets_ambient_attenuation_and_fog() {
-    let l = run("Environment { ambientIntensity 0.5 ambientColor 1 0.5 0 attenuation 1 2 3 fogType HAZE \
-                 fogColor 0.8 0.8 0.9 fogVisibility 100 } Cube { }");
+    let l = run(
+        "Environment { ambientIntensity 0.5 ambientColor 1 0.5 0 attenuation 1 2 3 fogType HAZE \
+                 fogColor 0.8 0.8 0.9 fogVisibility 100 } Cube { }",
+    );
     let e = l.desc.environment;
     assert_eq!(e.ambient, Vec3::new(0.5, 0.25, 0.0));
     assert_eq!(e.attenuation, Vec3::new(1.0, 2.0, 3.0));
@@ -357,7 +462,10 @@ fn normals8() -> String {
 fn normal_index(n: Vec3) -> usize {
     let k = (n.x.atan2(n.z) / 0.1).round() as usize;
     let a = 0.1 * k as f32;
-    assert!(close(n, Vec3::new(a.sin(), 0.0, a.cos())), "{n} is not one of the test normals");
+    assert!(
+        close(n, Vec3::new(a.sin(), 0.0, a.cos())),
+        "{n} is not one of the test normals"
+    );
     k
 }
 
@@ -378,7 +486,10 @@ fn ifs_corners(m: &Mesh) -> Vec<(usize, usize, usize, Option<[f32; 4]>, Vec3)> {
                 .iter()
                 .position(|c| c[0] == p.x && c[1] == p.y)
                 .expect("a known coordinate");
-            let corner = faces[f].iter().position(|&c| c == ci).expect("corner of its face");
+            let corner = faces[f]
+                .iter()
+                .position(|&c| c == ci)
+                .expect("corner of its face");
             let color = m.corner_colors.get(t).map(|cc| m.colors[cc[k] as usize]);
             let normal = m.normals[m.corner_normals[t][k] as usize];
             out.push((f, corner, ci, color, normal));
@@ -394,12 +505,16 @@ fn indexed_face_set_material_bindings() {
     let cases: [(&str, &str, Rule); 6] = [
         ("PER_FACE", "", |f, _, _| f),
         ("PER_PART", "", |f, _, _| f),
-        ("PER_FACE_INDEXED", "materialIndex [ 3, 6 ]", |f, _, _| [3, 6][f]),
+        ("PER_FACE_INDEXED", "materialIndex [ 3, 6 ]", |f, _, _| {
+            [3, 6][f]
+        }),
         ("PER_VERTEX", "", |f, k, _| 4 * f + k),
         ("PER_VERTEX_INDEXED", "", |_, _, ci| ci),
-        ("PER_VERTEX_INDEXED", "materialIndex [ 7, 6, 5, 4, -1, 3, 2, 1, 0, -1 ]", |f, k, _| {
-            [[7, 6, 5, 4], [3, 2, 1, 0]][f][k]
-        }),
+        (
+            "PER_VERTEX_INDEXED",
+            "materialIndex [ 7, 6, 5, 4, -1, 3, 2, 1, 0, -1 ]",
+            |f, k, _| [[7, 6, 5, 4], [3, 2, 1, 0]][f][k],
+        ),
     ];
     for (binding, extra, rule) in cases {
         let l = run(&format!(
@@ -407,7 +522,11 @@ fn indexed_face_set_material_bindings() {
              IndexedFaceSet {{ {TWO_QUADS_INDEX} {extra} }}"
         ));
         for (f, k, ci, color, _) in ifs_corners(only_mesh(&l)) {
-            assert_eq!(color_index(color), rule(f, k, ci), "{binding} {extra}: face {f} corner {k}");
+            assert_eq!(
+                color_index(color),
+                rule(f, k, ci),
+                "{binding} {extra}: face {f} corner {k}"
+            );
         }
         assert!(l.warnings.is_empty(), "{binding}: {:?}", l.warnings);
     }
@@ -427,12 +546,16 @@ fn indexed_face_set_normal_bindings() {
     let cases: [(&str, &str, Rule); 6] = [
         ("OVERALL", "", |_, _, _| 0),
         ("PER_FACE", "", |f, _, _| f),
-        ("PER_FACE_INDEXED", "normalIndex [ 5, 2 ]", |f, _, _| [5, 2][f]),
+        ("PER_FACE_INDEXED", "normalIndex [ 5, 2 ]", |f, _, _| {
+            [5, 2][f]
+        }),
         ("PER_VERTEX", "", |f, k, _| 4 * f + k),
         ("PER_VERTEX_INDEXED", "", |_, _, ci| ci),
-        ("DEFAULT", "normalIndex [ 7, 6, 5, 4, -1, 3, 2, 1, 0, -1 ]", |f, k, _| {
-            [[7, 6, 5, 4], [3, 2, 1, 0]][f][k]
-        }),
+        (
+            "DEFAULT",
+            "normalIndex [ 7, 6, 5, 4, -1, 3, 2, 1, 0, -1 ]",
+            |f, k, _| [[7, 6, 5, 4], [3, 2, 1, 0]][f][k],
+        ),
     ];
     for (binding, extra, rule) in cases {
         let l = run(&format!(
@@ -440,7 +563,11 @@ fn indexed_face_set_normal_bindings() {
             normals8()
         ));
         for (f, k, ci, _, n) in ifs_corners(only_mesh(&l)) {
-            assert_eq!(normal_index(n), rule(f, k, ci), "{binding} {extra}: face {f} corner {k}");
+            assert_eq!(
+                normal_index(n),
+                rule(f, k, ci),
+                "{binding} {extra}: face {f} corner {k}"
+            );
         }
     }
 }
@@ -455,9 +582,24 @@ fn out_of_range_indices_clamp_to_the_last_entry_with_a_counted_warning() {
     assert_eq!(m.triangles.len(), 3);
     // Coordinate 9 became 5 (the last), face 2 took colour 1 (the last).
     assert!(m.positions.contains(&Vec3::new(2.0, 1.0, 0.0)));
-    assert_eq!(m.colors[m.corner_colors[2][0] as usize], [0.0, 1.0, 0.0, 0.0]);
-    assert!(l.warnings.iter().any(|w| w.contains("coordinate index out of range")), "{:?}", l.warnings);
-    assert!(l.warnings.iter().any(|w| w.contains("material index out of range")), "{:?}", l.warnings);
+    assert_eq!(
+        m.colors[m.corner_colors[2][0] as usize],
+        [0.0, 1.0, 0.0, 0.0]
+    );
+    assert!(
+        l.warnings
+            .iter()
+            .any(|w| w.contains("coordinate index out of range")),
+        "{:?}",
+        l.warnings
+    );
+    assert!(
+        l.warnings
+            .iter()
+            .any(|w| w.contains("material index out of range")),
+        "{:?}",
+        l.warnings
+    );
 }
 
 #[test]
@@ -492,16 +634,31 @@ fn indexed_triangle_strip_set_bindings() {
     type Rule = fn(usize, usize, usize) -> usize;
     let cases: [(&str, &str, Rule); 6] = [
         ("PER_PART", "", |s, _, _| s),
-        ("PER_PART_INDEXED", "materialIndex [ 6, 3 ]", |s, _, _| [6, 3][s]),
+        ("PER_PART_INDEXED", "materialIndex [ 6, 3 ]", |s, _, _| {
+            [6, 3][s]
+        }),
         ("PER_FACE", "", |_, t, _| t),
-        ("PER_FACE_INDEXED", "materialIndex [ 5, 4, 3, 2 ]", |_, t, _| [5, 4, 3, 2][t]),
+        (
+            "PER_FACE_INDEXED",
+            "materialIndex [ 5, 4, 3, 2 ]",
+            |_, t, _| [5, 4, 3, 2][t],
+        ),
         ("PER_VERTEX", "", |s, _, q| 4 * s + q),
         ("PER_VERTEX_INDEXED", "", |s, _, q| 2 * s + q),
     ];
-    let centroids = [(1.0 / 3.0, 1.0 / 3.0), (2.0 / 3.0, 2.0 / 3.0), (4.0 / 3.0, 1.0 / 3.0), (5.0 / 3.0, 2.0 / 3.0)];
+    let centroids = [
+        (1.0 / 3.0, 1.0 / 3.0),
+        (2.0 / 3.0, 2.0 / 3.0),
+        (4.0 / 3.0, 1.0 / 3.0),
+        (5.0 / 3.0, 2.0 / 3.0),
+    ];
     for (binding, extra, rule) in cases {
         for normals in [false, true] {
-            let (attr, bind) = if normals { (normals8(), "NormalBinding") } else { (COLORS8.to_string(), "MaterialBinding") };
+            let (attr, bind) = if normals {
+                (normals8(), "NormalBinding")
+            } else {
+                (COLORS8.to_string(), "MaterialBinding")
+            };
             let l = run(&format!(
                 "{STRIP_COORDS} {attr} {bind} {{ value {binding} }} IndexedTriangleStripSet {{ {STRIP_INDEX} {} }}",
                 extra.replace("materialIndex", if normals { "normalIndex" } else { "materialIndex" })
@@ -527,7 +684,11 @@ fn indexed_triangle_strip_set_bindings() {
                     } else {
                         color_index(Some(m.colors[m.corner_colors[ti][k] as usize]))
                     };
-                    assert_eq!(got, rule(s, t, q), "{binding} normals={normals}: triangle {t} corner {q}");
+                    assert_eq!(
+                        got,
+                        rule(s, t, q),
+                        "{binding} normals={normals}: triangle {t} corner {q}"
+                    );
                 }
             }
         }
@@ -537,8 +698,14 @@ fn indexed_triangle_strip_set_bindings() {
 #[test]
 fn face_set_and_triangle_strip_set_count_from_start_index() {
     // startIndex 1: face 0 = coordinates 1–4 (a quad), face 1 = 5–7.
-    let coords = "Coordinate3 { point [ 9 9 9, 0 0 0, 1 0 0, 1 1 0, 0 1 0, 2 0 0, 2 1 0, 1.5 2 0 ] }";
-    for (binding, per_face) in [("PER_FACE", true), ("PER_PART_INDEXED", true), ("PER_VERTEX", false), ("PER_VERTEX_INDEXED", false)] {
+    let coords =
+        "Coordinate3 { point [ 9 9 9, 0 0 0, 1 0 0, 1 1 0, 0 1 0, 2 0 0, 2 1 0, 1.5 2 0 ] }";
+    for (binding, per_face) in [
+        ("PER_FACE", true),
+        ("PER_PART_INDEXED", true),
+        ("PER_VERTEX", false),
+        ("PER_VERTEX_INDEXED", false),
+    ] {
         let l = run(&format!(
             "{coords} {COLORS8} MaterialBinding {{ value {binding} }} FaceSet {{ startIndex 1 numVertices [ 4, 3 ] }}"
         ));
@@ -548,13 +715,25 @@ fn face_set_and_triangle_strip_set_count_from_start_index() {
             let f = usize::from(centroid(m, t).x > 1.2);
             for k in 0..3 {
                 let p = m.positions[tri[k] as usize];
-                let ci = [[0., 0.], [1., 0.], [1., 1.], [0., 1.], [2., 0.], [2., 1.], [1.5, 2.]]
-                    .iter()
-                    .position(|c| c[0] == p.x && c[1] == p.y)
-                    .expect("known")
+                let ci = [
+                    [0., 0.],
+                    [1., 0.],
+                    [1., 1.],
+                    [0., 1.],
+                    [2., 0.],
+                    [2., 1.],
+                    [1.5, 2.],
+                ]
+                .iter()
+                .position(|c| c[0] == p.x && c[1] == p.y)
+                .expect("known")
                     + 1;
                 let want = if per_face { f } else { ci };
-                assert_eq!(color_index(Some(m.colors[m.corner_colors[t][k] as usize])), want, "{binding}");
+                assert_eq!(
+                    color_index(Some(m.colors[m.corner_colors[t][k] as usize])),
+                    want,
+                    "{binding}"
+                );
             }
         }
     }
@@ -572,7 +751,8 @@ fn face_set_and_triangle_strip_set_count_from_start_index() {
 #[test]
 fn quad_mesh_bindings_by_row_quad_and_vertex() {
     // 3 × 3 vertices, vertex (r, c) at (c, r): quads (r, c) for r, c in 0..2.
-    let coords = "Coordinate3 { point [ 0 0 0, 1 0 0, 2 0 0, 0 1 0, 1 1 0, 2 1 0, 0 2 0, 1 2 0, 2 2 0 ] }";
+    let coords =
+        "Coordinate3 { point [ 0 0 0, 1 0 0, 2 0 0, 0 1 0, 1 1 0, 2 1 0, 0 2 0, 1 2 0, 2 2 0 ] }";
     let mut colors = String::from("Material { diffuseColor [ ");
     for k in 0..9 {
         colors += &format!("{} {} 0.5, ", k as f32 / 10.0, 1.0 - k as f32 / 10.0);
@@ -605,7 +785,11 @@ fn quad_mesh_bindings_by_row_quad_and_vertex() {
     // The split of quad (r,c): (P[r,c], P[r+1,c], P[r,c+1]) and (P[r,c+1], P[r+1,c], P[r+1,c+1]).
     let l = run("Coordinate3 { point [ 0 0 0, 1 0 0, 0 1 0, 1 1 0 ] } QuadMesh { verticesPerColumn 2 verticesPerRow 2 }");
     let m = only_mesh(&l);
-    let tris: Vec<[Vec3; 3]> = m.triangles.iter().map(|t| t.map(|i| m.positions[i as usize])).collect();
+    let tris: Vec<[Vec3; 3]> = m
+        .triangles
+        .iter()
+        .map(|t| t.map(|i| m.positions[i as usize]))
+        .collect();
     assert_eq!(tris[0], [Vec3::ZERO, Vec3::Y, Vec3::X]);
     assert_eq!(tris[1], [Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.0)]);
     // Its generated normals point along (P[r+1,c] − P[r,c]) × (P[r,c+1] − P[r,c]) = y × x = −z.
@@ -640,11 +824,17 @@ fn vertex_property_rules() {
     let cols: Vec<Option<[f32; 4]>> = corners(m).iter().map(|c| c.1).collect();
     assert_eq!(cols[0], Some([0.0, 0.0, 1.0, 0.0]));
     assert_eq!(cols[1], Some([0.0, 1.0, 0.0, 0.0]));
-    assert_eq!(cols[2], Some([0.0, 1.0, 0.0, 0.0]), "clamped to the last colour");
+    assert_eq!(
+        cols[2],
+        Some([0.0, 1.0, 0.0, 0.0]),
+        "clamped to the last colour"
+    );
     // An empty vp with state normals keeps the state normals and binding.
-    let l = run("Normal { vector [ 1 0 0, 0 1 0 ] } NormalBinding { value PER_FACE }
+    let l = run(
+        "Normal { vector [ 1 0 0, 0 1 0 ] } NormalBinding { value PER_FACE }
                  IndexedFaceSet { coordIndex [ 0, 1, 2, -1, 0, 2, 3 ]
-                   vertexProperty VertexProperty { vertex [ 0 0 0, 1 0 0, 1 1 0, 0 1 0 ] } }");
+                   vertexProperty VertexProperty { vertex [ 0 0 0, 1 0 0, 1 1 0, 0 1 0 ] } }",
+    );
     let n: Vec<Vec3> = corners(only_mesh(&l)).iter().map(|c| c.2).collect();
     assert_eq!(n, [Vec3::X, Vec3::X, Vec3::X, Vec3::Y, Vec3::Y, Vec3::Y]);
 }
@@ -662,7 +852,10 @@ fn shoelace(p: &[[f32; 2]]) -> f32 {
 }
 
 fn polygon_scene(points: &[[f32; 2]], hints: &str) -> String {
-    let pts: Vec<String> = points.iter().map(|p| format!("{} {} 0", p[0], p[1])).collect();
+    let pts: Vec<String> = points
+        .iter()
+        .map(|p| format!("{} {} 0", p[0], p[1]))
+        .collect();
     let idx: Vec<String> = (0..points.len()).map(|i| i.to_string()).collect();
     format!(
         "{hints} Coordinate3 {{ point [ {} ] }} IndexedFaceSet {{ coordIndex [ {} ] }}",
@@ -676,7 +869,9 @@ fn inside(poly: &[[f32; 2]], q: Vec3) -> bool {
     let mut c = false;
     for i in 0..poly.len() {
         let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
-        if ((a[1] > q.y) != (b[1] > q.y)) && q.x < (b[0] - a[0]) * (q.y - a[1]) / (b[1] - a[1]) + a[0] {
+        if ((a[1] > q.y) != (b[1] > q.y))
+            && q.x < (b[0] - a[0]) * (q.y - a[1]) / (b[1] - a[1]) + a[0]
+        {
             c = !c;
         }
     }
@@ -687,11 +882,25 @@ fn inside(poly: &[[f32; 2]], q: Vec3) -> bool {
 fn concave_polygons_are_ear_clipped() {
     let l_shape = [[0., 0.], [2., 0.], [2., 1.], [1., 1.], [1., 2.], [0., 2.]];
     // The same L with collinear points on its edges, and starting at the reflex corner.
-    let l_collinear = [[1., 1.], [1., 1.5], [1., 2.], [0., 2.], [0., 1.], [0., 0.], [1., 0.], [2., 0.], [2., 0.5], [2., 1.]];
+    let l_collinear = [
+        [1., 1.],
+        [1., 1.5],
+        [1., 2.],
+        [0., 2.],
+        [0., 1.],
+        [0., 0.],
+        [1., 0.],
+        [2., 0.],
+        [2., 0.5],
+        [2., 1.],
+    ];
     // The L again, starting at a convex corner that cannot see the whole polygon.
     let l_convex_start = [[2., 0.], [2., 1.], [1., 1.], [1., 2.], [0., 2.], [0., 0.]];
     for poly in [&l_shape[..], &l_collinear[..], &l_convex_start[..]] {
-        let l = run(&polygon_scene(poly, "ShapeHints { faceType UNKNOWN_FACE_TYPE }"));
+        let l = run(&polygon_scene(
+            poly,
+            "ShapeHints { faceType UNKNOWN_FACE_TYPE }",
+        ));
         let m = only_mesh(&l);
         assert!((area(m) - 3.0).abs() < 1e-6, "area {}", area(m));
         for t in 0..m.triangles.len() {
@@ -713,7 +922,9 @@ fn random_star_polygons_triangulate_to_their_area() {
     // Star-shaped (hence simple) polygons with random radii; a small LCG keeps it reproducible.
     let mut seed = 12345u64;
     let mut rnd = move || {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((seed >> 33) as f64 / (1u64 << 31) as f64) as f32
     };
     for case in 0..40 {
@@ -722,18 +933,47 @@ fn random_star_polygons_triangulate_to_their_area() {
             .map(|i| {
                 let a = i as f32 / n as f32 * std::f32::consts::TAU;
                 let r = 0.2 + rnd();
-                [(r * a.cos() * 64.0).round() / 64.0, (r * a.sin() * 64.0).round() / 64.0]
+                [
+                    (r * a.cos() * 64.0).round() / 64.0,
+                    (r * a.sin() * 64.0).round() / 64.0,
+                ]
             })
             .collect();
-        let l = run(&polygon_scene(&poly, "ShapeHints { faceType UNKNOWN_FACE_TYPE }"));
+        let l = run(&polygon_scene(
+            &poly,
+            "ShapeHints { faceType UNKNOWN_FACE_TYPE }",
+        ));
         let m = only_mesh(&l);
         let want = 0.5 * shoelace(&poly);
-        assert!((area(m) - want).abs() < 1e-4 * want.max(1.0), "case {case}: {} vs {want}", area(m));
+        assert!(
+            (area(m) - want).abs() < 1e-4 * want.max(1.0),
+            "case {case}: {} vs {want}",
+            area(m)
+        );
         for t in 0..m.triangles.len() {
             let [a, b, c] = m.triangles[t].map(|i| m.positions[i as usize]);
-            assert!((b - a).cross(c - a).z >= 0.0, "case {case}: triangle {t} flipped");
+            assert!(
+                (b - a).cross(c - a).z >= 0.0,
+                "case {case}: triangle {t} flipped"
+            );
         }
     }
+}
+
+#[test]
+fn a_large_saw_tooth_polygon_triangulates_exactly_and_quickly() {
+    // (0,0), (N,0), then the teeth back to x = 0 at heights alternating 2 and 1: area 1.5·N.
+    let n = 3000usize;
+    let mut poly = vec![[0.0f32, 0.0], [n as f32, 0.0]];
+    poly.extend((0..=n).rev().map(|i| [i as f32, 1.0 + (i % 2) as f32]));
+    let start = std::time::Instant::now();
+    let l = run(&polygon_scene(
+        &poly,
+        "ShapeHints { faceType UNKNOWN_FACE_TYPE }",
+    ));
+    let m = only_mesh(&l);
+    assert!((area(m) - 1.5 * n as f32).abs() < 1e-2, "area {}", area(m));
+    assert!(start.elapsed().as_secs() < 10, "took {:?}", start.elapsed());
 }
 
 /// Two unit quads meeting along x = 1, the second tilted up by `angle` radians.
@@ -762,8 +1002,15 @@ fn crease_angle_smooths_shared_edges_by_position() {
             for k in 0..3 {
                 let p = m.positions[tri[k] as usize];
                 let n = m.normals[m.corner_normals[t][k] as usize];
-                let want = if p.x == 1.0 { shared.unwrap_or(own) } else { own };
-                assert!(close(n, want), "crease {crease}: corner {p} has {n}, want {want}");
+                let want = if p.x == 1.0 {
+                    shared.unwrap_or(own)
+                } else {
+                    own
+                };
+                assert!(
+                    close(n, want),
+                    "crease {crease}: corner {p} has {n}, want {want}"
+                );
             }
         }
     }
@@ -789,8 +1036,16 @@ fn zero_normals_and_non_finite_points_are_counted() {
     assert_eq!(m.triangles.len(), 1);
     assert_close(m.normals[m.corner_normals[0][0] as usize], Vec3::Z);
     assert_eq!(l.stats.degenerate_skipped, 1);
-    assert!(l.warnings.iter().any(|w| w.contains("zero-length normals")), "{:?}", l.warnings);
-    assert!(l.warnings.iter().any(|w| w.contains("NaN or infinite")), "{:?}", l.warnings);
+    assert!(
+        l.warnings.iter().any(|w| w.contains("zero-length normals")),
+        "{:?}",
+        l.warnings
+    );
+    assert!(
+        l.warnings.iter().any(|w| w.contains("NaN or infinite")),
+        "{:?}",
+        l.warnings
+    );
 }
 
 // ---------------------------------------------------------------- NURBS
@@ -804,12 +1059,27 @@ fn bernstein3(t: f32) -> [f32; 4] {
 fn nurbs_teapot_patch_lies_on_the_bezier_surface() {
     // The teapot's first patch, knots as in household/teapot.iv (u domain [0, 0.03125]).
     let ctrl: [[f32; 3]; 16] = [
-        [0.0672, 0.1152, 0.0], [0.0672, 0.1152, 0.037632], [0.037632, 0.1152, 0.0672], [0.0, 0.1152, 0.0672],
-        [0.0642, 0.1215, 0.0], [0.0642, 0.1215, 0.035952], [0.035952, 0.1215, 0.0642], [0.0, 0.1215, 0.0642],
-        [0.069, 0.1215, 0.0], [0.069, 0.1215, 0.03864], [0.03864, 0.1215, 0.069], [0.0, 0.1215, 0.069],
-        [0.072, 0.1152, 0.0], [0.072, 0.1152, 0.04032], [0.04032, 0.1152, 0.072], [0.0, 0.1152, 0.072],
+        [0.0672, 0.1152, 0.0],
+        [0.0672, 0.1152, 0.037632],
+        [0.037632, 0.1152, 0.0672],
+        [0.0, 0.1152, 0.0672],
+        [0.0642, 0.1215, 0.0],
+        [0.0642, 0.1215, 0.035952],
+        [0.035952, 0.1215, 0.0642],
+        [0.0, 0.1215, 0.0642],
+        [0.069, 0.1215, 0.0],
+        [0.069, 0.1215, 0.03864],
+        [0.03864, 0.1215, 0.069],
+        [0.0, 0.1215, 0.069],
+        [0.072, 0.1152, 0.0],
+        [0.072, 0.1152, 0.04032],
+        [0.04032, 0.1152, 0.072],
+        [0.0, 0.1152, 0.072],
     ];
-    let pts: Vec<String> = ctrl.iter().map(|p| format!("{} {} {}", p[0], p[1], p[2])).collect();
+    let pts: Vec<String> = ctrl
+        .iter()
+        .map(|p| format!("{} {} {}", p[0], p[1], p[2]))
+        .collect();
     let l = run(&format!(
         "Coordinate3 {{ point [ {} ] }}
          NurbsSurface {{ numUControlPoints 4 numVControlPoints 4
@@ -835,7 +1105,11 @@ fn nurbs_teapot_patch_lies_on_the_bezier_surface() {
         for i in 0..n {
             let (u, v) = (i as f32 / 32.0, j as f32 / 32.0);
             let got = m.positions[j * n + i];
-            assert!((got - eval(u, v)).length() < 1e-6, "({u},{v}): {got} vs {}", eval(u, v));
+            assert!(
+                (got - eval(u, v)).length() < 1e-6,
+                "({u},{v}): {got} vs {}",
+                eval(u, v)
+            );
             // Normals are ∂S/∂u × ∂S/∂v (finite differences agree).
             if (0.05..0.95).contains(&u) && (0.05..0.95).contains(&v) {
                 let h = 1e-3;
@@ -843,12 +1117,15 @@ fn nurbs_teapot_patch_lies_on_the_bezier_surface() {
                 let dv = eval(u, v + h) - eval(u, v - h);
                 let want = du.cross(dv).normalize();
                 let got_n = m.normals[j * n + i];
-                assert!(got_n.dot(want) > 0.9999, "normal at ({u},{v}): {got_n} vs {want}");
+                assert!(
+                    got_n.dot(want) > 0.9999,
+                    "normal at ({u},{v}): {got_n} vs {want}"
+                );
             }
         }
     }
     assert_eq!(l.stats.nurbs_surfaces, 1);
-    assert_eq!(l.desc.instances[0].sidedness, Sidedness::TwoSided);
+    assert_eq!(l.desc.instances[0].sidedness, Sidedness::AsIs);
 }
 
 #[test]
@@ -861,9 +1138,16 @@ fn rational_nurbs_from_coordinate4_is_exact_on_a_circle() {
            uKnotVector [ 0, 0, 0, 1, 1, 1 ] vKnotVector [ 0, 0, 1, 1 ] }}"
     ));
     let m = only_mesh(&l);
-    assert_eq!(m.positions.len(), 33 * 2, "a linear direction needs one segment");
+    assert_eq!(
+        m.positions.len(),
+        33 * 2,
+        "a linear direction needs one segment"
+    );
     for p in &m.positions {
-        assert!((p.x.hypot(p.y) - 1.0).abs() < 1e-6, "{p} is off the unit circle");
+        assert!(
+            (p.x.hypot(p.y) - 1.0).abs() < 1e-6,
+            "{p} is off the unit circle"
+        );
     }
     for n in &m.normals {
         assert!(n.z.abs() < 1e-5);
@@ -873,7 +1157,13 @@ fn rational_nurbs_from_coordinate4_is_exact_on_a_circle() {
                  NurbsSurface { numUControlPoints 2 numVControlPoints 2 uKnotVector [ 1, 0, 0, 1 ] vKnotVector [ 0, 0, 1, 1 ] }
                  Cube { }");
     assert_eq!(l.desc.instances.len(), 1);
-    assert!(l.warnings.iter().any(|w| w.contains("NurbsSurface skipped")), "{:?}", l.warnings);
+    assert!(
+        l.warnings
+            .iter()
+            .any(|w| w.contains("NurbsSurface skipped")),
+        "{:?}",
+        l.warnings
+    );
 }
 
 // ---------------------------------------------------------------- sharing, lights, camera
@@ -906,7 +1196,11 @@ fn used_meshes_are_stored_once_per_geometry_state() {
 #[test]
 fn lego_dog_draws_four_unique_shapes_86_times() {
     let path = Path::new(MODELS).join("toys/legoDog.iv");
-    assert!(path.is_file(), "sample model {} is missing (install the Inventor data)", path.display());
+    assert!(
+        path.is_file(),
+        "sample model {} is missing (install the Inventor data)",
+        path.display()
+    );
     let doc = inventor::read_file(&path, &Default::default()).expect("legoDog reads");
     let l = lower(&doc, &LowerOptions::default()).expect("legoDog lowers");
     assert_eq!(l.stats.shape_visits, 86);
@@ -928,11 +1222,18 @@ fn lights_are_scoped_by_separators_and_transformed() {
     let set = |i: usize| &l.desc.light_sets[sets[i] as usize];
     assert_eq!(set(0).len(), 1);
     assert_eq!(set(0)[0].color, Vec3::new(0.5, 0.25, 0.0));
-    assert!(matches!(set(0)[0].kind, LightKind::Directional { direction } if close(direction, -Vec3::Z)));
+    assert!(
+        matches!(set(0)[0].kind, LightKind::Directional { direction } if close(direction, -Vec3::Z))
+    );
     assert!(set(1).is_empty());
     assert_eq!(set(2).len(), 3);
     match set(2)[1].kind {
-        LightKind::Spot { position, direction, exponent, cut_off } => {
+        LightKind::Spot {
+            position,
+            direction,
+            exponent,
+            cut_off,
+        } => {
             assert_close(position, Vec3::X);
             assert_close(direction, -Vec3::X);
             assert_eq!(exponent, 64.0);
@@ -947,8 +1248,17 @@ fn lights_are_scoped_by_separators_and_transformed() {
     assert_eq!(l.desc.light_sets.len(), 4);
     // The headlight: on by default, off on request.
     assert_eq!(l.desc.headlight, Some(LowerOptions::default_headlight()));
-    let opts = LowerOptions { headlight: None, ..Default::default() };
-    assert_eq!(lower(&parse("Cube { }"), &opts).expect("lowers").desc.headlight, None);
+    let opts = LowerOptions {
+        headlight: None,
+        ..Default::default()
+    };
+    assert_eq!(
+        lower(&parse("Cube { }"), &opts)
+            .expect("lowers")
+            .desc
+            .headlight,
+        None
+    );
 }
 
 #[test]
@@ -961,7 +1271,10 @@ fn first_camera_in_traversal_order_with_its_model_matrix() {
                  Cube { }");
     let c = l.camera.expect("a camera");
     assert_close(c.position, Vec3::new(1.0, 0.0, 5.0));
-    assert_eq!(c.projection, render::Projection::Perspective { height_angle: 0.5 });
+    assert_eq!(
+        c.projection,
+        render::Projection::Perspective { height_angle: 0.5 }
+    );
     assert_eq!(c.mapping, render::ViewportMapping::LeaveAlone);
     assert_eq!(c.aspect_ratio, 2.0);
     // Looking along local −z rotated 90° about +y: along −x.
@@ -980,7 +1293,10 @@ fn env_files_set_camera_environment_and_headlight() {
          DirectionalLight { intensity 0.5 direction 0 0 -1 }",
     ))
     .expect("an env file");
-    assert_close(env.camera.expect("camera").position, Vec3::new(1.0, 2.0, 3.0));
+    assert_close(
+        env.camera.expect("camera").position,
+        Vec3::new(1.0, 2.0, 3.0),
+    );
     let e = env.environment.expect("environment");
     assert_eq!(e.ambient, Vec3::new(0.2, 0.3, 0.4));
     assert_eq!(e.fog, render::FogKind::Smoke);
@@ -988,22 +1304,40 @@ fn env_files_set_camera_environment_and_headlight() {
     let h = env.headlight.expect("headlight");
     assert_eq!(h.color, Vec3::splat(0.5));
     // No final DirectionalLight: headlight off. No label: not an env file.
-    let env = read_env(&parse("Label { label \"SoSceneViewer Environment v3.0\" } PerspectiveCamera { }"))
-        .expect("an env file");
+    let env = read_env(&parse(
+        "Label { label \"SoSceneViewer Environment v3.0\" } PerspectiveCamera { }",
+    ))
+    .expect("an env file");
     assert_eq!(env.headlight, None);
-    assert!(matches!(read_env(&parse("PerspectiveCamera { }")), Err(LowerError::NotAnEnvFile { .. })));
+    assert!(matches!(
+        read_env(&parse("PerspectiveCamera { }")),
+        Err(LowerError::NotAnEnvFile { .. })
+    ));
     // The sample env files.
     for name in ["chesschairs.env", "glider.env", "stagedancers.env"] {
         let path = Path::new(MODELS).join("scenes").join(name);
-        assert!(path.is_file(), "sample {} is missing (install the Inventor data)", path.display());
+        assert!(
+            path.is_file(),
+            "sample {} is missing (install the Inventor data)",
+            path.display()
+        );
         let doc = inventor::read_file(&path, &Default::default()).expect("env reads");
         let env = read_env(&doc).unwrap_or_else(|e| panic!("{name}: {e}"));
-        assert!(env.camera.is_some() && env.environment.is_some() && env.headlight.is_some(), "{name}");
+        assert!(
+            env.camera.is_some() && env.environment.is_some() && env.headlight.is_some(),
+            "{name}"
+        );
     }
-    let doc = inventor::read_file(&Path::new(MODELS).join("scenes/chesschairs.env"), &Default::default()).expect("reads");
+    let doc = inventor::read_file(
+        &Path::new(MODELS).join("scenes/chesschairs.env"),
+        &Default::default(),
+    )
+    .expect("reads");
     let h = read_env(&doc).expect("env").headlight.expect("headlight");
     assert!((h.color.x - 0.662791).abs() < 1e-6);
-    assert!(matches!(h.kind, LightKind::Directional { direction } if close(direction, Vec3::new(-0.285346, -0.0991256, -0.953285).normalize())));
+    assert!(
+        matches!(h.kind, LightKind::Directional { direction } if close(direction, Vec3::new(-0.285346, -0.0991256, -0.953285).normalize()))
+    );
 }
 
 // ---------------------------------------------------------------- budgets and errors
@@ -1019,25 +1353,80 @@ fn doubling_chain(levels: usize, group: &str, leaf: &str) -> String {
 #[test]
 fn budgets_are_checked_before_expanding() {
     let opts = LowerOptions::default();
-    let e = run_err("Array { numElements1 1000 numElements2 1000 numElements3 1000 Sphere { } }", &opts);
-    assert_eq!(e, LowerError::TooLarge { what: "instances", needed: 1_000_000_000, limit: opts.max_instances });
+    let e = run_err(
+        "Array { numElements1 1000 numElements2 1000 numElements3 1000 Sphere { } }",
+        &opts,
+    );
+    assert_eq!(
+        e,
+        LowerError::TooLarge {
+            what: "instances",
+            needed: 1_000_000_000,
+            limit: opts.max_instances
+        }
+    );
     let start = std::time::Instant::now();
     let e = run_err(&doubling_chain(40, "Group", "Sphere { }"), &opts);
-    assert!(matches!(e, LowerError::TooLarge { what: "instances", needed, .. } if needed >= 1 << 40), "{e}");
+    assert!(
+        matches!(e, LowerError::TooLarge { what: "instances", needed, .. } if needed >= 1 << 40),
+        "{e}"
+    );
     // A wide fan-out of Groups that only set state is bounded by node visits.
     let e = run_err(&doubling_chain(40, "Group", "Translation { }"), &opts);
-    assert!(matches!(e, LowerError::TooLarge { what: "node visits", .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            LowerError::TooLarge {
+                what: "node visits",
+                ..
+            }
+        ),
+        "{e}"
+    );
     // Separators that cannot affect anything are not walked at all.
     let l = run(&(doubling_chain(40, "Separator", "Material { }") + "Cube { }"));
     assert_eq!(l.stats.instances, 1);
-    assert!(start.elapsed().as_secs() < 20, "budget checks took {:?}", start.elapsed());
+    assert!(
+        start.elapsed().as_secs() < 20,
+        "budget checks took {:?}",
+        start.elapsed()
+    );
     // Triangles stored in meshes.
-    let small = LowerOptions { max_triangles: 2, ..Default::default() };
-    let e = run_err(&polygon_scene(&[[0., 0.], [1., 0.], [1., 1.], [0.5, 2.], [0., 1.]], ""), &small);
-    assert!(matches!(e, LowerError::TooLarge { what: "triangles", limit: 2, .. }), "{e}");
-    let few = LowerOptions { max_instances: 3, ..Default::default() };
+    let small = LowerOptions {
+        max_triangles: 2,
+        ..Default::default()
+    };
+    let e = run_err(
+        &polygon_scene(&[[0., 0.], [1., 0.], [1., 1.], [0.5, 2.], [0., 1.]], ""),
+        &small,
+    );
+    assert!(
+        matches!(
+            e,
+            LowerError::TooLarge {
+                what: "triangles",
+                limit: 2,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let few = LowerOptions {
+        max_instances: 3,
+        ..Default::default()
+    };
     let e = run_err("Array { numElements1 4 Cube { } }", &few);
-    assert!(matches!(e, LowerError::TooLarge { what: "instances", needed: 4, limit: 3 }), "{e}");
+    assert!(
+        matches!(
+            e,
+            LowerError::TooLarge {
+                what: "instances",
+                needed: 4,
+                limit: 3
+            }
+        ),
+        "{e}"
+    );
 }
 
 fn bare(class: &str, children: Vec<NodeId>) -> Node {
@@ -1059,7 +1448,13 @@ fn cycles_and_deep_chains_are_errors_not_hangs() {
     doc.nodes[sep.index()].children = vec![cube, sep];
     doc.roots = vec![sep];
     let e = lower(&doc, &LowerOptions::default()).expect_err("a cycle");
-    assert_eq!(e, LowerError::Cycle { class: "Separator".into(), name: Some("LOOP".into()) });
+    assert_eq!(
+        e,
+        LowerError::Cycle {
+            class: "Separator".into(),
+            name: Some("LOOP".into())
+        }
+    );
 
     let chain = |n: usize| {
         let mut doc = Document::default();
@@ -1071,7 +1466,10 @@ fn cycles_and_deep_chains_are_errors_not_hangs() {
         doc
     };
     assert!(lower(&chain(900), &LowerOptions::default()).is_ok());
-    assert!(matches!(lower(&chain(5000), &LowerOptions::default()), Err(LowerError::TooDeep { .. })));
+    assert!(matches!(
+        lower(&chain(5000), &LowerOptions::default()),
+        Err(LowerError::TooDeep { .. })
+    ));
 }
 
 #[test]
@@ -1082,12 +1480,24 @@ fn scenes_without_surfaces_say_what_was_skipped() {
         &LowerOptions::default(),
     );
     let msg = e.to_string();
-    assert!(msg.starts_with("the scene has no surfaces to render:"), "{msg}");
-    assert!(msg.contains("IndexedLineSet") && msg.contains("Text2"), "{msg}");
-    assert!(matches!(run_err("Separator { Material { } }", &LowerOptions::default()), LowerError::NoGeometry { .. }));
+    assert!(
+        msg.starts_with("the scene has no surfaces to render:"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("IndexedLineSet") && msg.contains("Text2"),
+        "{msg}"
+    );
+    assert!(matches!(
+        run_err("Separator { Material { } }", &LowerOptions::default()),
+        LowerError::NoGeometry { .. }
+    ));
     // Warnings are distinct, with counts.
     let l = run("Text2 { } Text2 { } Text2 { } Cube { }");
-    assert_eq!(l.warnings, ["Text2 skipped: text is not rendered (3 times)"]);
+    assert_eq!(
+        l.warnings,
+        ["Text2 skipped: text is not rendered (3 times)"]
+    );
 }
 
 // ---------------------------------------------------------------- the sample models
@@ -1112,6 +1522,45 @@ fn sample_files() -> Vec<PathBuf> {
     }
     out.sort();
     out
+}
+
+#[test]
+fn the_teapot_is_32_outward_facing_nurbs_patches() {
+    let path = Path::new(MODELS).join("household/teapot.iv");
+    assert!(
+        path.is_file(),
+        "sample model {} is missing (install the Inventor data)",
+        path.display()
+    );
+    let doc = inventor::read_file(&path, &Default::default()).expect("teapot reads");
+    let l = lower(&doc, &LowerOptions::default()).expect("teapot lowers");
+    assert_eq!(l.stats.nurbs_surfaces, 32);
+    assert_eq!(l.stats.instances, 32);
+    // Normals point away from the teapot's centre on most of its surface (the handle and spout
+    // are tubes whose own axes are elsewhere): ∂S/∂u × ∂S/∂v is the outside.
+    let all: Vec<(Vec3, Vec3)> = l
+        .desc
+        .instances
+        .iter()
+        .flat_map(|i| {
+            let Shape::Mesh(id) = i.shape else {
+                panic!("a mesh")
+            };
+            let m = &l.desc.meshes[id.0 as usize];
+            m.triangles
+                .iter()
+                .zip(&m.corner_normals)
+                .map(|(t, n)| (m.positions[t[0] as usize], m.normals[n[0] as usize]))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let centre = all.iter().map(|(p, _)| *p).sum::<Vec3>() / all.len() as f32;
+    let outward = all.iter().filter(|(p, n)| n.dot(*p - centre) > 0.0).count();
+    assert!(
+        outward as f32 > 0.7 * all.len() as f32,
+        "{outward} of {}",
+        all.len()
+    );
 }
 
 #[test]

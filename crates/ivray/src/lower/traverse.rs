@@ -1142,14 +1142,9 @@ impl<'a> Lowerer<'a> {
             return Ok(());
         };
         let material = base_material(st, &st.material);
-        // Which side of a NURBS surface is its front depends on how its control points were
-        // laid out (the teapot's normals point inwards); with an unknown ordering both sides
-        // are lit, as a viewer user would expect.
-        let side = match sidedness(st) {
-            Sidedness::AsIs => Sidedness::TwoSided,
-            s => s,
-        };
-        self.emit(Shape::Mesh(id), key, material, side, tris, st)
+        // The front is the side of ∂S/∂u × ∂S/∂v (OpenGL's GL_AUTO_NORMAL, outward on every
+        // teapot body patch); ShapeHints apply as to any shape.
+        self.emit(Shape::Mesh(id), key, material, sidedness(st), tris, st)
     }
 
     fn light_set(&mut self, st: &mut State<'a>) -> LightSetId {

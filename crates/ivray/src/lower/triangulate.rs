@@ -14,7 +14,7 @@ fn orient(a: DVec2, b: DVec2, c: DVec2) -> f64 {
 /// The polygon is projected onto a basis (u, v) with u × v = normal, where it winds
 /// counter-clockwise. An ear is a strictly convex vertex whose triangle contains no other
 /// vertex (points on its boundary count as inside, so a diagonal never passes through a
-/// vertex). When no ear exists, a collinear vertex is removed (it adds no area), and a
+/// vertex; only reflex and flat vertices need testing). When no ear exists, a collinear vertex is removed (it adds no area), and a
 /// self-intersecting polygon that has neither falls back to clipping any convex vertex. The
 /// triangle areas of a simple polygon therefore sum to its area and none lies outside it.
 pub(crate) fn ear_clip(points: &[DVec3], normal: DVec3, out: &mut Vec<[usize; 3]>) {
@@ -49,35 +49,52 @@ pub(crate) fn ear_clip(points: &[DVec3], normal: DVec3, out: &mut Vec<[usize; 3]
     let mut cur = 0usize;
     let mut misses = 0usize;
 
-    let is_ear = |a: usize, b: usize, c: usize, next: &[usize]| -> bool {
+    // Only reflex (or flat) vertices can lie inside a candidate ear when no vertex of a simple
+    // polygon does otherwise, so only they are tested. Clipping an ear only makes its
+    // neighbours more convex, so the set only shrinks; `watch[k]` drops k from it.
+    let mut watch: Vec<bool> = (0..n)
+        .map(|k| orient(p[prev[k]], p[k], p[next[k]]) <= eps)
+        .collect();
+    let mut watched: Vec<usize> = (0..n).filter(|&k| watch[k]).collect();
+
+    let is_ear = |a: usize, b: usize, c: usize, watch: &[bool], watched: &[usize]| -> bool {
         if orient(p[a], p[b], p[c]) <= eps {
             return false;
         }
-        let mut k = next[c];
-        while k != a {
+        watched.iter().all(|&k| {
+            if !watch[k] || k == a || k == b || k == c {
+                return true;
+            }
             let q = p[k];
             let coincident = q == p[a] || q == p[b] || q == p[c];
-            if !coincident
-                && orient(p[a], p[b], q) >= 0.0
-                && orient(p[b], p[c], q) >= 0.0
-                && orient(p[c], p[a], q) >= 0.0
-            {
-                return false;
-            }
-            k = next[k];
+            coincident
+                || orient(p[a], p[b], q) < 0.0
+                || orient(p[b], p[c], q) < 0.0
+                || orient(p[c], p[a], q) < 0.0
+        })
+    };
+    // After removing a vertex: it leaves the set, and its neighbours leave it once convex.
+    let update = |k: usize, prev: &[usize], next: &[usize], watch: &mut [bool]| {
+        if watch[k] && orient(p[prev[k]], p[k], p[next[k]]) > eps {
+            watch[k] = false;
         }
-        true
     };
 
     while remaining > 3 {
         let (a, b, c) = (prev[cur], cur, next[cur]);
-        if is_ear(a, b, c, &next) {
+        if is_ear(a, b, c, &watch, &watched) {
             out.push([a, b, c]);
             next[a] = c;
             prev[c] = a;
+            watch[b] = false;
+            update(a, &prev, &next, &mut watch);
+            update(c, &prev, &next, &mut watch);
             remaining -= 1;
             cur = a;
             misses = 0;
+            if watched.len() > 32 && watched.len() > 2 * remaining {
+                watched.retain(|&k| watch[k]);
+            }
             continue;
         }
         cur = c;
@@ -105,6 +122,9 @@ pub(crate) fn ear_clip(points: &[DVec3], normal: DVec3, out: &mut Vec<[usize; 3]
                     }
                     next[a] = c;
                     prev[c] = a;
+                    watch[b] = false;
+                    update(a, &prev, &next, &mut watch);
+                    update(c, &prev, &next, &mut watch);
                     remaining -= 1;
                     cur = a;
                     removed = true;
