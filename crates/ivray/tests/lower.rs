@@ -1140,8 +1140,8 @@ fn rational_nurbs_from_coordinate4_is_exact_on_a_circle() {
     let m = only_mesh(&l);
     assert_eq!(
         m.positions.len(),
-        33 * 2,
-        "a linear direction needs one segment"
+        33 * 9,
+        "a linear direction takes a quarter of the segments"
     );
     for p in &m.positions {
         assert!(
@@ -1152,6 +1152,17 @@ fn rational_nurbs_from_coordinate4_is_exact_on_a_circle() {
     for n in &m.normals {
         assert!(n.z.abs() < 1e-5);
     }
+    // IndexedNurbsSurface takes its control points through coordIndex.
+    let plain = run("Coordinate3 { point [ 0 0 0, 1 0 0, 0 1 0, 1 1 1 ] }
+                     NurbsSurface { numUControlPoints 2 numVControlPoints 2 uKnotVector [ 0, 0, 1, 1 ] vKnotVector [ 0, 0, 1, 1 ] }");
+    let indexed = run("Coordinate3 { point [ 1 1 1, 0 1 0, 1 0 0, 0 0 0 ] }
+                       IndexedNurbsSurface { numUControlPoints 2 numVControlPoints 2 coordIndex [ 3, 2, 1, 0 ]
+                         uKnotVector [ 0, 0, 1, 1 ] vKnotVector [ 0, 0, 1, 1 ] }");
+    assert_eq!(only_mesh(&plain).positions, only_mesh(&indexed).positions);
+    // That bilinear patch is twisted: its middle sample lies on the surface, not on a facet.
+    assert!(only_mesh(&plain)
+        .positions
+        .contains(&Vec3::new(0.5, 0.5, 0.25)));
     // Invalid knots are skipped with a warning, not a panic.
     let l = run("Coordinate3 { point [ 0 0 0, 1 0 0, 0 1 0, 1 1 0 ] }
                  NurbsSurface { numUControlPoints 2 numVControlPoints 2 uKnotVector [ 1, 0, 0, 1 ] vKnotVector [ 0, 0, 1, 1 ] }
@@ -1206,6 +1217,12 @@ fn lego_dog_draws_four_unique_shapes_86_times() {
     assert_eq!(l.stats.shape_visits, 86);
     assert_eq!(l.stats.instances, 86);
     assert_eq!(l.stats.unique_shapes, 4);
+    // Binary enums decode: its ShapeHints are COUNTERCLOCKWISE + SOLID.
+    assert!(l
+        .desc
+        .instances
+        .iter()
+        .all(|i| i.sidedness == Sidedness::CullBack));
 }
 
 #[test]

@@ -51,12 +51,18 @@ pub(crate) fn check(d: &Dir) -> Result<usize, String> {
     Ok(p)
 }
 
-/// The parameter samples of a direction: per non-empty knot span, `segments` steps (one for
-/// a linear direction), each with its span index.
+/// The parameter samples of a direction: per non-empty knot span, `segments` steps (a
+/// quarter of them for a linear direction), each with its span index.
 fn samples(d: &Dir, p: usize, segments: usize) -> Vec<(f64, usize)> {
     let k = d.knots;
     let spans: Vec<usize> = (p..d.count).filter(|&s| k[s] < k[s + 1]).collect();
-    let mut seg = if p == 1 { 1 } else { segments.max(1) };
+    // A linear direction is exact between knots along itself, but its quads are bilinear
+    // (twisted when the rulings are not coplanar): a quarter of the segments covers that.
+    let mut seg = if p == 1 {
+        (segments / 4).max(1)
+    } else {
+        segments.max(1)
+    };
     if spans.len() * seg > MAX_SAMPLES {
         seg = (MAX_SAMPLES / spans.len().max(1)).max(1);
     }
