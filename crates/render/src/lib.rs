@@ -1,12 +1,18 @@
 //! The render core: shapes, two-level BVH, cameras, lights, samplers, shading and film.
 //! No Inventor names and no I/O: the `ivray` crate lowers scenes into [`SceneDesc`].
 
+mod accel;
+mod bvh;
 mod camera;
 mod ray;
 mod sampler;
 mod scene;
 mod shade;
+mod shapes;
+mod triangle;
 
+pub use accel::{Scene, SceneError, SceneStats, SkipReason, SkippedInstance};
+pub use bvh::Aabb;
 pub use camera::{bounding_sphere, CameraError, RayGenerator};
 pub use ray::{Hit, Interaction, Ray};
 pub use sampler::{Sampler, SamplerError, SamplerKind, MAX_SPP};

@@ -1,0 +1,309 @@
+//! Render core throughput: BVH build time and primary-ray Mrays/s on a generated ~1M-triangle
+//! displaced sphere, single-threaded and on all cores.
+//!
+//! ```text
+//! cargo bench -p render --bench trace                       # default: 1M triangles, 1024² rays
+//! cargo bench -p render --bench trace -- --dump /tmp/ivb    # also write mesh, rays and hits
+//! cargo bench -p render --bench trace -- --lat 250 --image 512   # smaller
+//! ```
+//!
+//! Everything is seeded, so the mesh and the rays are the same on every run. `--dump DIR`
+//! writes raw little-endian files that an Embree script can load with numpy:
+//! `vertices.f32` (n×3), `indices.u32` (m×3, CCW), `rays.f32` (k×6: origin, unit direction),
+//! `hit_t.f32` (k; +inf on a miss) and `hit_prim.u32` (k; 0xFFFFFFFF on a miss), plus
+//! `meta.txt` with the counts.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use glam::{Affine3A, Vec3};
+use rayon::prelude::*;
+use render::{
+    Instance, LightSetId, Material, MaterialId, Mesh, MeshId, Ray, Scene, SceneDesc, Shape,
+    Sidedness,
+};
+
+struct Args {
+    lat: u32,
+    image: u32,
+    dump: Option<PathBuf>,
+    reps: u32,
+}
+
+fn args() -> Args {
+    let mut a = Args {
+        lat: 500,
+        image: 1024,
+        dump: None,
+        reps: 3,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(s) = it.next() {
+        let mut num = |name: &str| -> u32 {
+            it.next()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or_else(|| panic!("{name} needs a number"))
+        };
+        match s.as_str() {
+            "--lat" => a.lat = num("--lat").max(3),
+            "--image" => a.image = num("--image").max(1),
+            "--reps" => a.reps = num("--reps").max(1),
+            "--dump" => a.dump = Some(PathBuf::from(it.next().expect("--dump needs a folder"))),
+            // cargo bench passes --bench; ignore flags meant for the libtest harness.
+            _ => {}
+        }
+    }
+    a
+}
+
+/// SplitMix64: the seeded source of the displacement terms.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn f(&mut self) -> f32 {
+        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+/// A unit sphere with `lat` rings and `2·lat` segments (2·lat·(2·lat) − 2·(2·lat) + … ≈
+/// 4·lat² triangles), radially displaced by a seeded sum of sines so that the BVH sees an
+/// irregular surface.
+fn displaced_sphere(lat: u32) -> Mesh {
+    let lon = 2 * lat;
+    let mut rng = Rng(0x1_5EED);
+    let waves: Vec<(Vec3, f32, f32)> = (0..12)
+        .map(|k| {
+            let d = Vec3::new(rng.f() - 0.5, rng.f() - 0.5, rng.f() - 0.5).normalize_or(Vec3::X);
+            let freq = 2.0 + 6.0 * k as f32;
+            (
+                d * freq,
+                std::f32::consts::TAU * rng.f(),
+                0.08 / (1.0 + k as f32),
+            )
+        })
+        .collect();
+    let displace = |p: Vec3| {
+        let r = 1.0
+            + waves
+                .iter()
+                .map(|&(f, ph, a)| a * (f.dot(p) + ph).sin())
+                .sum::<f32>();
+        p * r
+    };
+    let mut m = Mesh::default();
+    // Pole vertices 0 (north) and 1 (south), then rings 1..lat−1 of `lon` vertices.
+    m.positions.push(displace(Vec3::Y));
+    m.positions.push(displace(Vec3::NEG_Y));
+    for i in 1..lat {
+        let theta = std::f32::consts::PI * i as f32 / lat as f32;
+        for j in 0..lon {
+            let phi = 2.0 * std::f32::consts::PI * j as f32 / lon as f32;
+            let p = Vec3::new(
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                -theta.sin() * phi.sin(),
+            );
+            m.positions.push(displace(p));
+        }
+    }
+    let v = |i: u32, j: u32| 2 + (i - 1) * lon + (j % lon);
+    for j in 0..lon {
+        m.triangles.push([0, v(1, j), v(1, j + 1)]);
+        m.triangles.push([1, v(lat - 1, j + 1), v(lat - 1, j)]);
+    }
+    for i in 1..lat - 1 {
+        for j in 0..lon {
+            m.triangles.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
+            m.triangles.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
+        }
+    }
+    m
+}
+
+/// Pinhole camera at (0, 0.3, 3.2) looking at the origin, 40° vertical field of view:
+/// the sphere fills most of the frame, the corners miss. One ray through each pixel centre.
+fn primary_rays(w: u32) -> Vec<Ray> {
+    let eye = Vec3::new(0.0, 0.3, 3.2);
+    let fwd = (-eye).normalize();
+    let right = fwd.cross(Vec3::Y).normalize();
+    let up = right.cross(fwd);
+    let half = (20f32).to_radians().tan();
+    let mut rays = Vec::with_capacity((w * w) as usize);
+    for y in 0..w {
+        for x in 0..w {
+            let sx = (2.0 * (x as f32 + 0.5) / w as f32 - 1.0) * half;
+            let sy = (1.0 - 2.0 * (y as f32 + 0.5) / w as f32) * half;
+            rays.push(Ray::new(eye, (fwd + sx * right + sy * up).normalize()));
+        }
+    }
+    rays
+}
+
+fn best_of<F: FnMut() -> f64>(reps: u32, mut f: F) -> f64 {
+    (0..reps).map(|_| f()).fold(f64::INFINITY, f64::min)
+}
+
+fn write_raw(dir: &std::path::Path, name: &str, bytes: &[u8]) {
+    let mut f = std::fs::File::create(dir.join(name)).expect("create dump file");
+    f.write_all(bytes).expect("write dump file");
+}
+
+fn main() {
+    let a = args();
+    let t0 = Instant::now();
+    let mesh = displaced_sphere(a.lat);
+    let gen_s = t0.elapsed().as_secs_f64();
+    let tris = mesh.triangles.len();
+    let rays = primary_rays(a.image);
+
+    let desc = SceneDesc {
+        meshes: vec![mesh],
+        materials: vec![Material::default()],
+        instances: vec![Instance {
+            shape: Shape::Mesh(MeshId(0)),
+            world_from_object: Affine3A::IDENTITY,
+            material: MaterialId(0),
+            lights: LightSetId(0),
+            sidedness: Sidedness::AsIs,
+        }],
+        ..SceneDesc::default()
+    };
+    let mut build_s = f64::INFINITY;
+    let mut scene = None;
+    for _ in 0..a.reps {
+        let d = desc.clone();
+        let t = Instant::now();
+        let s = Scene::build(d).expect("bench scene builds");
+        build_s = build_s.min(t.elapsed().as_secs_f64());
+        scene = Some(s);
+    }
+    let scene = scene.expect("built at least once");
+    let st = *scene.stats();
+
+    let trace_one = |r: &Ray| scene.intersect(r, 0.0, f32::INFINITY);
+    // Warm up caches and the rayon pool once.
+    let hits: Vec<_> = rays.par_iter().map(trace_one).collect();
+    let n_hit = hits.iter().filter(|h| h.is_some()).count();
+    let sum_t: f64 = hits.iter().flatten().map(|h| h.t as f64).sum();
+
+    let single = best_of(a.reps, || {
+        let t = Instant::now();
+        let mut acc = 0u32;
+        for r in &rays {
+            acc = acc.wrapping_add(trace_one(r).map_or(0, |h| h.prim));
+        }
+        std::hint::black_box(acc);
+        t.elapsed().as_secs_f64()
+    });
+    let multi = best_of(a.reps, || {
+        let t = Instant::now();
+        let acc: u64 = rays
+            .par_chunks(1024)
+            .map(|c| {
+                c.iter()
+                    .map(|r| trace_one(r).map_or(0, |h| h.prim as u64))
+                    .sum::<u64>()
+            })
+            .sum();
+        std::hint::black_box(acc);
+        t.elapsed().as_secs_f64()
+    });
+    let occl_single = best_of(a.reps, || {
+        let t = Instant::now();
+        let n = rays
+            .iter()
+            .filter(|r| scene.occluded(r, 0.0, f32::INFINITY))
+            .count();
+        std::hint::black_box(n);
+        t.elapsed().as_secs_f64()
+    });
+
+    let mr = |s: f64| rays.len() as f64 / s / 1e6;
+    println!(
+        "render core trace bench (displaced sphere, --lat {}, --image {})",
+        a.lat, a.image
+    );
+    println!(
+        "  triangles        {tris} ({} kept, {} degenerate)",
+        st.triangles_unique, st.degenerate_triangles
+    );
+    println!("  mesh generation  {:.1} ms", gen_s * 1e3);
+    println!(
+        "  BVH build        {:.1} ms (best of {}, {} threads)",
+        build_s * 1e3,
+        a.reps,
+        rayon::current_num_threads()
+    );
+    println!(
+        "  BVH nodes        {} (depth {})",
+        st.mesh_nodes, st.max_depth
+    );
+    println!(
+        "  bytes/triangle   {:.1}",
+        st.accel_bytes as f64 / st.triangles_unique.max(1) as f64
+    );
+    println!(
+        "  rays             {} ({} hit, mean t {:.6})",
+        rays.len(),
+        n_hit,
+        sum_t / n_hit.max(1) as f64
+    );
+    println!("  closest hit, 1 thread   {:.2} Mrays/s", mr(single));
+    println!(
+        "  closest hit, {} threads  {:.2} Mrays/s",
+        rayon::current_num_threads(),
+        mr(multi)
+    );
+    println!("  any hit, 1 thread       {:.2} Mrays/s", mr(occl_single));
+
+    if let Some(dir) = a.dump {
+        std::fs::create_dir_all(&dir).expect("create dump folder");
+        let m = &scene.desc().meshes[0];
+        let f32s = |v: &mut Vec<u8>, x: f32| v.extend_from_slice(&x.to_le_bytes());
+        let mut b = Vec::new();
+        for p in &m.positions {
+            for c in p.to_array() {
+                f32s(&mut b, c);
+            }
+        }
+        write_raw(&dir, "vertices.f32", &b);
+        let mut b = Vec::new();
+        for t in &m.triangles {
+            for i in t {
+                b.extend_from_slice(&i.to_le_bytes());
+            }
+        }
+        write_raw(&dir, "indices.u32", &b);
+        let mut b = Vec::new();
+        for r in &rays {
+            for c in r.origin.to_array().into_iter().chain(r.dir.to_array()) {
+                f32s(&mut b, c);
+            }
+        }
+        write_raw(&dir, "rays.f32", &b);
+        let mut bt = Vec::new();
+        let mut bp = Vec::new();
+        for h in &hits {
+            f32s(&mut bt, h.map_or(f32::INFINITY, |h| h.t));
+            bp.extend_from_slice(&h.map_or(u32::MAX, |h| h.prim).to_le_bytes());
+        }
+        write_raw(&dir, "hit_t.f32", &bt);
+        write_raw(&dir, "hit_prim.u32", &bp);
+        let meta = format!(
+            "vertices {}\ntriangles {}\nrays {}\nray_layout ox oy oz dx dy dz (f32 le), t in (0, inf)\n",
+            m.positions.len(),
+            m.triangles.len(),
+            rays.len()
+        );
+        write_raw(&dir, "meta.txt", meta.as_bytes());
+        println!("  dumped to {}", dir.display());
+    }
+}

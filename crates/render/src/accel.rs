@@ -1,0 +1,770 @@
+//! The immutable, queryable scene: a two-level BVH over a [`SceneDesc`].
+//!
+//! Bottom level: one BVH per mesh, over its triangles in object space, shared by every
+//! instance of the mesh (a mesh `USE`d twice is stored once). Top level: a BVH over the world
+//! boxes of the instances; analytic shapes are leaves of the top level. A query transforms the
+//! ray into each candidate instance's object space (direction not renormalised, so `t` is
+//! comparable across instances) and keeps the closest hit; ties on exactly equal `t` go to
+//! the lower instance index, then the lower primitive index (Coin's picking rule).
+
+use std::fmt;
+
+use glam::{Affine3A, Mat3A, Vec3};
+use rayon::prelude::*;
+
+use crate::bvh::{Aabb, BuildParams, Bvh};
+use crate::ray::{Hit, Interaction, Ray};
+use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
+use crate::shapes::Analytic;
+use crate::triangle::{self, Tri, TriRay};
+
+/// Why [`Scene::build`] refused a scene description.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum SceneError {
+    /// Nothing to render: no instance, or every instance was skipped.
+    Empty {
+        /// Instances in the description.
+        instances: usize,
+        /// Of those, skipped as degenerate (see [`Scene::skipped`]).
+        skipped: usize,
+    },
+    /// An instance names a mesh that is not in [`SceneDesc::meshes`].
+    MeshOutOfRange {
+        instance: u32,
+        mesh: u32,
+        meshes: usize,
+    },
+    /// An instance names a material that is not in [`SceneDesc::materials`].
+    MaterialOutOfRange {
+        instance: u32,
+        material: u32,
+        materials: usize,
+    },
+    /// A per-corner attribute list of a mesh does not have one entry per triangle.
+    AttributeCount {
+        mesh: u32,
+        attribute: &'static str,
+        expected: usize,
+        actual: usize,
+    },
+}
+
+impl fmt::Display for SceneError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SceneError::Empty { instances: 0, .. } => write!(f, "the scene has no shapes"),
+            SceneError::Empty { instances, skipped } => write!(
+                f,
+                "the scene has no renderable shapes ({skipped} of {instances} instances skipped \
+                 as degenerate)"
+            ),
+            SceneError::MeshOutOfRange {
+                instance,
+                mesh,
+                meshes,
+            } => {
+                write!(
+                    f,
+                    "instance {instance} uses mesh {mesh}, but the scene has {meshes} meshes"
+                )
+            }
+            SceneError::MaterialOutOfRange {
+                instance,
+                material,
+                materials,
+            } => write!(
+                f,
+                "instance {instance} uses material {material}, but the scene has {materials} \
+                 materials"
+            ),
+            SceneError::AttributeCount {
+                mesh,
+                attribute,
+                expected,
+                actual,
+            } => write!(
+                f,
+                "mesh {mesh}: {attribute} has {actual} entries, expected one per triangle \
+                 ({expected})"
+            ),
+        }
+    }
+}
+
+impl std::error::Error for SceneError {}
+
+/// Why an instance was left out of the scene (it is then never hit).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SkipReason {
+    /// `world_from_object` holds NaN or ±∞.
+    NonFiniteTransform,
+    /// `world_from_object` has no (finite) inverse.
+    SingularTransform,
+    /// A size is zero or NaN, or no part is enabled.
+    DegenerateShape,
+    /// The mesh has no triangle left after dropping degenerate ones.
+    EmptyMesh,
+}
+
+/// One instance left out by [`Scene::build`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SkippedInstance {
+    /// Index into [`SceneDesc::instances`].
+    pub instance: u32,
+    pub reason: SkipReason,
+}
+
+/// Sizes of the built scene, for the CLI's statistics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SceneStats {
+    /// Instances in the scene (skipped ones not counted).
+    pub instances: usize,
+    /// Instances left out (see [`Scene::skipped`]).
+    pub skipped_instances: usize,
+    /// Instances of analytic shapes.
+    pub analytic_instances: usize,
+    /// Instances of meshes.
+    pub mesh_instances: usize,
+    /// Meshes built (each once, however many instances use it).
+    pub meshes: usize,
+    /// Triangles stored, each mesh counted once.
+    pub triangles_unique: usize,
+    /// Triangles as placed in the world: each mesh counted once per instance.
+    pub triangles_instanced: usize,
+    /// Triangles dropped while building (zero area, NaN or ±∞ vertices, indices out of
+    /// range), each mesh counted once.
+    pub degenerate_triangles: usize,
+    /// Nodes of the top-level BVH.
+    pub top_nodes: usize,
+    /// Nodes of all mesh BVHs together.
+    pub mesh_nodes: usize,
+    /// Deepest BVH (top and mesh levels counted separately).
+    pub max_depth: u32,
+    /// Bytes of the acceleration structures (nodes, leaf triangles, instance records); the
+    /// description's own arrays are not counted.
+    pub accel_bytes: usize,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Kind {
+    Analytic(Analytic),
+    /// Index into `Scene::meshes`.
+    Mesh(u32),
+}
+
+/// An instance as the traversal needs it.
+#[derive(Clone, Copy, Debug)]
+struct Placed {
+    object_from_world: Affine3A,
+    kind: Kind,
+    cull_back: bool,
+    /// Index into [`SceneDesc::instances`].
+    index: u32,
+}
+
+/// A mesh's BVH and its triangles in leaf order.
+#[derive(Debug, Default)]
+struct MeshAccel {
+    bvh: Bvh,
+    tris: Vec<Tri>,
+    dropped: usize,
+}
+
+/// A scene ready for ray queries: the description plus its two-level BVH. Immutable; share it
+/// between threads by reference.
+#[derive(Debug)]
+pub struct Scene {
+    desc: SceneDesc,
+    top: Bvh,
+    /// Instances in top-level leaf order.
+    placed: Vec<Placed>,
+    /// For each description instance, its position in `placed`, or `u32::MAX` if skipped.
+    slot: Vec<u32>,
+    /// Per instance of the description: the inverse transpose of its linear part, mapping
+    /// object-space normals to world space.
+    world_normal_from_object: Vec<Mat3A>,
+    /// Built meshes (only those some instance uses).
+    meshes: Vec<MeshAccel>,
+    skipped: Vec<SkippedInstance>,
+    stats: SceneStats,
+}
+
+/// The closest hit so far; `(t, instance, prim)` compared lexicographically so that exact
+/// ties are resolved the same way whatever order the traversal visits instances in.
+#[derive(Clone, Copy)]
+struct Best {
+    t: f32,
+    instance: u32,
+    prim: u32,
+    u: f32,
+    v: f32,
+    found: bool,
+}
+
+impl Best {
+    /// Starts at `(t_max, 0, 0)`, which no hit at exactly `t_max` beats: the range is open.
+    fn new(t_max: f32) -> Best {
+        Best {
+            t: t_max,
+            instance: 0,
+            prim: 0,
+            u: 0.0,
+            v: 0.0,
+            found: false,
+        }
+    }
+
+    #[inline(always)]
+    fn offer(&mut self, t: f32, instance: u32, prim: u32, u: f32, v: f32) -> bool {
+        if t < self.t || (t == self.t && (instance, prim) < (self.instance, self.prim)) {
+            *self = Best {
+                t,
+                instance,
+                prim,
+                u,
+                v,
+                found: true,
+            };
+            true
+        } else {
+            false
+        }
+    }
+}
+
+/// Checks a transform and returns `object_from_world`.
+fn invert(world_from_object: &Affine3A) -> Result<Affine3A, SkipReason> {
+    let m = world_from_object;
+    if !(m.matrix3.is_finite() && m.translation.is_finite()) {
+        return Err(SkipReason::NonFiniteTransform);
+    }
+    let det = m.matrix3.determinant();
+    // Compare the determinant with the product of the column lengths (the largest it can
+    // be): a ratio this small means the columns are parallel to f32 precision.
+    let scale = m.matrix3.x_axis.length() * m.matrix3.y_axis.length() * m.matrix3.z_axis.length();
+    if !det.is_normal() || det.abs() <= scale * 1e-12 {
+        return Err(SkipReason::SingularTransform);
+    }
+    let inv = m.inverse();
+    if !(inv.matrix3.is_finite() && inv.translation.is_finite()) {
+        return Err(SkipReason::SingularTransform);
+    }
+    Ok(inv)
+}
+
+/// Validates an analytic shape. Negative sizes are taken by magnitude (an Inventor file may
+/// say `width -2`); zero or NaN sizes, or no enabled part, make it degenerate.
+fn analytic(shape: &Shape) -> Option<Analytic> {
+    let ok = |x: f32| x.is_finite() && x != 0.0;
+    match *shape {
+        Shape::Sphere { radius } => ok(radius).then_some(Analytic::Sphere {
+            radius: radius.abs(),
+        }),
+        Shape::Cuboid { half } => {
+            let half = half.abs();
+            (half.is_finite() && half.max_element() > 0.0).then_some(Analytic::Cuboid { half })
+        }
+        Shape::Cone(mut c) => {
+            c.bottom_radius = c.bottom_radius.abs();
+            c.height = c.height.abs();
+            c.parts &= Cone::SIDES | Cone::BOTTOM;
+            (ok(c.bottom_radius) && ok(c.height) && c.parts != 0).then_some(Analytic::Cone(c))
+        }
+        Shape::Cylinder(mut c) => {
+            c.radius = c.radius.abs();
+            c.height = c.height.abs();
+            c.parts &= Cylinder::SIDES | Cylinder::TOP | Cylinder::BOTTOM;
+            (ok(c.radius) && ok(c.height) && c.parts != 0).then_some(Analytic::Cylinder(c))
+        }
+        Shape::Mesh(_) => None,
+    }
+}
+
+fn check_mesh(id: usize, mesh: &Mesh) -> Result<(), SceneError> {
+    let n = mesh.triangles.len();
+    for (attribute, len) in [
+        ("corner_normals", mesh.corner_normals.len()),
+        ("corner_colors", mesh.corner_colors.len()),
+    ] {
+        if len != 0 && len != n {
+            return Err(SceneError::AttributeCount {
+                mesh: id as u32,
+                attribute,
+                expected: n,
+                actual: len,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Builds a mesh's BVH, dropping triangles with an index out of range, a non-finite vertex,
+/// or zero area (their cross product is exactly zero: they can never be hit).
+fn build_mesh(mesh: &Mesh) -> MeshAccel {
+    let mut tris = Vec::with_capacity(mesh.triangles.len());
+    for (i, idx) in mesh.triangles.iter().enumerate() {
+        let [Some(a), Some(b), Some(c)] = idx.map(|k| mesh.positions.get(k as usize).copied())
+        else {
+            continue;
+        };
+        if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+            continue;
+        }
+        let n = (b - a).cross(c - a);
+        if n == Vec3::ZERO || !n.is_finite() {
+            continue;
+        }
+        tris.push(Tri {
+            v: [a.to_array(), b.to_array(), c.to_array()],
+            prim: i as u32,
+        });
+    }
+    let dropped = mesh.triangles.len() - tris.len();
+    let boxes: Vec<Aabb> = tris
+        .iter()
+        .map(|t| Aabb::from_points(t.v.iter().map(|&p| Vec3::from(p))))
+        .collect();
+    let bvh = Bvh::build(&boxes, BuildParams::TRIANGLES);
+    let tris = bvh.order.iter().map(|&i| tris[i as usize]).collect();
+    MeshAccel { bvh, tris, dropped }
+}
+
+impl Scene {
+    /// Builds the acceleration structures. Instances with a non-invertible or non-finite
+    /// transform, degenerate sizes or only degenerate triangles are skipped and listed in
+    /// [`Scene::skipped`]; degenerate triangles are dropped and counted in the stats.
+    ///
+    /// # Errors
+    /// [`SceneError::Empty`] when no instance is left; [`SceneError::MeshOutOfRange`],
+    /// [`SceneError::MaterialOutOfRange`] and [`SceneError::AttributeCount`] for an
+    /// inconsistent description.
+    pub fn build(desc: SceneDesc) -> Result<Scene, SceneError> {
+        for (i, inst) in desc.instances.iter().enumerate() {
+            if let Shape::Mesh(m) = inst.shape {
+                if m.0 as usize >= desc.meshes.len() {
+                    return Err(SceneError::MeshOutOfRange {
+                        instance: i as u32,
+                        mesh: m.0,
+                        meshes: desc.meshes.len(),
+                    });
+                }
+            }
+            if inst.material.0 as usize >= desc.materials.len() {
+                return Err(SceneError::MaterialOutOfRange {
+                    instance: i as u32,
+                    material: inst.material.0,
+                    materials: desc.materials.len(),
+                });
+            }
+        }
+        for (i, m) in desc.meshes.iter().enumerate() {
+            check_mesh(i, m)?;
+        }
+
+        // Build each used mesh once, in parallel.
+        let mut mesh_slot = vec![u32::MAX; desc.meshes.len()];
+        let mut used = Vec::new();
+        for inst in &desc.instances {
+            if let Shape::Mesh(m) = inst.shape {
+                let s = &mut mesh_slot[m.0 as usize];
+                if *s == u32::MAX {
+                    *s = used.len() as u32;
+                    used.push(m.0 as usize);
+                }
+            }
+        }
+        let meshes: Vec<MeshAccel> = used
+            .par_iter()
+            .map(|&m| build_mesh(&desc.meshes[m]))
+            .collect();
+
+        let mut stats = SceneStats::default();
+        let mut skipped = Vec::new();
+        let mut placed = Vec::with_capacity(desc.instances.len());
+        let mut boxes = Vec::with_capacity(desc.instances.len());
+        let mut world_normal_from_object = Vec::with_capacity(desc.instances.len());
+        for (i, inst) in desc.instances.iter().enumerate() {
+            let skip = |reason| SkippedInstance {
+                instance: i as u32,
+                reason,
+            };
+            let inv = invert(&inst.world_from_object);
+            world_normal_from_object.push(
+                inv.map(|m| m.matrix3.transpose())
+                    .unwrap_or(Mat3A::IDENTITY),
+            );
+            let object_from_world = match inv {
+                Ok(m) => m,
+                Err(reason) => {
+                    skipped.push(skip(reason));
+                    continue;
+                }
+            };
+            let (kind, object_box) = match inst.shape {
+                Shape::Mesh(m) => {
+                    let slot = mesh_slot[m.0 as usize];
+                    let mesh = &meshes[slot as usize];
+                    if mesh.tris.is_empty() {
+                        skipped.push(skip(SkipReason::EmptyMesh));
+                        continue;
+                    }
+                    stats.mesh_instances += 1;
+                    stats.triangles_instanced += mesh.tris.len();
+                    (Kind::Mesh(slot), mesh.bvh.bounds())
+                }
+                ref shape => match analytic(shape) {
+                    Some(a) => {
+                        stats.analytic_instances += 1;
+                        (Kind::Analytic(a), a.bounds())
+                    }
+                    None => {
+                        skipped.push(skip(SkipReason::DegenerateShape));
+                        continue;
+                    }
+                },
+            };
+            let world_box = object_box.transformed(&inst.world_from_object);
+            if world_box.is_empty() || !world_box.min.is_finite() || !world_box.max.is_finite() {
+                skipped.push(skip(SkipReason::NonFiniteTransform));
+                continue;
+            }
+            boxes.push(world_box);
+            placed.push(Placed {
+                object_from_world,
+                kind,
+                cull_back: inst.sidedness == Sidedness::CullBack,
+                index: i as u32,
+            });
+        }
+        if placed.is_empty() {
+            return Err(SceneError::Empty {
+                instances: desc.instances.len(),
+                skipped: skipped.len(),
+            });
+        }
+
+        let top = Bvh::build(&boxes, BuildParams::INSTANCES);
+        let placed: Vec<Placed> = top.order.iter().map(|&i| placed[i as usize]).collect();
+        let mut slot = vec![u32::MAX; desc.instances.len()];
+        for (k, p) in placed.iter().enumerate() {
+            slot[p.index as usize] = k as u32;
+        }
+
+        stats.instances = placed.len();
+        stats.skipped_instances = skipped.len();
+        stats.meshes = meshes.len();
+        stats.triangles_unique = meshes.iter().map(|m| m.tris.len()).sum();
+        stats.degenerate_triangles = meshes.iter().map(|m| m.dropped).sum();
+        stats.top_nodes = top.nodes.len();
+        stats.mesh_nodes = meshes.iter().map(|m| m.bvh.nodes.len()).sum();
+        stats.max_depth = meshes.iter().map(|m| m.bvh.depth).fold(top.depth, u32::max);
+        stats.accel_bytes = (stats.top_nodes + stats.mesh_nodes)
+            * std::mem::size_of::<crate::bvh::Node>()
+            + stats.triangles_unique * std::mem::size_of::<Tri>()
+            + placed.len() * (std::mem::size_of::<Placed>() + 4)
+            + world_normal_from_object.len() * std::mem::size_of::<Mat3A>();
+
+        Ok(Scene {
+            desc,
+            top,
+            placed,
+            slot,
+            world_normal_from_object,
+            meshes,
+            skipped,
+            stats,
+        })
+    }
+
+    /// The description the scene was built from.
+    pub fn desc(&self) -> &SceneDesc {
+        &self.desc
+    }
+
+    /// Instances left out by [`Scene::build`], in description order.
+    pub fn skipped(&self) -> &[SkippedInstance] {
+        &self.skipped
+    }
+
+    /// Sizes of the built structures.
+    pub fn stats(&self) -> &SceneStats {
+        &self.stats
+    }
+
+    /// World box of all instances (their object boxes' transformed corners).
+    pub fn bounds(&self) -> Aabb {
+        self.top.bounds()
+    }
+
+    /// The closest hit with `t_min < t < t_max`, or `None`. `ray.dir` need not be unit: `t`
+    /// is in its units. On exactly equal `t` the lower instance index wins, then the lower
+    /// primitive. A ray with a NaN, infinite or zero direction hits nothing.
+    #[inline]
+    pub fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+        if !valid(ray) {
+            return None;
+        }
+        let mut best = Best::new(t_max);
+        let rb = crate::bvh::RayBox::new(ray.origin, ray.dir);
+        let mut tm = t_max;
+        self.top.traverse(&rb, t_min, &mut tm, |first, count, tm| {
+            for p in &self.placed[first as usize..(first + count) as usize] {
+                self.intersect_placed(p, ray, t_min, &mut best);
+            }
+            *tm = best.t;
+            false
+        });
+        best.found.then(|| self.finish(ray, &best))
+    }
+
+    /// The winner's [`Hit`]; analytic shapes get their surface coordinates only here.
+    fn finish(&self, ray: &Ray, best: &Best) -> Hit {
+        let mut hit = Hit {
+            t: best.t,
+            instance: best.instance,
+            prim: best.prim,
+            u: best.u,
+            v: best.v,
+        };
+        if let Some(p) = self.placed_of(hit.instance) {
+            if let Kind::Analytic(a) = p.kind {
+                let o = p.object_from_world.transform_point3(ray.origin);
+                let d = p.object_from_world.transform_vector3(ray.dir);
+                let (_, _, uv) = a.surface(o + hit.t * d, hit.prim);
+                [hit.u, hit.v] = uv;
+            }
+        }
+        hit
+    }
+
+    /// True when anything is hit with `t_min < t < t_max` (shadow rays). Stops at the first
+    /// hit found.
+    #[inline]
+    pub fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+        if !valid(ray) {
+            return false;
+        }
+        let rb = crate::bvh::RayBox::new(ray.origin, ray.dir);
+        let mut tm = t_max;
+        let mut hit = false;
+        self.top.traverse(&rb, t_min, &mut tm, |first, count, _| {
+            for p in &self.placed[first as usize..(first + count) as usize] {
+                if self.occluded_placed(p, ray, t_min, t_max) {
+                    hit = true;
+                    return true;
+                }
+            }
+            false
+        });
+        hit
+    }
+
+    /// The same answer as [`Scene::intersect`] without the BVHs: every primitive of every
+    /// instance is tested. A reference for tests; far too slow for rendering.
+    pub fn intersect_brute_force(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+        if !valid(ray) {
+            return None;
+        }
+        let mut best = Best::new(t_max);
+        for p in &self.placed {
+            let o = p.object_from_world.transform_point3(ray.origin);
+            let d = p.object_from_world.transform_vector3(ray.dir);
+            match p.kind {
+                Kind::Analytic(a) => {
+                    if let Some((t, prim)) = a.intersect(o, d, t_min, best.t, p.cull_back) {
+                        best.offer(t, p.index, prim, 0.0, 0.0);
+                    }
+                }
+                Kind::Mesh(m) => {
+                    let tr = TriRay::new(o, d);
+                    for tri in &self.meshes[m as usize].tris {
+                        if let Some(h) = triangle::intersect(&tr, tri, t_min, best.t, p.cull_back) {
+                            best.offer(h.t, p.index, tri.prim, h.u, h.v);
+                        }
+                    }
+                }
+            }
+        }
+        best.found.then(|| self.finish(ray, &best))
+    }
+
+    fn placed_of(&self, instance: u32) -> Option<&Placed> {
+        let s = *self.slot.get(instance as usize)?;
+        self.placed.get(s as usize)
+    }
+
+    #[inline(always)]
+    fn intersect_placed(&self, p: &Placed, ray: &Ray, t_min: f32, best: &mut Best) {
+        let o = p.object_from_world.transform_point3(ray.origin);
+        let d = p.object_from_world.transform_vector3(ray.dir);
+        match p.kind {
+            Kind::Analytic(a) => {
+                if let Some((t, prim)) = a.intersect(o, d, t_min, best.t, p.cull_back) {
+                    best.offer(t, p.index, prim, 0.0, 0.0);
+                }
+            }
+            Kind::Mesh(m) => {
+                let mesh = &self.meshes[m as usize];
+                let rb = crate::bvh::RayBox::new(o, d);
+                let tr = TriRay::new(o, d);
+                let mut tm = best.t;
+                mesh.bvh.traverse(&rb, t_min, &mut tm, |first, count, tm| {
+                    for tri in &mesh.tris[first as usize..(first + count) as usize] {
+                        if let Some(h) = triangle::intersect(&tr, tri, t_min, *tm, p.cull_back) {
+                            if best.offer(h.t, p.index, tri.prim, h.u, h.v) {
+                                *tm = h.t;
+                            }
+                        }
+                    }
+                    false
+                });
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn occluded_placed(&self, p: &Placed, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+        let o = p.object_from_world.transform_point3(ray.origin);
+        let d = p.object_from_world.transform_vector3(ray.dir);
+        match p.kind {
+            Kind::Analytic(a) => {
+                matches!(a.intersect(o, d, t_min, t_max, p.cull_back), Some((t, _)) if t < t_max)
+            }
+            Kind::Mesh(m) => {
+                let mesh = &self.meshes[m as usize];
+                let rb = crate::bvh::RayBox::new(o, d);
+                let tr = TriRay::new(o, d);
+                let mut tm = t_max;
+                let mut hit = false;
+                mesh.bvh.traverse(&rb, t_min, &mut tm, |first, count, _| {
+                    for tri in &mesh.tris[first as usize..(first + count) as usize] {
+                        if let Some(h) = triangle::intersect(&tr, tri, t_min, t_max, p.cull_back) {
+                            if h.t < t_max {
+                                hit = true;
+                                return true;
+                            }
+                        }
+                    }
+                    false
+                });
+                hit
+            }
+        }
+    }
+
+    /// The full surface record of a hit returned by [`Scene::intersect`] for `ray`: world
+    /// point, unit geometric and shading normals (object-space normals mapped by the inverse
+    /// transpose of `world_from_object`, then normalised), and the colour after bindings:
+    /// per-corner colours interpolated, or the material's per-part colour for analytic shapes
+    /// (cycling when the list is shorter than the parts), or its diffuse and transparency.
+    ///
+    /// The geometric normal is the surface's front: outward for analytic shapes, the side of
+    /// the CCW normal `(v1−v0)×(v2−v0)` for triangles (the side whose dot product with a
+    /// front-facing ray is negative in every space). A hit that does not belong to this scene
+    /// gets a record facing the ray with the default colour.
+    pub fn interaction(&self, ray: &Ray, hit: &Hit) -> Interaction {
+        let fallback = || {
+            let n = (-ray.dir).normalize_or(Vec3::Z);
+            let m = crate::scene::Material::default();
+            Interaction {
+                p: ray.at(hit.t),
+                n_geom: n,
+                n_shading: n,
+                color: [m.diffuse.x, m.diffuse.y, m.diffuse.z, m.transparency],
+                instance: hit.instance,
+            }
+        };
+        let (Some(p), Some(inst)) = (
+            self.placed_of(hit.instance),
+            self.desc.instances.get(hit.instance as usize),
+        ) else {
+            return fallback();
+        };
+        let normal_m = self.world_normal_from_object[hit.instance as usize];
+        let to_world_n = |n: Vec3| (normal_m * n).normalize_or_zero();
+        let material = self.desc.materials.get(inst.material.0 as usize);
+        let base = material.map_or([0.8, 0.8, 0.8, 0.0], |m| {
+            [m.diffuse.x, m.diffuse.y, m.diffuse.z, m.transparency]
+        });
+        match p.kind {
+            Kind::Analytic(a) => {
+                let o = p.object_from_world.transform_point3(ray.origin);
+                let d = p.object_from_world.transform_vector3(ray.dir);
+                let (p_obj, n_obj, _) = a.surface(o + hit.t * d, hit.prim);
+                let n = to_world_n(n_obj);
+                let color = match material {
+                    Some(m) if !m.part_colors.is_empty() => {
+                        m.part_colors[hit.prim as usize % m.part_colors.len()]
+                    }
+                    _ => base,
+                };
+                Interaction {
+                    p: inst.world_from_object.transform_point3(p_obj),
+                    n_geom: n,
+                    n_shading: n,
+                    color,
+                    instance: hit.instance,
+                }
+            }
+            Kind::Mesh(_) => {
+                let Shape::Mesh(id) = inst.shape else {
+                    return fallback();
+                };
+                let Some(mesh) = self.desc.meshes.get(id.0 as usize) else {
+                    return fallback();
+                };
+                let Some(idx) = mesh.triangles.get(hit.prim as usize) else {
+                    return fallback();
+                };
+                let [Some(a), Some(b), Some(c)] =
+                    idx.map(|k| mesh.positions.get(k as usize).copied())
+                else {
+                    return fallback();
+                };
+                let w = [1.0 - hit.u - hit.v, hit.u, hit.v];
+                let p_obj = w[0] * a + w[1] * b + w[2] * c;
+                let n_geom = to_world_n((b - a).cross(c - a));
+                let n_shading = mesh
+                    .corner_normals
+                    .get(hit.prim as usize)
+                    .and_then(|ci| {
+                        let [Some(na), Some(nb), Some(nc)] =
+                            ci.map(|k| mesh.normals.get(k as usize).copied())
+                        else {
+                            return None;
+                        };
+                        let n = to_world_n(w[0] * na + w[1] * nb + w[2] * nc);
+                        (n != Vec3::ZERO && n.is_finite()).then_some(n)
+                    })
+                    .unwrap_or(n_geom);
+                let color = mesh
+                    .corner_colors
+                    .get(hit.prim as usize)
+                    .and_then(|ci| {
+                        let [Some(ca), Some(cb), Some(cc)] =
+                            ci.map(|k| mesh.colors.get(k as usize).copied())
+                        else {
+                            return None;
+                        };
+                        Some(std::array::from_fn(|j| {
+                            w[0] * ca[j] + w[1] * cb[j] + w[2] * cc[j]
+                        }))
+                    })
+                    .unwrap_or(base);
+                Interaction {
+                    p: inst.world_from_object.transform_point3(p_obj),
+                    n_geom,
+                    n_shading,
+                    color,
+                    instance: hit.instance,
+                }
+            }
+        }
+    }
+}
+
+/// Rays the traversal can handle: finite origin, finite non-zero direction.
+#[inline(always)]
+fn valid(ray: &Ray) -> bool {
+    ray.origin.is_finite() && ray.dir.is_finite() && ray.dir != Vec3::ZERO
+}

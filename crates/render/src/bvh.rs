@@ -1,0 +1,619 @@
+//! Bounding volume hierarchies: axis-aligned boxes, a binned-SAH builder that knows only boxes,
+//! a flat array of 32-byte nodes with adjacent children, and a stackful traversal that calls a
+//! closure per leaf. Both levels of the scene's two-level BVH (triangles of one mesh, instances
+//! of the scene) use this one module.
+
+use glam::{Affine3A, Vec3};
+
+/// An axis-aligned box. The empty box has `min = +∞`, `max = −∞`, so that unions with it are
+/// identities.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+impl Default for Aabb {
+    fn default() -> Self {
+        Aabb::EMPTY
+    }
+}
+
+impl Aabb {
+    /// The box that contains nothing.
+    pub const EMPTY: Aabb = Aabb {
+        min: Vec3::INFINITY,
+        max: Vec3::NEG_INFINITY,
+    };
+
+    /// The box spanned by two corners (not reordered).
+    pub fn new(min: Vec3, max: Vec3) -> Aabb {
+        Aabb { min, max }
+    }
+
+    /// The smallest box containing every point.
+    pub fn from_points(points: impl IntoIterator<Item = Vec3>) -> Aabb {
+        let mut b = Aabb::EMPTY;
+        for p in points {
+            b.grow(p);
+        }
+        b
+    }
+
+    /// True when the box contains no point (also when a bound is NaN).
+    pub fn is_empty(&self) -> bool {
+        !(self.min.x <= self.max.x && self.min.y <= self.max.y && self.min.z <= self.max.z)
+    }
+
+    /// Enlarges the box to contain `p`.
+    #[inline]
+    pub fn grow(&mut self, p: Vec3) {
+        self.min = self.min.min(p);
+        self.max = self.max.max(p);
+    }
+
+    /// The smallest box containing both.
+    #[inline]
+    pub fn union(&self, other: &Aabb) -> Aabb {
+        Aabb {
+            min: self.min.min(other.min),
+            max: self.max.max(other.max),
+        }
+    }
+
+    /// Centre point.
+    #[inline]
+    pub fn centroid(&self) -> Vec3 {
+        0.5 * (self.min + self.max)
+    }
+
+    /// `max − min`.
+    #[inline]
+    pub fn extent(&self) -> Vec3 {
+        self.max - self.min
+    }
+
+    /// Surface area; 0 for the empty box.
+    #[inline]
+    pub fn surface_area(&self) -> f32 {
+        if self.is_empty() {
+            return 0.0;
+        }
+        let e = self.extent();
+        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+    }
+
+    /// True when `p` lies inside or on the box.
+    pub fn contains(&self, p: Vec3) -> bool {
+        p.cmpge(self.min).all() && p.cmple(self.max).all()
+    }
+
+    /// The world box of this object box: the box around its 8 transformed corners.
+    pub fn transformed(&self, world_from_object: &Affine3A) -> Aabb {
+        if self.is_empty() {
+            return Aabb::EMPTY;
+        }
+        let mut b = Aabb::EMPTY;
+        for i in 0..8 {
+            let c = Vec3::new(
+                if i & 1 == 0 { self.min.x } else { self.max.x },
+                if i & 2 == 0 { self.min.y } else { self.max.y },
+                if i & 4 == 0 { self.min.z } else { self.max.z },
+            );
+            b.grow(world_from_object.transform_point3(c));
+        }
+        b
+    }
+}
+
+/// One BVH node, 32 bytes. Inner nodes (`count == 0`) have two children stored next to each
+/// other at `index` and `index + 1`, so one cache line holds both boxes tested at a visit.
+/// Leaves hold `count` primitives starting at `index` in the primitive order of the BVH.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(32))]
+pub(crate) struct Node {
+    pub lo: [f32; 3],
+    pub index: u32,
+    pub hi: [f32; 3],
+    pub count: u32,
+}
+
+impl Node {
+    fn from_box(b: &Aabb, index: u32, count: u32) -> Node {
+        Node {
+            lo: b.min.to_array(),
+            index,
+            hi: b.max.to_array(),
+            count,
+        }
+    }
+}
+
+/// Build parameters: leaf size and SAH costs (relative cost of a node visit and of one
+/// primitive test).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BuildParams {
+    pub max_leaf: usize,
+    pub traversal_cost: f32,
+    pub intersect_cost: f32,
+}
+
+impl BuildParams {
+    /// Triangles: small leaves, a box test costs about as much as a triangle test.
+    pub const TRIANGLES: BuildParams = BuildParams {
+        max_leaf: 4,
+        traversal_cost: 1.0,
+        intersect_cost: 1.0,
+    };
+    /// Instances: a leaf entry costs a ray transform plus a shape or a whole sub-BVH.
+    pub const INSTANCES: BuildParams = BuildParams {
+        max_leaf: 2,
+        traversal_cost: 1.0,
+        intersect_cost: 4.0,
+    };
+}
+
+/// A flattened BVH over `order.len()` primitives. `order[i]` is the caller's index of the
+/// i-th primitive in leaf order; callers store their primitives in that order.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Bvh {
+    pub nodes: Vec<Node>,
+    pub order: Vec<u32>,
+    pub depth: u32,
+    pub leaves: u32,
+}
+
+/// SAH bins per axis.
+const BINS: usize = 32;
+/// Past this depth the builder splits at the object median, which halves the count, so the
+/// tree never gets deeper than `SAH_DEPTH + 32` and a fixed traversal stack suffices.
+const SAH_DEPTH: u32 = 64;
+/// Traversal stack size: depth bound plus slack.
+pub(crate) const STACK: usize = SAH_DEPTH as usize + 40;
+/// Subtrees with more primitives than this are built on two rayon tasks.
+const PARALLEL_MIN: usize = 4096;
+
+enum BuildNode {
+    Leaf {
+        bounds: Aabb,
+        first: u32,
+        count: u32,
+    },
+    Inner {
+        bounds: Aabb,
+        children: Box<[BuildNode; 2]>,
+    },
+}
+
+struct Ctx<'a> {
+    bounds: &'a [Aabb],
+    centroids: &'a [Vec3],
+    params: BuildParams,
+}
+
+impl Bvh {
+    /// Builds a BVH over the boxes with binned SAH. Primitives with an empty or non-finite
+    /// box must be dropped by the caller first (they would poison the bins).
+    pub fn build(bounds: &[Aabb], params: BuildParams) -> Bvh {
+        if bounds.is_empty() {
+            return Bvh::default();
+        }
+        let centroids: Vec<Vec3> = bounds.iter().map(Aabb::centroid).collect();
+        let mut order: Vec<u32> = (0..bounds.len() as u32).collect();
+        let ctx = Ctx {
+            bounds,
+            centroids: &centroids,
+            params,
+        };
+        let root = build_rec(&ctx, &mut order, 0, 0);
+        let mut bvh = Bvh {
+            nodes: Vec::with_capacity(2 * bounds.len()),
+            order,
+            depth: 0,
+            leaves: 0,
+        };
+        bvh.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
+        bvh.flatten(&root, 0, 1);
+        bvh
+    }
+
+    fn flatten(&mut self, node: &BuildNode, slot: usize, depth: u32) {
+        self.depth = self.depth.max(depth);
+        match node {
+            BuildNode::Leaf {
+                bounds,
+                first,
+                count,
+            } => {
+                self.leaves += 1;
+                self.nodes[slot] = Node::from_box(bounds, *first, *count);
+            }
+            BuildNode::Inner { bounds, children } => {
+                let c = self.nodes.len();
+                self.nodes[slot] = Node::from_box(bounds, c as u32, 0);
+                self.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
+                self.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
+                self.flatten(&children[0], c, depth + 1);
+                self.flatten(&children[1], c + 1, depth + 1);
+            }
+        }
+    }
+
+    /// Root box (empty for an empty BVH).
+    pub fn bounds(&self) -> Aabb {
+        match self.nodes.first() {
+            Some(n) => Aabb::new(Vec3::from(n.lo), Vec3::from(n.hi)),
+            None => Aabb::EMPTY,
+        }
+    }
+
+    /// Visits, front to back, every leaf whose box meets the ray segment `[t_min, *t_max]`
+    /// (conservatively). `leaf(first, count, t_max)` tests the leaf's primitives, may lower
+    /// `*t_max`, and returns true to stop the traversal (any-hit queries).
+    #[inline(always)]
+    pub fn traverse<F>(&self, ray: &RayBox, t_min: f32, t_max: &mut f32, mut leaf: F)
+    where
+        F: FnMut(u32, u32, &mut f32) -> bool,
+    {
+        let nodes = self.nodes.as_slice();
+        let Some(root) = nodes.first() else { return };
+        if ray.hit(root, t_min, *t_max).is_nan() {
+            return;
+        }
+        let mut stack = [(0u32, 0.0f32); STACK];
+        let mut sp = 0usize;
+        let mut cur = 0usize;
+        loop {
+            let node = &nodes[cur];
+            if node.count == 0 {
+                let c = node.index as usize;
+                let (a, b) = (&nodes[c], &nodes[c + 1]);
+                let ta = ray.hit(a, t_min, *t_max);
+                let tb = ray.hit(b, t_min, *t_max);
+                let hit_a = !ta.is_nan();
+                let hit_b = !tb.is_nan();
+                if hit_a && hit_b {
+                    let (near, far, t_far) = if tb < ta {
+                        (c + 1, c, ta)
+                    } else {
+                        (c, c + 1, tb)
+                    };
+                    stack[sp] = (far as u32, t_far);
+                    sp += 1;
+                    cur = near;
+                    continue;
+                } else if hit_a {
+                    cur = c;
+                    continue;
+                } else if hit_b {
+                    cur = c + 1;
+                    continue;
+                }
+            } else if leaf(node.index, node.count, t_max) {
+                return;
+            }
+            // Pop the next node that can still hold a hit closer than the current best.
+            loop {
+                if sp == 0 {
+                    return;
+                }
+                sp -= 1;
+                let (n, t) = stack[sp];
+                if t <= *t_max {
+                    cur = n as usize;
+                    break;
+                }
+            }
+        }
+    }
+}
+
+fn build_rec(ctx: &Ctx, idx: &mut [u32], offset: usize, depth: u32) -> BuildNode {
+    let n = idx.len();
+    let mut bounds = Aabb::EMPTY;
+    let mut cbounds = Aabb::EMPTY;
+    for &i in idx.iter() {
+        bounds = bounds.union(&ctx.bounds[i as usize]);
+        cbounds.grow(ctx.centroids[i as usize]);
+    }
+    let leaf = || BuildNode::Leaf {
+        bounds,
+        first: offset as u32,
+        count: n as u32,
+    };
+    if n <= 1 {
+        return leaf();
+    }
+    let ext = cbounds.extent();
+    let split = if depth >= SAH_DEPTH || ext.max_element() <= 0.0 {
+        if n <= ctx.params.max_leaf {
+            return leaf();
+        }
+        median_split(ctx, idx, ext)
+    } else {
+        match sah_split(ctx, idx, &bounds, &cbounds) {
+            SahResult::Leaf if n <= ctx.params.max_leaf => return leaf(),
+            SahResult::Split(m) => m,
+            SahResult::Leaf => median_split(ctx, idx, ext),
+        }
+    };
+    let (l, r) = idx.split_at_mut(split);
+    let (left, right) = if n >= PARALLEL_MIN {
+        rayon::join(
+            || build_rec(ctx, l, offset, depth + 1),
+            || build_rec(ctx, r, offset + split, depth + 1),
+        )
+    } else {
+        (
+            build_rec(ctx, l, offset, depth + 1),
+            build_rec(ctx, r, offset + split, depth + 1),
+        )
+    };
+    BuildNode::Inner {
+        bounds,
+        children: Box::new([left, right]),
+    }
+}
+
+/// Splits at the middle of the list, ordered by centroid along the widest axis.
+fn median_split(ctx: &Ctx, idx: &mut [u32], ext: Vec3) -> usize {
+    let axis = widest(ext);
+    let mid = idx.len() / 2;
+    idx.select_nth_unstable_by(mid, |&a, &b| {
+        let ca = ctx.centroids[a as usize][axis];
+        let cb = ctx.centroids[b as usize][axis];
+        ca.total_cmp(&cb)
+    });
+    mid
+}
+
+fn widest(e: Vec3) -> usize {
+    if e.x >= e.y && e.x >= e.z {
+        0
+    } else if e.y >= e.z {
+        1
+    } else {
+        2
+    }
+}
+
+enum SahResult {
+    Leaf,
+    Split(usize),
+}
+
+/// Binned SAH over all three axes: centroids fall into `BINS` equal bins per axis, every
+/// plane between bins is costed, and the cheapest is compared with a leaf.
+fn sah_split(ctx: &Ctx, idx: &mut [u32], bounds: &Aabb, cb: &Aabb) -> SahResult {
+    let n = idx.len();
+    let ext = cb.extent();
+    let mut best = (f32::INFINITY, 0usize, 0usize);
+    let mut bin_count = [[0u32; BINS]; 3];
+    let mut bin_box = [[Aabb::EMPTY; BINS]; 3];
+    let scale = Vec3::select(ext.cmpgt(Vec3::ZERO), (BINS as f32) / ext, Vec3::ZERO);
+    let bin_of = |c: Vec3, axis: usize| -> usize {
+        let b = ((c[axis] - cb.min[axis]) * scale[axis]) as usize;
+        b.min(BINS - 1)
+    };
+    for &i in idx.iter() {
+        let c = ctx.centroids[i as usize];
+        let b = &ctx.bounds[i as usize];
+        for axis in 0..3 {
+            let k = bin_of(c, axis);
+            bin_count[axis][k] += 1;
+            bin_box[axis][k] = bin_box[axis][k].union(b);
+        }
+    }
+    for axis in 0..3 {
+        if ext[axis] <= 0.0 {
+            continue;
+        }
+        // Sweep from the right: cost of everything right of plane k (between bins k-1, k).
+        let mut right_cost = [0.0f32; BINS];
+        let mut acc = Aabb::EMPTY;
+        let mut cnt = 0u32;
+        for k in (1..BINS).rev() {
+            acc = acc.union(&bin_box[axis][k]);
+            cnt += bin_count[axis][k];
+            right_cost[k] = acc.surface_area() * cnt as f32;
+        }
+        let mut acc = Aabb::EMPTY;
+        let mut cnt = 0u32;
+        for k in 1..BINS {
+            acc = acc.union(&bin_box[axis][k - 1]);
+            cnt += bin_count[axis][k - 1];
+            let cost = acc.surface_area() * cnt as f32 + right_cost[k];
+            if cnt > 0 && (cnt as usize) < n && cost < best.0 {
+                best = (cost, axis, k);
+            }
+        }
+    }
+    let area = bounds.surface_area();
+    let p = &ctx.params;
+    let leaf_cost = p.intersect_cost * n as f32;
+    let split_cost = if area > 0.0 {
+        p.traversal_cost + p.intersect_cost * best.0 / area
+    } else {
+        f32::INFINITY
+    };
+    if split_cost.is_nan() || split_cost >= leaf_cost || !best.0.is_finite() {
+        return SahResult::Leaf;
+    }
+    let (_, axis, k) = best;
+    // In-place partition by the same bin function, so the two sides match the costed ones.
+    let mut lo = 0usize;
+    let mut hi = n;
+    while lo < hi {
+        if bin_of(ctx.centroids[idx[lo] as usize], axis) < k {
+            lo += 1;
+        } else {
+            hi -= 1;
+            idx.swap(lo, hi);
+        }
+    }
+    if lo == 0 || lo == n {
+        return SahResult::Leaf;
+    }
+    SahResult::Split(lo)
+}
+
+/// `γ(n) = nε / (1 − nε)` with ε = 2⁻²⁴, the bound on the relative error of n roundings.
+const fn gamma(n: f32) -> f32 {
+    let e = f32::EPSILON * 0.5;
+    n * e / (1.0 - n * e)
+}
+
+/// Far distances are scaled by `1 + 2γ(3)` so that the box test never misses a box the exact
+/// ray meets (Ize, "Robust BVH Ray Traversal", JCGT 2013).
+const FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3.0);
+
+/// A ray prepared for slab tests: origin, reciprocal direction, and per axis whether the
+/// direction is negative (then the near plane is the box's max).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct RayBox {
+    org: [f32; 3],
+    inv: [f32; 3],
+    neg: [bool; 3],
+}
+
+/// `max(x, acc)` that keeps `acc` when `x` is NaN (acc is never NaN here). NaN comes from
+/// `0 · ∞`: a ray parallel to a slab with its origin exactly on the slab's plane, which must
+/// count as inside.
+#[inline(always)]
+fn max_keep(x: f32, acc: f32) -> f32 {
+    if x > acc {
+        x
+    } else {
+        acc
+    }
+}
+
+#[inline(always)]
+fn min_keep(x: f32, acc: f32) -> f32 {
+    if x < acc {
+        x
+    } else {
+        acc
+    }
+}
+
+impl RayBox {
+    /// Prepares `origin + t·dir` (any length, zero components allowed).
+    #[inline]
+    pub fn new(origin: Vec3, dir: Vec3) -> RayBox {
+        let inv = Vec3::ONE / dir;
+        RayBox {
+            org: origin.to_array(),
+            inv: inv.to_array(),
+            neg: [
+                inv.x.is_sign_negative(),
+                inv.y.is_sign_negative(),
+                inv.z.is_sign_negative(),
+            ],
+        }
+    }
+
+    /// Conservative slab test (Ize 2013): returns the entry distance when the segment
+    /// `[t_min, t_max]` meets the node's box (then `t_min ≤ result ≤ t_max`), and NaN
+    /// otherwise. Touching counts as a hit.
+    #[inline(always)]
+    pub fn hit(&self, node: &Node, t_min: f32, t_max: f32) -> f32 {
+        let mut near = t_min;
+        let mut far = f32::INFINITY;
+        for a in 0..3 {
+            let (n, f) = if self.neg[a] {
+                (node.hi[a], node.lo[a])
+            } else {
+                (node.lo[a], node.hi[a])
+            };
+            near = max_keep((n - self.org[a]) * self.inv[a], near);
+            far = min_keep((f - self.org[a]) * self.inv[a], far);
+        }
+        let far = min_keep(far * FAR_SCALE, t_max);
+        if near <= far {
+            near
+        } else {
+            f32::NAN
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn node(lo: [f32; 3], hi: [f32; 3]) -> Node {
+        Node {
+            lo,
+            index: 0,
+            hi,
+            count: 1,
+        }
+    }
+
+    #[test]
+    fn node_is_32_bytes() {
+        assert_eq!(std::mem::size_of::<Node>(), 32);
+        assert_eq!(std::mem::align_of::<Node>(), 32);
+    }
+
+    #[test]
+    fn slab_hits_and_misses() {
+        let n = node([-1.0; 3], [1.0; 3]);
+        // From z = 5 towards −z: enters the box at z = 1, t = 4.
+        let r = RayBox::new(Vec3::new(0.0, 0.0, 5.0), Vec3::new(0.0, 0.0, -1.0));
+        assert_eq!(r.hit(&n, 0.0, f32::INFINITY), 4.0);
+        // Segment ends before the box.
+        assert!(r.hit(&n, 0.0, 3.0).is_nan());
+        // Parallel ray outside the x slab.
+        let r = RayBox::new(Vec3::new(2.0, 0.0, 5.0), Vec3::new(0.0, 0.0, -1.0));
+        assert!(r.hit(&n, 0.0, f32::INFINITY).is_nan());
+    }
+
+    #[test]
+    fn slab_origin_on_plane_with_zero_direction_counts_as_inside() {
+        // Origin exactly on x = −1 and on x = +1, direction has dx = 0 (and −0): 0·∞ = NaN
+        // must not reject the box.
+        let n = node([-1.0; 3], [1.0; 3]);
+        for x in [-1.0, 1.0] {
+            for dx in [0.0, -0.0] {
+                let r = RayBox::new(Vec3::new(x, 0.0, 5.0), Vec3::new(dx, 0.0, -1.0));
+                assert_eq!(r.hit(&n, 0.0, f32::INFINITY), 4.0, "x {x} dx {dx}");
+            }
+        }
+    }
+
+    #[test]
+    fn build_covers_every_primitive_once() {
+        let boxes: Vec<Aabb> = (0..1000)
+            .map(|i| {
+                let p = Vec3::new((i % 10) as f32, ((i / 10) % 10) as f32, (i / 100) as f32);
+                Aabb::new(p, p + Vec3::splat(0.5))
+            })
+            .collect();
+        let bvh = Bvh::build(&boxes, BuildParams::TRIANGLES);
+        let mut seen = vec![0u32; boxes.len()];
+        for n in &bvh.nodes {
+            if n.count > 0 {
+                for i in n.index..n.index + n.count {
+                    seen[bvh.order[i as usize] as usize] += 1;
+                    let b = &boxes[bvh.order[i as usize] as usize];
+                    assert!(
+                        Aabb::new(Vec3::from(n.lo), Vec3::from(n.hi)).union(b).min
+                            == Vec3::from(n.lo)
+                    );
+                }
+                assert!(n.count as usize <= BuildParams::TRIANGLES.max_leaf);
+            }
+        }
+        assert!(seen.iter().all(|&s| s == 1));
+        assert!(bvh.depth < STACK as u32);
+    }
+
+    #[test]
+    fn identical_boxes_split_by_median() {
+        let boxes = vec![Aabb::new(Vec3::ZERO, Vec3::ONE); 1000];
+        let bvh = Bvh::build(&boxes, BuildParams::TRIANGLES);
+        assert!(bvh.depth <= 12, "depth {}", bvh.depth);
+    }
+}

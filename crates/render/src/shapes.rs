@@ -1,0 +1,471 @@
+//! Analytic shapes (Sphere, Cuboid, Cone, Cylinder) intersected in their own object space.
+//!
+//! The caller maps the world ray into object space with `object_from_world`: the origin as a
+//! point, the direction as a vector, *not renormalised*, so that the ray parameter `t` is the
+//! same in both spaces and the hit can be compared with hits in other instances. This makes
+//! every shape correct under any invertible affine transform, anisotropic scale and shear
+//! included. The quadrics are solved in double precision (same speed as single on scalar
+//! code, and far better near a cone's apex or for grazing rays); `t` is returned as f32.
+//!
+//! Each test returns the closest hit with `t_min < t ≤ t_max` (inclusive above, so the caller
+//! can break exact ties) and its part index (`Hit::prim`). With `cull_back`, hits on the inside
+//! surface (where the outward normal faces along the ray) are ignored.
+
+use std::f64::consts::PI;
+
+use glam::{DVec3, Vec3};
+
+use crate::bvh::Aabb;
+use crate::scene::{Cone, Cylinder};
+
+/// A validated analytic shape: positive finite sizes, at least one part.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Analytic {
+    Sphere { radius: f32 },
+    Cuboid { half: Vec3 },
+    Cone(Cone),
+    Cylinder(Cylinder),
+}
+
+/// A candidate surface crossing: ray parameter, part, and whether it is on the outside.
+#[derive(Clone, Copy)]
+struct Cand {
+    t: f64,
+    prim: u32,
+    front: bool,
+}
+
+/// Picks the closest acceptable candidate (lower part on exact ties).
+#[inline]
+fn closest(cands: &[Cand], t_min: f32, t_max: f32, cull_back: bool) -> Option<(f32, u32)> {
+    let mut best: Option<(f32, u32)> = None;
+    for c in cands {
+        if cull_back && !c.front {
+            continue;
+        }
+        let t = c.t as f32;
+        if !(t > t_min && t <= t_max) {
+            continue;
+        }
+        match best {
+            Some((bt, bp)) if bt < t || (bt == t && bp <= c.prim) => {}
+            _ => best = Some((t, c.prim)),
+        }
+    }
+    best
+}
+
+/// Roots of `a t² + 2 b t + c = 0`, smaller first, in the numerically stable form
+/// (`q = −(b + sign(b)·√Δ)`, roots `q/a` and `c/q`), which avoids the cancellation of
+/// `−b ± √Δ` when `|b| ≈ √Δ`. `a = 0` yields the linear root and ±∞; no real root: `None`.
+#[inline]
+fn quadratic(a: f64, b: f64, c: f64, disc: f64) -> Option<(f64, f64)> {
+    if disc.is_nan() || disc < 0.0 {
+        return None;
+    }
+    let q = -(b + disc.sqrt().copysign(b));
+    let (t0, t1) = (q / a, c / q);
+    Some((t0.min(t1), t0.max(t1)))
+}
+
+impl Analytic {
+    /// Closest hit of the object-space ray `o + t·d` (see the module docs).
+    #[inline]
+    pub fn intersect(
+        &self,
+        o: Vec3,
+        d: Vec3,
+        t_min: f32,
+        t_max: f32,
+        cull_back: bool,
+    ) -> Option<(f32, u32)> {
+        let (o, d) = (o.as_dvec3(), d.as_dvec3());
+        match *self {
+            Analytic::Sphere { radius } => sphere(o, d, radius as f64, t_min, t_max, cull_back),
+            Analytic::Cuboid { half } => cuboid(o, d, half.as_dvec3(), t_min, t_max, cull_back),
+            Analytic::Cone(c) => cone(o, d, &c, t_min, t_max, cull_back),
+            Analytic::Cylinder(c) => cylinder(o, d, &c, t_min, t_max, cull_back),
+        }
+    }
+
+    /// The object-space box.
+    pub fn bounds(&self) -> Aabb {
+        let h = match *self {
+            Analytic::Sphere { radius } => Vec3::splat(radius),
+            Analytic::Cuboid { half } => half,
+            Analytic::Cone(c) => Vec3::new(c.bottom_radius, 0.5 * c.height, c.bottom_radius),
+            Analytic::Cylinder(c) => Vec3::new(c.radius, 0.5 * c.height, c.radius),
+        };
+        Aabb::new(-h, h)
+    }
+
+    /// The surface record at an object-space hit point on part `prim`: the point moved onto
+    /// the surface (removing the rounding of `o + t·d`), the outward unit normal, and the
+    /// surface coordinates `(u, v)` in [0, 1]².
+    ///
+    /// Coordinates: Sphere u = longitude (see [`longitude`]), v = latitude from the south
+    /// pole; Cuboid faces the two other object coordinates in x, y, z order mapped from
+    /// [−half, half] to [0, 1]; Cone and Cylinder sides u = longitude, v = height from the
+    /// bottom; caps (x, z) mapped from [−r, r] to [0, 1].
+    pub fn surface(&self, p: Vec3, prim: u32) -> (Vec3, Vec3, [f32; 2]) {
+        let p = p.as_dvec3();
+        let (p, n, uv) = match *self {
+            Analytic::Sphere { radius } => {
+                let r = radius as f64;
+                let len = p.length();
+                let n = if len > 0.0 { p / len } else { DVec3::Y };
+                let uv = [longitude(n), 0.5 + n.y.clamp(-1.0, 1.0).asin() / PI];
+                (n * r, n, uv)
+            }
+            Analytic::Cuboid { half } => cuboid_surface(p, half.as_dvec3(), prim),
+            Analytic::Cylinder(c) => {
+                let (r, hh) = (c.radius as f64, 0.5 * c.height as f64);
+                match prim {
+                    0 => {
+                        let rho = (p.x * p.x + p.z * p.z).sqrt();
+                        let (x, z) = if rho > 0.0 {
+                            (p.x / rho, p.z / rho)
+                        } else {
+                            (0.0, 1.0)
+                        };
+                        let y = p.y.clamp(-hh, hh);
+                        let n = DVec3::new(x, 0.0, z);
+                        (
+                            DVec3::new(x * r, y, z * r),
+                            n,
+                            [longitude(n), (y + hh) / (2.0 * hh)],
+                        )
+                    }
+                    1 => cap(p, r, hh, DVec3::Y),
+                    _ => cap(p, r, -hh, DVec3::NEG_Y),
+                }
+            }
+            Analytic::Cone(c) => {
+                let (r, h) = (c.bottom_radius as f64, c.height as f64);
+                let hh = 0.5 * h;
+                if prim == 0 {
+                    let y = p.y.clamp(-hh, hh);
+                    // Radius at height y: R·(h/2 − y)/h, zero at the apex.
+                    let rho_surface = r * (hh - y) / h;
+                    let rho = (p.x * p.x + p.z * p.z).sqrt();
+                    let (x, z) = if rho > 0.0 {
+                        (p.x / rho, p.z / rho)
+                    } else {
+                        (0.0, 1.0)
+                    };
+                    let n = if rho > 0.0 {
+                        DVec3::new(x, r / h, z).normalize()
+                    } else {
+                        DVec3::Y
+                    };
+                    let uv = [longitude(DVec3::new(x, 0.0, z)), (y + hh) / h];
+                    (DVec3::new(x * rho_surface, y, z * rho_surface), n, uv)
+                } else {
+                    cap(p, r, -hh, DVec3::NEG_Y)
+                }
+            }
+        };
+        (p.as_vec3(), n.as_vec3(), [uv[0] as f32, uv[1] as f32])
+    }
+}
+
+/// Longitude of a direction around +y in [0, 1): 0 at −z, then −x (0.25), +z (0.5), +x
+/// (0.75), counter-clockwise seen from +y.
+fn longitude(n: DVec3) -> f64 {
+    let a = (-n.x).atan2(-n.z);
+    let u = a / (2.0 * PI);
+    if u < 0.0 {
+        u + 1.0
+    } else {
+        u
+    }
+}
+
+fn cap(p: DVec3, r: f64, y: f64, n: DVec3) -> (DVec3, DVec3, [f64; 2]) {
+    (
+        DVec3::new(p.x, y, p.z),
+        n,
+        [0.5 + 0.5 * p.x / r, 0.5 + 0.5 * p.z / r],
+    )
+}
+
+/// Face axis and sign for Cuboid faces 0..6 = +z, −z, −x, +x, +y, −y.
+const FACES: [(usize, f64); 6] = [
+    (2, 1.0),
+    (2, -1.0),
+    (0, -1.0),
+    (0, 1.0),
+    (1, 1.0),
+    (1, -1.0),
+];
+
+fn face_of(axis: usize, positive: bool) -> u32 {
+    match (axis, positive) {
+        (2, true) => 0,
+        (2, false) => 1,
+        (0, false) => 2,
+        (0, true) => 3,
+        (1, true) => 4,
+        _ => 5,
+    }
+}
+
+fn cuboid_surface(p: DVec3, half: DVec3, prim: u32) -> (DVec3, DVec3, [f64; 2]) {
+    let (axis, sign) = FACES[(prim as usize).min(5)];
+    let mut q = p.clamp(-half, half);
+    q[axis] = sign * half[axis];
+    let mut n = DVec3::ZERO;
+    n[axis] = sign;
+    // The two in-face axes in x, y, z order.
+    let (ua, va) = match axis {
+        0 => (1, 2),
+        1 => (0, 2),
+        _ => (0, 1),
+    };
+    let coord = |a: usize| {
+        if half[a] > 0.0 {
+            0.5 + 0.5 * q[a] / half[a]
+        } else {
+            0.5
+        }
+    };
+    (q, n, [coord(ua), coord(va)])
+}
+
+fn sphere(o: DVec3, d: DVec3, r: f64, t_min: f32, t_max: f32, cull: bool) -> Option<(f32, u32)> {
+    let a = d.length_squared();
+    let b = o.dot(d);
+    let c = o.length_squared() - r * r;
+    // Δ = b² − ac computed as a·(r² − |o − (b/a)·d|²): the vector to the ray's closest point
+    // to the centre is small and exact-ish, while b² − ac cancels catastrophically for
+    // distant origins (Haines et al., "Precision Improvements for Ray/Sphere Intersection",
+    // Ray Tracing Gems 2019).
+    let f = o - (b / a) * d;
+    let disc = a * (r * r - f.length_squared());
+    let (t0, t1) = quadratic(a, b, c, disc)?;
+    closest(
+        &[
+            Cand {
+                t: t0,
+                prim: 0,
+                front: true,
+            },
+            Cand {
+                t: t1,
+                prim: 0,
+                front: false,
+            },
+        ],
+        t_min,
+        t_max,
+        cull,
+    )
+}
+
+fn cuboid(
+    o: DVec3,
+    d: DVec3,
+    half: DVec3,
+    t_min: f32,
+    t_max: f32,
+    cull: bool,
+) -> Option<(f32, u32)> {
+    let mut near = (f64::NEG_INFINITY, 0u32);
+    let mut far = (f64::INFINITY, 0u32);
+    for axis in 0..3 {
+        if d[axis] == 0.0 {
+            // Parallel to this slab: inside it for every t, or never.
+            if o[axis].abs() > half[axis] {
+                return None;
+            }
+            continue;
+        }
+        let ta = (-half[axis] - o[axis]) / d[axis];
+        let tb = (half[axis] - o[axis]) / d[axis];
+        let (tn, tf) = (ta.min(tb), ta.max(tb));
+        // Moving towards +axis the ray enters through the −axis face.
+        let positive = d[axis] > 0.0;
+        if tn > near.0 {
+            near = (tn, face_of(axis, !positive));
+        }
+        if tf < far.0 {
+            far = (tf, face_of(axis, positive));
+        }
+    }
+    if near.0 > far.0 {
+        return None;
+    }
+    closest(
+        &[
+            Cand {
+                t: near.0,
+                prim: near.1,
+                front: true,
+            },
+            Cand {
+                t: far.0,
+                prim: far.1,
+                front: false,
+            },
+        ],
+        t_min,
+        t_max,
+        cull,
+    )
+}
+
+fn cylinder(
+    o: DVec3,
+    d: DVec3,
+    cyl: &Cylinder,
+    t_min: f32,
+    t_max: f32,
+    cull: bool,
+) -> Option<(f32, u32)> {
+    let (r, hh) = (cyl.radius as f64, 0.5 * cyl.height as f64);
+    let mut cands = [Cand {
+        t: f64::NAN,
+        prim: 0,
+        front: false,
+    }; 4];
+    let mut n = 0;
+    if cyl.parts & Cylinder::SIDES != 0 {
+        // x² + z² = r² along the ray.
+        let a = d.x * d.x + d.z * d.z;
+        let b = o.x * d.x + o.z * d.z;
+        let c = o.x * o.x + o.z * o.z - r * r;
+        if a > 0.0 {
+            if let Some((t0, t1)) = quadratic(a, b, c, b * b - a * c) {
+                for t in [t0, t1] {
+                    let p = o + t * d;
+                    if p.y.abs() <= hh {
+                        let front = p.x * d.x + p.z * d.z <= 0.0;
+                        cands[n] = Cand { t, prim: 0, front };
+                        n += 1;
+                    }
+                }
+            }
+        }
+    }
+    if d.y != 0.0 {
+        for (part, y, prim) in [(Cylinder::TOP, hh, 1u32), (Cylinder::BOTTOM, -hh, 2u32)] {
+            if cyl.parts & part == 0 {
+                continue;
+            }
+            let t = (y - o.y) / d.y;
+            let p = o + t * d;
+            if p.x * p.x + p.z * p.z <= r * r {
+                // The top faces +y: seen from outside when the ray goes down.
+                let front = (d.y < 0.0) == (y > 0.0);
+                cands[n] = Cand { t, prim, front };
+                n += 1;
+            }
+        }
+    }
+    closest(&cands[..n], t_min, t_max, cull)
+}
+
+fn cone(o: DVec3, d: DVec3, cone: &Cone, t_min: f32, t_max: f32, cull: bool) -> Option<(f32, u32)> {
+    let (r, h) = (cone.bottom_radius as f64, cone.height as f64);
+    let hh = 0.5 * h;
+    let k2 = (r / h) * (r / h);
+    let mut cands = [Cand {
+        t: f64::NAN,
+        prim: 0,
+        front: false,
+    }; 3];
+    let mut n = 0;
+    if cone.parts & Cone::SIDES != 0 {
+        // x² + z² = k²·w² with w = h/2 − y the distance below the apex; along the ray
+        // w = w0 − t·dy.
+        let w0 = hh - o.y;
+        let a = d.x * d.x + d.z * d.z - k2 * d.y * d.y;
+        let b = o.x * d.x + o.z * d.z + k2 * w0 * d.y;
+        let c = o.x * o.x + o.z * o.z - k2 * w0 * w0;
+        if let Some((t0, t1)) = quadratic(a, b, c, b * b - a * c) {
+            for t in [t0, t1] {
+                let p = o + t * d;
+                // Only the lower nappe between apex and base is the cone.
+                if p.y.abs() <= hh {
+                    // Outward gradient of x² + z² − k²w²: (x, k²·w, z).
+                    let g = DVec3::new(p.x, k2 * (hh - p.y), p.z);
+                    cands[n] = Cand {
+                        t,
+                        prim: 0,
+                        front: g.dot(d) <= 0.0,
+                    };
+                    n += 1;
+                }
+            }
+        }
+    }
+    if cone.parts & Cone::BOTTOM != 0 && d.y != 0.0 {
+        let t = (-hh - o.y) / d.y;
+        let p = o + t * d;
+        if p.x * p.x + p.z * p.z <= r * r {
+            // The base faces −y: seen from outside when the ray goes up.
+            cands[n] = Cand {
+                t,
+                prim: 1,
+                front: d.y > 0.0,
+            };
+            n += 1;
+        }
+    }
+    closest(&cands[..n], t_min, t_max, cull)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const INF: f32 = f32::INFINITY;
+
+    #[test]
+    fn quadratic_roots_are_ordered_and_stable() {
+        // t² − 2·1e4·t + 1 = 0 (b = −1e4, Δ = 1e8 − 1): roots 1e4 ± √Δ. The small one is
+        // 1/(1e4 + √Δ) ≈ 5.0000000125e-5; the naive 1e4 − √Δ keeps only ~8 digits of it.
+        let disc: f64 = 1e8 - 1.0;
+        let (t0, t1) = quadratic(1.0, -1e4, 1.0, disc).unwrap();
+        let small = 1.0 / (1e4 + disc.sqrt());
+        assert!(((t0 - small) / small).abs() < 1e-15, "{t0} vs {small}");
+        assert!(((t1 - (1e4 + disc.sqrt())) / t1).abs() < 1e-15, "{t1}");
+    }
+
+    #[test]
+    fn sphere_from_outside_and_inside() {
+        let s = Analytic::Sphere { radius: 2.0 };
+        // From z = 5 along −z: enters at z = 2 (t = 3).
+        let o = Vec3::new(0.0, 0.0, 5.0);
+        assert_eq!(s.intersect(o, -Vec3::Z, 0.0, INF, false), Some((3.0, 0)));
+        // From the centre: only the far side, t = r = 2.
+        assert_eq!(
+            s.intersect(Vec3::ZERO, Vec3::X, 0.0, INF, false),
+            Some((2.0, 0))
+        );
+        // CullBack ignores the inside surface.
+        assert_eq!(s.intersect(Vec3::ZERO, Vec3::X, 0.0, INF, true), None);
+    }
+
+    #[test]
+    fn cuboid_faces() {
+        let b = Analytic::Cuboid {
+            half: Vec3::new(1.0, 2.0, 3.0),
+        };
+        // Along −z from z = 10: +z face (0) at z = 3, t = 7.
+        assert_eq!(
+            b.intersect(Vec3::new(0.0, 0.0, 10.0), -Vec3::Z, 0.0, INF, false),
+            Some((7.0, 0))
+        );
+        // Along +y from the centre: exits through +y (4) at t = 2.
+        assert_eq!(
+            b.intersect(Vec3::ZERO, Vec3::Y, 0.0, INF, false),
+            Some((2.0, 4))
+        );
+        // Along +x from x = −5: enters −x (2) at t = 4.
+        assert_eq!(
+            b.intersect(Vec3::new(-5.0, 0.0, 0.0), Vec3::X, 0.0, INF, false),
+            Some((4.0, 2))
+        );
+    }
+}
