@@ -4,6 +4,8 @@
 mod accel;
 mod bvh;
 mod camera;
+mod film;
+mod integrator;
 mod ray;
 mod sampler;
 mod scene;
@@ -14,12 +16,16 @@ mod triangle;
 pub use accel::{Scene, SceneError, SceneStats, SkipReason, SkippedInstance};
 pub use bvh::Aabb;
 pub use camera::{bounding_sphere, CameraError, RayGenerator};
+pub use film::{
+    quantize, srgb_encode, Aovs, ColorMode, Frame, RenderError, RenderSettings, RenderStats,
+    MAX_PIXELS,
+};
+pub use integrator::{render, MAX_LAYERS};
 pub use ray::{Hit, Interaction, Ray};
 pub use sampler::{Sampler, SamplerError, SamplerKind, MAX_SPP};
 pub use shade::{fog_factor, orient_normal, spot_factor, ShadeContext, Shading, SurfaceColor};
 
 pub use scene::{
-    Camera, Cone, Cylinder, Environment, FogKind, Instance, Light, LightKind, LightSetId,
-    Lighting, Material, MaterialId, Mesh, MeshId, Projection, SceneDesc, Shape, Sidedness,
-    ViewportMapping,
+    Camera, Cone, Cylinder, Environment, FogKind, Instance, Light, LightKind, LightSetId, Lighting,
+    Material, MaterialId, Mesh, MeshId, Projection, SceneDesc, Shape, Sidedness, ViewportMapping,
 };
