@@ -298,8 +298,8 @@ mod tests {
     use super::*;
     use crate::film::{quantize, Aovs, ColorMode};
     use crate::scene::{
-        Instance, Light, LightKind, LightSetId, Material, MaterialId, Projection, SceneDesc, Shape,
-        Sidedness, ViewportMapping,
+        Instance, Light, LightKind, LightSetId, Material, MaterialId, Mesh, MeshId, Projection,
+        SceneDesc, Shape, Sidedness, ViewportMapping,
     };
     use crate::shade::Shading;
     use glam::{Affine3A, Quat};
@@ -567,6 +567,69 @@ mod tests {
         let f = render(&build(desc), &cam, &s, &no_progress).unwrap();
         assert_eq!(rgb8(&f, 0, 0), [10; 3]);
         assert!(close(f.normal.as_ref().unwrap()[0], Vec3::NEG_Z));
+    }
+
+    #[test]
+    fn back_faces_of_a_mesh_by_sidedness() {
+        // A quad in z = 0 wound so its front (CCW) normal is −z, seen from z = 5: a back face.
+        // Headlight along −z (L = +z). CullBack: not hit → background 0.5 → 128.
+        // TwoSided: normal flipped to +z → 0.8 + 0.04 = 0.84 → 214. AsIs: N·L = −1 → 0.04 → 10.
+        let quad = Mesh {
+            positions: vec![
+                Vec3::new(-1.0, -1.0, 0.0),
+                Vec3::new(-1.0, 1.0, 0.0),
+                Vec3::new(1.0, 1.0, 0.0),
+                Vec3::new(1.0, -1.0, 0.0),
+            ],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+            ..Mesh::default()
+        };
+        let desc = |sidedness| SceneDesc {
+            meshes: vec![quad.clone()],
+            materials: vec![Material::default()],
+            light_sets: vec![vec![]],
+            instances: vec![Instance {
+                shape: Shape::Mesh(MeshId(0)),
+                world_from_object: Affine3A::IDENTITY,
+                material: MaterialId(0),
+                lights: LightSetId(0),
+                sidedness,
+            }],
+            headlight: Some(down_z()),
+            ..SceneDesc::default()
+        };
+        let s = RenderSettings {
+            background: Vec3::splat(0.5),
+            ..settings(1, 1, Shading::Phong)
+        };
+        let cam = camera_at_z(5.0, NARROW);
+        for (sidedness, want) in [
+            (Sidedness::CullBack, 128),
+            (Sidedness::TwoSided, 214),
+            (Sidedness::AsIs, 10),
+        ] {
+            let f = render(&build(desc(sidedness)), &cam, &s, &no_progress).unwrap();
+            assert_eq!(rgb8(&f, 0, 0), [want; 3], "{sidedness:?}");
+        }
+    }
+
+    #[test]
+    fn shading_models_through_render() {
+        // Centre pixel on the unit sphere from z = 5 (hit (0,0,1), N = +z, t = 4).
+        // Ambient: Ka 0.2 · 0.2 = 0.04 → 10. Flat: Kd 0.8 → 204. Normal: (0.5, 0.5, 1) →
+        // (128, 128, 255). Depth: the sphere's box ±1 has bounding radius √3, so grey =
+        // 1 − (4 − (5 − √3)) / (2√3) = 1 − (√3 − 1)/(2√3) = 0.788675 → 201.
+        let scene = build(lit_unit_sphere_desc());
+        let cam = camera_at_z(5.0, NARROW);
+        for (shading, want) in [
+            (Shading::Ambient, [10, 10, 10]),
+            (Shading::Flat, [204, 204, 204]),
+            (Shading::Normal, [128, 128, 255]),
+            (Shading::Depth, [201, 201, 201]),
+        ] {
+            let f = render(&scene, &cam, &settings(3, 3, shading), &no_progress).unwrap();
+            assert_eq!(rgb8(&f, 1, 1), want, "{shading:?}");
+        }
     }
 
     #[test]
