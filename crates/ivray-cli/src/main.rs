@@ -31,6 +31,8 @@ macro_rules! subcommands {
 }
 
 subcommands! {
+    /// Ray cast a scene to an image (PNG, PPM, EXR or PFM), with optional AOV images.
+    Render => render,
     /// Convert a scene (ASCII, binary or gzip) to canonical `#Inventor V2.1 ascii` text.
     Cat => cat,
     /// Describe a scene: header, encoding, node counts by class, DEF/USE, shapes, includes.

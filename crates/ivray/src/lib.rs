@@ -2,4 +2,9 @@
 pub use inventor;
 mod lower;
 pub mod output;
+mod pipeline;
 pub use lower::{lower, read_env, EnvFile, LowerError, LowerOptions, LowerStats, Lowered};
+pub use pipeline::{
+    prepare, prepare_file, CameraOverride, Error, PrepareOptions, Prepared, Timings,
+};
+pub use render;

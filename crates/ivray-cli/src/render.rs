@@ -1,0 +1,274 @@
+//! `ivray render`: ray cast a scene to an image (and optional AOV images).
+
+use crate::common::{self, Failure, ReadArgs};
+use glam::Vec3;
+use indicatif::{ProgressBar, ProgressStyle};
+use ivray::output::{self, Aov};
+use ivray::render::{self as core, Aovs, ColorMode, RenderSettings, SamplerKind, Shading};
+use ivray::{CameraOverride, PrepareOptions};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// Arguments of `ivray render`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The scene file (`.iv`, ASCII, binary or gzip; VRML 1.0); `-` reads stdin.
+    pub scene: PathBuf,
+    /// Output image: .png (8-bit), .ppm, .exr or .pfm by extension; `-` writes PNG to stdout.
+    #[arg(short, long, value_name = "FILE")]
+    pub output: PathBuf,
+    /// Image size in pixels.
+    #[arg(long, default_value = "512x512", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Samples per pixel (the regular sampler rounds up to a square number).
+    #[arg(long, default_value_t = 1)]
+    pub spp: u32,
+    /// Sample placement within each pixel.
+    #[arg(long, value_enum, default_value_t = SamplerArg::Regular)]
+    pub sampler: SamplerArg,
+    /// Seed of every random number (jittered and random samplers).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: one per core). The image does not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Shading model: the full Inventor lighting equation, or a diagnostic view.
+    #[arg(short = 's', long, value_enum, default_value_t = ShadingArg::Phong)]
+    pub shading: ShadingArg,
+    /// Extra image from the ray through each pixel centre: depth, normal, id or albedo, to an
+    /// .exr or .pfm file (repeatable), e.g. `--aov depth=depth.exr`.
+    #[arg(long = "aov", value_name = "KIND=FILE", value_parser = parse_aov)]
+    pub aovs: Vec<(Aov, PathBuf)>,
+    /// Colour encoding: display-referred (as Inventor's OpenGL showed it) or linear.
+    #[arg(long, value_enum, default_value_t = ColorArg::Display)]
+    pub color: ColorArg,
+    /// Background colour as R,G,B in 0..1.
+    #[arg(long, value_parser = parse_vec3, default_value = "0,0,0")]
+    pub background: Vec3,
+    /// SceneViewer environment file: camera, Environment, lights and headlight.
+    #[arg(short = 'e', long = "env", value_name = "FILE.env")]
+    pub env: Option<PathBuf>,
+    /// Orbit the camera around the view-all target: degrees about the vertical axis.
+    #[arg(long, allow_hyphen_values = true)]
+    pub azimuth: Option<f32>,
+    /// Orbit the camera around the view-all target: degrees above the horizon.
+    #[arg(long, allow_hyphen_values = true)]
+    pub elevation: Option<f32>,
+    /// Eye position X,Y,Z (looks at --look-at, or the scene's centre).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub eye: Option<Vec3>,
+    /// Point to look at, X,Y,Z (with --eye).
+    #[arg(long = "look-at", value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub look_at: Option<Vec3>,
+    /// Up direction X,Y,Z (with --eye; default 0,1,0).
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
+    pub up: Option<Vec3>,
+    /// Full vertical field of view in degrees (perspective cameras).
+    #[arg(long)]
+    pub fov: Option<f32>,
+    /// Turn the viewer's headlight off.
+    #[arg(long)]
+    pub no_headlight: bool,
+    /// Never cull back faces, whatever ShapeHints say (as ray picking does).
+    #[arg(long)]
+    pub no_cull: bool,
+    /// No progress bar.
+    #[arg(short, long)]
+    pub quiet: bool,
+    /// Print per-phase times, counts and Mrays/s to stderr.
+    #[arg(long)]
+    pub stats: bool,
+    #[command(flatten)]
+    pub read: ReadArgs,
+}
+
+/// Sample placement, as given on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum SamplerArg {
+    Regular,
+    Jittered,
+    Random,
+}
+
+/// Shading models, as given on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum ShadingArg {
+    Flat,
+    Normal,
+    Ambient,
+    Phong,
+    Depth,
+}
+
+/// Colour encodings, as given on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum ColorArg {
+    Display,
+    Linear,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WIDTHxHEIGHT, found `{s}`"))?;
+    let w: u32 = w.trim().parse().map_err(|_| format!("bad width `{w}`"))?;
+    let h: u32 = h.trim().parse().map_err(|_| format!("bad height `{h}`"))?;
+    if w == 0 || h == 0 {
+        return Err("width and height must be at least 1".into());
+    }
+    Ok((w, h))
+}
+
+fn parse_vec3(s: &str) -> Result<Vec3, String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != 3 {
+        return Err(format!("expected X,Y,Z, found `{s}`"));
+    }
+    let mut v = [0.0f32; 3];
+    for (slot, p) in v.iter_mut().zip(&parts) {
+        *slot = p.trim().parse().map_err(|_| format!("bad number `{p}` in `{s}`"))?;
+        if !slot.is_finite() {
+            return Err(format!("`{p}` is not a finite number"));
+        }
+    }
+    Ok(Vec3::from(v))
+}
+
+fn parse_aov(s: &str) -> Result<(Aov, PathBuf), String> {
+    let (kind, file) = s.split_once('=').ok_or_else(|| format!("expected KIND=FILE, found `{s}`"))?;
+    let aov = match kind {
+        "depth" => Aov::Depth,
+        "normal" => Aov::Normal,
+        "id" => Aov::Id,
+        "albedo" => Aov::Albedo,
+        _ => return Err(format!("unknown AOV `{kind}`: expected depth, normal, id or albedo")),
+    };
+    Ok((aov, PathBuf::from(file)))
+}
+
+/// Renders the scene as the arguments say.
+///
+/// # Errors
+/// A [`Failure`] naming what stopped the render: the scene, the camera, the image size or the
+/// output file.
+pub fn run(args: &Args) -> Result<(), Failure> {
+    let (width, height) = args.size;
+    let t0 = Instant::now();
+    let loaded = common::load(&args.scene, &args.read)?;
+    let read_time = t0.elapsed();
+
+    let mut opts = PrepareOptions {
+        read: args.read.options(),
+        env: args.env.clone(),
+        camera: CameraOverride {
+            azimuth: args.azimuth,
+            elevation: args.elevation,
+            eye: args.eye,
+            look_at: args.look_at,
+            up: args.up,
+            fov_deg: args.fov,
+        },
+        no_cull: args.no_cull,
+        ..PrepareOptions::default()
+    };
+    if args.no_headlight {
+        opts.lower.headlight = None;
+    }
+    let scene_path = (!common::is_dash(&args.scene)).then_some(args.scene.as_path());
+    let prepared = ivray::prepare(&loaded.doc, scene_path, &opts, width as f32 / height as f32)
+        .map_err(|e| Failure(e.to_string()))?;
+    for w in &prepared.warnings {
+        eprintln!("warning: {w}");
+    }
+
+    let settings = RenderSettings {
+        width,
+        height,
+        spp: args.spp,
+        sampler: match args.sampler {
+            SamplerArg::Regular => SamplerKind::Regular,
+            SamplerArg::Jittered => SamplerKind::Jittered,
+            SamplerArg::Random => SamplerKind::Random,
+        },
+        seed: args.seed,
+        threads: args.threads,
+        shading: match args.shading {
+            ShadingArg::Flat => Shading::Flat,
+            ShadingArg::Normal => Shading::Normal,
+            ShadingArg::Ambient => Shading::Ambient,
+            ShadingArg::Phong => Shading::Phong,
+            ShadingArg::Depth => Shading::Depth,
+        },
+        background: args.background,
+        color: match args.color {
+            ColorArg::Display => ColorMode::Display,
+            ColorArg::Linear => ColorMode::Linear,
+        },
+        aovs: Aovs {
+            depth: args.aovs.iter().any(|(a, _)| *a == Aov::Depth),
+            normal: args.aovs.iter().any(|(a, _)| *a == Aov::Normal),
+            id: args.aovs.iter().any(|(a, _)| *a == Aov::Id),
+            albedo: args.aovs.iter().any(|(a, _)| *a == Aov::Albedo),
+        },
+    };
+
+    let bar = if args.quiet || !std::io::stderr().is_terminal() {
+        ProgressBar::hidden()
+    } else {
+        let bar = ProgressBar::new(u64::from(width) * u64::from(height));
+        bar.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {percent}% eta {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar
+    };
+    let frame = core::render(&prepared.scene, &prepared.camera, &settings, &|n| bar.inc(n))
+        .map_err(|e| Failure(e.to_string()))?;
+    bar.finish_and_clear();
+    if frame.stats.spp != frame.stats.requested_spp {
+        eprintln!(
+            "note: --spp {} rounded up to {} for the regular sampler (a k×k grid)",
+            frame.stats.requested_spp, frame.stats.spp
+        );
+    }
+
+    let t_write = Instant::now();
+    output::save_color(&frame, &args.output, &mut std::io::stdout().lock()).map_err(|e| Failure(e.to_string()))?;
+    for (aov, path) in &args.aovs {
+        output::save_aov(&frame, *aov, path).map_err(|e| Failure(e.to_string()))?;
+    }
+    let write_time = t_write.elapsed();
+
+    if args.stats {
+        let s = prepared.scene.stats();
+        let st = &frame.stats;
+        let secs = st.render_time.as_secs_f64();
+        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+        eprintln!("phase      time");
+        eprintln!("read     {:8.1} ms", ms(read_time + prepared.timings.read));
+        eprintln!("lower    {:8.1} ms", ms(prepared.timings.lower));
+        eprintln!("bvh      {:8.1} ms", ms(prepared.timings.build));
+        eprintln!("render   {:8.1} ms", secs * 1e3);
+        eprintln!("write    {:8.1} ms", ms(write_time));
+        eprintln!(
+            "instances {} ({} analytic, {} mesh), meshes {}, triangles {} unique / {} placed, {} degenerate skipped",
+            s.instances, s.analytic_instances, s.mesh_instances, s.meshes, s.triangles_unique, s.triangles_instanced, s.degenerate_triangles
+        );
+        eprintln!(
+            "camera: {}; {}×{} px, {} spp ({:?}), {} threads; colour {}",
+            prepared.camera_source,
+            width,
+            height,
+            st.spp,
+            st.sampler,
+            st.threads,
+            output::color_mode_name(st.color_mode)
+        );
+        eprintln!(
+            "rays {} in {:.3} s: {:.2} Mrays/s",
+            st.rays,
+            secs,
+            if secs > 0.0 { st.rays as f64 / secs / 1e6 } else { 0.0 }
+        );
+    }
+    Ok(())
+}

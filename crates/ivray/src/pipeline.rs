@@ -1,0 +1,276 @@
+//! The facade's one-call path: a scene file (and optionally a SceneViewer `.env` file) to a
+//! built [`render::Scene`] and the camera to render it with.
+//!
+//! ```no_run
+//! use ivray::{prepare_file, PrepareOptions};
+//! let prepared = prepare_file("scene.iv".as_ref(), &PrepareOptions::default(), 1.0).unwrap();
+//! let settings = render::RenderSettings { width: 256, height: 256, ..Default::default() };
+//! let frame = render::render(&prepared.scene, &prepared.camera, &settings, &|_| {}).unwrap();
+//! assert_eq!(frame.color.len(), 256 * 256);
+//! ```
+
+use crate::lower::{lower, read_env, EnvFile, LowerError, LowerOptions, LowerStats};
+use glam::Vec3;
+use inventor::{Document, ParseError, ReadOptions};
+use render::{Camera, CameraError, Projection, Scene, SceneError, Sidedness};
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// Everything that can stop a scene from reaching the renderer, each with its facts.
+#[derive(Debug)]
+pub enum Error {
+    /// The scene or env file could not be read.
+    Parse(ParseError),
+    /// The scene could not be lowered (too large, no geometry, not an env file...).
+    Lower {
+        path: Option<PathBuf>,
+        error: LowerError,
+    },
+    /// The acceleration structures could not be built.
+    Scene(SceneError),
+    /// The camera (from the file or the command line) is singular.
+    Camera(CameraError),
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Parse(e) => write!(f, "{}", e.report()),
+            Error::Lower {
+                path: Some(p),
+                error,
+            } => write!(f, "{}: {error}", p.display()),
+            Error::Lower { path: None, error } => write!(f, "{error}"),
+            Error::Scene(e) => write!(f, "{e}"),
+            Error::Camera(e) => write!(f, "camera: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+impl From<ParseError> for Error {
+    fn from(e: ParseError) -> Self {
+        Error::Parse(e)
+    }
+}
+
+impl From<SceneError> for Error {
+    fn from(e: SceneError) -> Self {
+        Error::Scene(e)
+    }
+}
+
+impl From<CameraError> for Error {
+    fn from(e: CameraError) -> Self {
+        Error::Camera(e)
+    }
+}
+
+/// A camera given by the user instead of the file's or the viewer's.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CameraOverride {
+    /// Orbit around the view-all target: degrees about world +y (from +z towards +x).
+    pub azimuth: Option<f32>,
+    /// Orbit around the view-all target: degrees above the horizon.
+    pub elevation: Option<f32>,
+    /// Eye position; with `look_at` (default: the view-all target) and `up` (default +y).
+    pub eye: Option<Vec3>,
+    pub look_at: Option<Vec3>,
+    pub up: Option<Vec3>,
+    /// Full vertical field of view in degrees (perspective).
+    pub fov_deg: Option<f32>,
+}
+
+/// How to read, lower and view a scene.
+#[derive(Clone, Debug, Default)]
+pub struct PrepareOptions {
+    pub read: ReadOptions,
+    pub lower: LowerOptions,
+    /// A SceneViewer environment file: camera, Environment, lights and headlight (§4.13).
+    pub env: Option<PathBuf>,
+    pub camera: CameraOverride,
+    /// Never cull back faces (what ray picking does), whatever ShapeHints say.
+    pub no_cull: bool,
+}
+
+/// Wall-clock time of each phase before rendering.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Timings {
+    pub read: Duration,
+    pub lower: Duration,
+    pub build: Duration,
+}
+
+/// A scene ready to render.
+pub struct Prepared {
+    pub scene: Scene,
+    pub camera: Camera,
+    /// Where the camera came from: "scene", "env file", "view all", "command line".
+    pub camera_source: &'static str,
+    /// The lowering's warnings (each once, with a count); [`prepare_file`] adds the reader's
+    /// (with [`prepare`], they are in the document).
+    pub warnings: Vec<String>,
+    pub stats: LowerStats,
+    pub timings: Timings,
+}
+
+/// Reads `path` and prepares it, for an image of aspect ratio `aspect` (width / height; the
+/// viewer's view-all depends on it).
+///
+/// # Errors
+/// [`Error`] for a file that cannot be read or lowered, a scene with nothing to draw, or a
+/// singular camera.
+pub fn prepare_file(path: &Path, opts: &PrepareOptions, aspect: f32) -> Result<Prepared, Error> {
+    let start = Instant::now();
+    let doc = inventor::read_file(path, &opts.read)?;
+    let read = start.elapsed();
+    let mut prepared = prepare(&doc, Some(path), opts, aspect)?;
+    prepared.timings.read += read;
+    prepared.warnings.extend(
+        doc.warnings
+            .iter()
+            .map(|w| format!("{}: {}", w.location, w.message)),
+    );
+    Ok(prepared)
+}
+
+/// Prepares a document already read (`path` names it in messages). The reader's warnings stay
+/// in `doc.warnings`.
+///
+/// # Errors
+/// As [`prepare_file`].
+pub fn prepare(
+    doc: &Document,
+    path: Option<&Path>,
+    opts: &PrepareOptions,
+    aspect: f32,
+) -> Result<Prepared, Error> {
+    let mut timings = Timings::default();
+    let start = Instant::now();
+    let env = match &opts.env {
+        Some(env_path) => {
+            let env_doc = inventor::read_file(env_path, &opts.read)?;
+            let env = read_env(&env_doc).map_err(|error| Error::Lower {
+                path: Some(env_path.clone()),
+                error,
+            })?;
+            Some(env)
+        }
+        None => None,
+    };
+    timings.read = start.elapsed();
+
+    let start = Instant::now();
+    let mut lower_opts = opts.lower.clone();
+    if let Some(env) = &env {
+        lower_opts.headlight = env.headlight;
+    }
+    let lowered = lower(doc, &lower_opts).map_err(|error| Error::Lower {
+        path: path.map(Path::to_path_buf),
+        error,
+    })?;
+    let mut desc = lowered.desc;
+    if let Some(EnvFile {
+        environment,
+        lights,
+        ..
+    }) = &env
+    {
+        if let Some(e) = environment {
+            desc.environment = *e;
+        }
+        // The viewer's extra lights sit above the scene, so they reach every shape.
+        if !lights.is_empty() {
+            if desc.light_sets.is_empty() {
+                desc.light_sets.push(Vec::new());
+            }
+            for set in &mut desc.light_sets {
+                set.extend_from_slice(lights);
+            }
+        }
+    }
+    if opts.no_cull {
+        for inst in &mut desc.instances {
+            if inst.sidedness == Sidedness::CullBack {
+                inst.sidedness = Sidedness::TwoSided;
+            }
+        }
+    }
+    timings.lower = start.elapsed();
+
+    let start = Instant::now();
+    let scene = Scene::build(desc)?;
+    timings.build = start.elapsed();
+
+    let bounds = scene.bounds();
+    let (camera, camera_source) = choose_camera(
+        env.as_ref().and_then(|e| e.camera),
+        lowered.camera,
+        &opts.camera,
+        bounds.min,
+        bounds.max,
+        aspect,
+    )?;
+    Ok(Prepared {
+        scene,
+        camera,
+        camera_source,
+        warnings: lowered.warnings,
+        stats: lowered.stats,
+        timings,
+    })
+}
+
+/// The camera to use: the command line's, else the env file's, else the scene's first camera,
+/// else the viewer's view-all of the scene box. An orbit turns the chosen camera about the
+/// view-all target.
+fn choose_camera(
+    env_camera: Option<Camera>,
+    scene_camera: Option<Camera>,
+    over: &CameraOverride,
+    min: Vec3,
+    max: Vec3,
+    aspect: f32,
+) -> Result<(Camera, &'static str), Error> {
+    let (target, _) = render::bounding_sphere(min, max);
+    let fov = over.fov_deg.map(|d| d.to_radians());
+    if let Some(eye) = over.eye {
+        let projection = Projection::Perspective {
+            height_angle: fov.unwrap_or(std::f32::consts::FRAC_PI_4),
+        };
+        let cam = Camera::look_at(
+            eye,
+            over.look_at.unwrap_or(target),
+            over.up.unwrap_or(Vec3::Y),
+            projection,
+        )?;
+        return Ok((cam.auto_clip(min, max), "command line"));
+    }
+    let (mut cam, mut source) = match (env_camera, scene_camera) {
+        (Some(c), _) => (c, "env file"),
+        (None, Some(c)) => (c, "scene"),
+        (None, None) => {
+            let projection = Projection::Perspective {
+                height_angle: fov.unwrap_or(std::f32::consts::FRAC_PI_4),
+            };
+            (Camera::view_all(min, max, projection, aspect), "view all")
+        }
+    };
+    if let (Some(f), Projection::Perspective { .. }) = (fov, cam.projection) {
+        cam.projection = Projection::Perspective { height_angle: f };
+        source = "command line";
+    }
+    if over.azimuth.is_some() || over.elevation.is_some() {
+        // Orbit at the view-all distance so that the whole scene stays in view.
+        let base = Camera::view_all(min, max, cam.projection, aspect);
+        cam = base.orbit(
+            target,
+            over.azimuth.unwrap_or(0.0),
+            over.elevation.unwrap_or(0.0),
+        )?;
+        source = "command line";
+    }
+    Ok((cam, source))
+}
