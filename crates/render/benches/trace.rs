@@ -9,7 +9,7 @@
 //!
 //! Everything is seeded, so the mesh and the rays are the same on every run. `--dump DIR`
 //! writes raw little-endian files that an Embree script can load with numpy:
-//! `vertices.f32` (n×3), `indices.u32` (m×3, CCW), `rays.f32` (k×6: origin, unit direction),
+//! `vertices.f32` (n×3), `indices.u32` (m×3, CCW), `rays.f32` (k×6: origin, unit direction; 16×16 tiles in order),
 //! `hit_t.f32` (k; +inf on a miss) and `hit_prim.u32` (k; 0xFFFFFFFF on a miss), plus
 //! `meta.txt` with the counts.
 
@@ -129,19 +129,25 @@ fn displaced_sphere(lat: u32) -> Mesh {
 }
 
 /// Pinhole camera at (0, 0.3, 3.2) looking at the origin, 40° vertical field of view:
-/// the sphere fills most of the frame, the corners miss. One ray through each pixel centre.
+/// the sphere fills most of the frame, the corners miss. One ray through each pixel centre,
+/// in 16×16 tiles (the order the renderer traces them), rows within a tile.
 fn primary_rays(w: u32) -> Vec<Ray> {
+    const TILE: u32 = 16;
     let eye = Vec3::new(0.0, 0.3, 3.2);
     let fwd = (-eye).normalize();
     let right = fwd.cross(Vec3::Y).normalize();
     let up = right.cross(fwd);
     let half = (20f32).to_radians().tan();
     let mut rays = Vec::with_capacity((w * w) as usize);
-    for y in 0..w {
-        for x in 0..w {
-            let sx = (2.0 * (x as f32 + 0.5) / w as f32 - 1.0) * half;
-            let sy = (1.0 - 2.0 * (y as f32 + 0.5) / w as f32) * half;
-            rays.push(Ray::new(eye, (fwd + sx * right + sy * up).normalize()));
+    for ty in (0..w).step_by(TILE as usize) {
+        for tx in (0..w).step_by(TILE as usize) {
+            for y in ty..(ty + TILE).min(w) {
+                for x in tx..(tx + TILE).min(w) {
+                    let sx = (2.0 * (x as f32 + 0.5) / w as f32 - 1.0) * half;
+                    let sy = (1.0 - 2.0 * (y as f32 + 0.5) / w as f32) * half;
+                    rays.push(Ray::new(eye, (fwd + sx * right + sy * up).normalize()));
+                }
+            }
         }
     }
     rays
@@ -149,6 +155,14 @@ fn primary_rays(w: u32) -> Vec<Ray> {
 
 fn best_of<F: FnMut() -> f64>(reps: u32, mut f: F) -> f64 {
     (0..reps).map(|_| f()).fold(f64::INFINITY, f64::min)
+}
+
+/// CPU time of the calling thread in seconds (Linux), so that single-thread figures stay
+/// meaningful on a loaded machine; `None` elsewhere.
+fn thread_cpu_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
 }
 
 fn write_raw(dir: &std::path::Path, name: &str, bytes: &[u8]) {
@@ -194,14 +208,20 @@ fn main() {
     let n_hit = hits.iter().filter(|h| h.is_some()).count();
     let sum_t: f64 = hits.iter().flatten().map(|h| h.t as f64).sum();
 
+    let mut single_cpu = f64::INFINITY;
     let single = best_of(a.reps, || {
+        let c = thread_cpu_s();
         let t = Instant::now();
         let mut acc = 0u32;
         for r in &rays {
             acc = acc.wrapping_add(trace_one(r).map_or(0, |h| h.prim));
         }
         std::hint::black_box(acc);
-        t.elapsed().as_secs_f64()
+        let wall = t.elapsed().as_secs_f64();
+        if let (Some(c0), Some(c1)) = (c, thread_cpu_s()) {
+            single_cpu = single_cpu.min(c1 - c0);
+        }
+        wall
     });
     let multi = best_of(a.reps, || {
         let t = Instant::now();
@@ -256,7 +276,11 @@ fn main() {
         n_hit,
         sum_t / n_hit.max(1) as f64
     );
-    println!("  closest hit, 1 thread   {:.2} Mrays/s", mr(single));
+    println!(
+        "  closest hit, 1 thread   {:.2} Mrays/s ({:.2} per CPU second)",
+        mr(single),
+        mr(single_cpu)
+    );
     println!(
         "  closest hit, {} threads  {:.2} Mrays/s",
         rayon::current_num_threads(),

@@ -13,10 +13,11 @@ use glam::{Affine3A, Mat3A, Vec3};
 use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
+use crate::bvh4::{Bvh4, Node4};
 use crate::ray::{Hit, Interaction, Ray};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
-use crate::triangle::{self, Tri, TriRay};
+use crate::triangle::{self, Tri4, TriRay4};
 
 /// Why [`Scene::build`] refused a scene description.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -162,12 +163,13 @@ struct Placed {
     index: u32,
 }
 
-/// A mesh's BVH and its triangles in leaf order.
+/// A mesh's 4-wide BVH with its triangle packets.
 #[derive(Debug, Default)]
 struct MeshAccel {
-    bvh: Bvh,
-    tris: Vec<Tri>,
+    bvh: Bvh4,
+    triangles: usize,
     dropped: usize,
+    depth: u32,
 }
 
 /// A scene ready for ray queries: the description plus its two-level BVH. Immutable; share it
@@ -314,19 +316,18 @@ fn build_mesh(mesh: &Mesh) -> MeshAccel {
         if n == Vec3::ZERO || !n.is_finite() {
             continue;
         }
-        tris.push(Tri {
-            v: [a.to_array(), b.to_array(), c.to_array()],
-            prim: i as u32,
-        });
+        tris.push(([a, b, c], i as u32));
     }
     let dropped = mesh.triangles.len() - tris.len();
-    let boxes: Vec<Aabb> = tris
-        .iter()
-        .map(|t| Aabb::from_points(t.v.iter().map(|&p| Vec3::from(p))))
-        .collect();
-    let bvh = Bvh::build(&boxes, BuildParams::TRIANGLES);
-    let tris = bvh.order.iter().map(|&i| tris[i as usize]).collect();
-    MeshAccel { bvh, tris, dropped }
+    let boxes: Vec<Aabb> = tris.iter().map(|t| Aabb::from_points(t.0)).collect();
+    let bin = Bvh::build(&boxes, BuildParams::TRIANGLES);
+    let ordered: Vec<_> = bin.order.iter().map(|&i| tris[i as usize]).collect();
+    MeshAccel {
+        bvh: Bvh4::from_binary(&bin, &ordered),
+        triangles: tris.len(),
+        dropped,
+        depth: bin.depth,
+    }
 }
 
 impl Scene {
@@ -404,13 +405,13 @@ impl Scene {
                 Shape::Mesh(m) => {
                     let slot = mesh_slot[m.0 as usize];
                     let mesh = &meshes[slot as usize];
-                    if mesh.tris.is_empty() {
+                    if mesh.triangles == 0 {
                         skipped.push(skip(SkipReason::EmptyMesh));
                         continue;
                     }
                     stats.mesh_instances += 1;
-                    stats.triangles_instanced += mesh.tris.len();
-                    (Kind::Mesh(slot), mesh.bvh.bounds())
+                    stats.triangles_instanced += mesh.triangles;
+                    (Kind::Mesh(slot), mesh.bvh.bounds)
                 }
                 ref shape => match analytic(shape) {
                     Some(a) => {
@@ -453,14 +454,17 @@ impl Scene {
         stats.instances = placed.len();
         stats.skipped_instances = skipped.len();
         stats.meshes = meshes.len();
-        stats.triangles_unique = meshes.iter().map(|m| m.tris.len()).sum();
+        stats.triangles_unique = meshes.iter().map(|m| m.triangles).sum();
         stats.degenerate_triangles = meshes.iter().map(|m| m.dropped).sum();
         stats.top_nodes = top.nodes.len();
         stats.mesh_nodes = meshes.iter().map(|m| m.bvh.nodes.len()).sum();
-        stats.max_depth = meshes.iter().map(|m| m.bvh.depth).fold(top.depth, u32::max);
+        stats.max_depth = meshes.iter().map(|m| m.depth).fold(top.depth, u32::max);
         stats.accel_bytes = (stats.top_nodes + stats.mesh_nodes)
             * std::mem::size_of::<crate::bvh::Node>()
-            + stats.triangles_unique * std::mem::size_of::<Tri>()
+            + stats.mesh_nodes
+                * (std::mem::size_of::<Node4>() - std::mem::size_of::<crate::bvh::Node>())
+            + meshes.iter().map(|m| m.bvh.packets.len()).sum::<usize>()
+                * std::mem::size_of::<Tri4>()
             + placed.len() * (std::mem::size_of::<Placed>() + 4)
             + world_normal_from_object.len() * std::mem::size_of::<Mat3A>();
 
@@ -576,11 +580,9 @@ impl Scene {
                     }
                 }
                 Kind::Mesh(m) => {
-                    let tr = TriRay::new(o, d);
-                    for tri in &self.meshes[m as usize].tris {
-                        if let Some(h) = triangle::intersect(&tr, tri, t_min, best.t, p.cull_back) {
-                            best.offer(h.t, p.index, tri.prim, h.u, h.v);
-                        }
+                    let tr = TriRay4::new(o, d);
+                    for pk in &self.meshes[m as usize].bvh.packets {
+                        offer_packet(&tr, pk, t_min, p, &mut best);
                     }
                 }
             }
@@ -605,17 +607,13 @@ impl Scene {
             }
             Kind::Mesh(m) => {
                 let mesh = &self.meshes[m as usize];
-                let rb = crate::bvh::RayBox::new(o, d);
-                let tr = TriRay::new(o, d);
+                let tr = TriRay4::new(o, d);
                 let mut tm = best.t;
-                mesh.bvh.traverse(&rb, t_min, &mut tm, |first, count, tm| {
-                    for tri in &mesh.tris[first as usize..(first + count) as usize] {
-                        if let Some(h) = triangle::intersect(&tr, tri, t_min, *tm, p.cull_back) {
-                            if best.offer(h.t, p.index, tri.prim, h.u, h.v) {
-                                *tm = h.t;
-                            }
-                        }
+                mesh.bvh.traverse(&tr, t_min, &mut tm, |packets, tm| {
+                    for pk in packets {
+                        offer_packet(&tr, pk, t_min, p, best);
                     }
+                    *tm = best.t;
                     false
                 });
             }
@@ -632,17 +630,19 @@ impl Scene {
             }
             Kind::Mesh(m) => {
                 let mesh = &self.meshes[m as usize];
-                let rb = crate::bvh::RayBox::new(o, d);
-                let tr = TriRay::new(o, d);
+                let tr = TriRay4::new(o, d);
                 let mut tm = t_max;
                 let mut hit = false;
-                mesh.bvh.traverse(&rb, t_min, &mut tm, |first, count, _| {
-                    for tri in &mesh.tris[first as usize..(first + count) as usize] {
-                        if let Some(h) = triangle::intersect(&tr, tri, t_min, t_max, p.cull_back) {
-                            if h.t < t_max {
-                                hit = true;
-                                return true;
-                            }
+                mesh.bvh.traverse(&tr, t_min, &mut tm, |packets, _| {
+                    for pk in packets {
+                        let h = triangle::intersect4(&tr, pk, t_min, t_max, p.cull_back);
+                        // t ≤ t_max from the test; the any-hit range is open at t_max.
+                        let below = (0..4)
+                            .filter(|&l| h.t[l] < t_max)
+                            .fold(0, |m, l| m | 1 << l);
+                        if h.mask & below != 0 {
+                            hit = true;
+                            return true;
                         }
                     }
                     false
@@ -760,6 +760,19 @@ impl Scene {
                 }
             }
         }
+    }
+}
+
+/// Tests a packet and offers its hits (lower triangle index first on exact ties, which
+/// `Best::offer` decides whatever the lane order).
+#[inline(always)]
+fn offer_packet(tr: &TriRay4, pk: &Tri4, t_min: f32, p: &Placed, best: &mut Best) {
+    let h = triangle::intersect4(tr, pk, t_min, best.t, p.cull_back);
+    let mut m = h.mask;
+    while m != 0 {
+        let l = m.trailing_zeros() as usize;
+        m &= m - 1;
+        best.offer(h.t[l], p.index, pk.prim[l], h.u[l], h.v[l]);
     }
 }
 

@@ -3,7 +3,7 @@
 //! closure per leaf. Both levels of the scene's two-level BVH (triangles of one mesh, instances
 //! of the scene) use this one module.
 
-use glam::{Affine3A, Vec3};
+use glam::{Affine3A, Vec3, Vec3A};
 
 /// An axis-aligned box. The empty box has `min = +∞`, `max = −∞`, so that unions with it are
 /// identities.
@@ -130,37 +130,44 @@ impl Node {
 }
 
 /// Build parameters: leaf size and SAH costs (relative cost of a node visit and of one
-/// primitive test).
+/// primitive block test; primitives are tested `block` at a time, so a leaf of n costs
+/// ⌈n / block⌉ tests).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct BuildParams {
     pub max_leaf: usize,
+    pub block: usize,
     pub traversal_cost: f32,
     pub intersect_cost: f32,
 }
 
 impl BuildParams {
-    /// Triangles: small leaves, a box test costs about as much as a triangle test.
+    /// Triangles for 4-wide leaves (see `crate::bvh4`): up to two packets of four.
     pub const TRIANGLES: BuildParams = BuildParams {
-        max_leaf: 4,
+        max_leaf: 8,
+        block: 4,
         traversal_cost: 1.0,
         intersect_cost: 1.0,
     };
     /// Instances: a leaf entry costs a ray transform plus a shape or a whole sub-BVH.
     pub const INSTANCES: BuildParams = BuildParams {
         max_leaf: 2,
+        block: 1,
         traversal_cost: 1.0,
         intersect_cost: 4.0,
     };
+
+    fn blocks(&self, n: usize) -> f32 {
+        n.div_ceil(self.block.max(1)) as f32
+    }
 }
 
-/// A flattened BVH over `order.len()` primitives. `order[i]` is the caller's index of the
-/// i-th primitive in leaf order; callers store their primitives in that order.
+/// A flattened binary BVH over `order.len()` primitives. `order[i]` is the caller's index of
+/// the i-th primitive in leaf order; callers store their primitives in that order.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Bvh {
     pub nodes: Vec<Node>,
     pub order: Vec<u32>,
     pub depth: u32,
-    pub leaves: u32,
 }
 
 /// SAH bins per axis.
@@ -173,22 +180,57 @@ pub(crate) const STACK: usize = SAH_DEPTH as usize + 40;
 /// Subtrees with more primitives than this are built on two rayon tasks.
 const PARALLEL_MIN: usize = 4096;
 
-enum BuildNode {
-    Leaf {
-        bounds: Aabb,
-        first: u32,
-        count: u32,
-    },
-    Inner {
-        bounds: Aabb,
-        children: Box<[BuildNode; 2]>,
-    },
+/// Box with SIMD-friendly corners, for the builder's inner loops.
+#[derive(Clone, Copy, Debug)]
+struct B3 {
+    min: Vec3A,
+    max: Vec3A,
+}
+
+impl B3 {
+    const EMPTY: B3 = B3 {
+        min: Vec3A::INFINITY,
+        max: Vec3A::NEG_INFINITY,
+    };
+
+    #[inline(always)]
+    fn union(&self, o: &B3) -> B3 {
+        B3 {
+            min: self.min.min(o.min),
+            max: self.max.max(o.max),
+        }
+    }
+    #[inline(always)]
+    fn grow(&mut self, p: Vec3A) {
+        self.min = self.min.min(p);
+        self.max = self.max.max(p);
+    }
+    #[inline(always)]
+    fn area(&self) -> f32 {
+        let e = (self.max - self.min).max(Vec3A::ZERO);
+        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+    }
+    fn aabb(&self) -> Aabb {
+        Aabb::new(self.min.into(), self.max.into())
+    }
 }
 
 struct Ctx<'a> {
-    bounds: &'a [Aabb],
-    centroids: &'a [Vec3],
+    boxes: &'a [B3],
+    centroids: &'a [Vec3A],
     params: BuildParams,
+}
+
+/// A node of the build, before flattening. A subtree over m primitives owns the 2m − 1
+/// slots after its root: the left subtree starts at `slot + 1`, the right one at
+/// `slot + 2·m_left` (`right`). That lets parallel tasks write disjoint slices of one array.
+#[derive(Clone, Copy, Debug)]
+struct Temp {
+    b: B3,
+    /// Inner: slot of the right child. Leaf: first primitive.
+    index: u32,
+    /// 0 for inner nodes.
+    count: u32,
 }
 
 impl Bvh {
@@ -198,45 +240,60 @@ impl Bvh {
         if bounds.is_empty() {
             return Bvh::default();
         }
-        let centroids: Vec<Vec3> = bounds.iter().map(Aabb::centroid).collect();
-        let mut order: Vec<u32> = (0..bounds.len() as u32).collect();
+        let n = bounds.len();
+        let boxes: Vec<B3> = bounds
+            .iter()
+            .map(|b| B3 {
+                min: b.min.into(),
+                max: b.max.into(),
+            })
+            .collect();
+        let centroids: Vec<Vec3A> = boxes.iter().map(|b| 0.5 * (b.min + b.max)).collect();
+        let mut order: Vec<u32> = (0..n as u32).collect();
         let ctx = Ctx {
-            bounds,
+            boxes: &boxes,
             centroids: &centroids,
             params,
         };
-        let root = build_rec(&ctx, &mut order, 0, 0);
+        let mut bb = B3::EMPTY;
+        let mut cb = B3::EMPTY;
+        for (b, c) in boxes.iter().zip(&centroids) {
+            bb = bb.union(b);
+            cb.grow(*c);
+        }
+        let mut temp = vec![
+            Temp {
+                b: B3::EMPTY,
+                index: 0,
+                count: 0
+            };
+            2 * n - 1
+        ];
+        build_node(&ctx, &mut order, &mut temp, 0, 0, bb, cb, 0);
         let mut bvh = Bvh {
-            nodes: Vec::with_capacity(2 * bounds.len()),
+            nodes: Vec::with_capacity(2 * n),
             order,
             depth: 0,
-            leaves: 0,
         };
         bvh.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
-        bvh.flatten(&root, 0, 1);
+        bvh.flatten(&temp, 0, 0, 1);
         bvh
     }
 
-    fn flatten(&mut self, node: &BuildNode, slot: usize, depth: u32) {
+    /// Copies the build's tree into `nodes` depth first, children next to each other.
+    fn flatten(&mut self, temp: &[Temp], from: usize, slot: usize, depth: u32) {
         self.depth = self.depth.max(depth);
-        match node {
-            BuildNode::Leaf {
-                bounds,
-                first,
-                count,
-            } => {
-                self.leaves += 1;
-                self.nodes[slot] = Node::from_box(bounds, *first, *count);
-            }
-            BuildNode::Inner { bounds, children } => {
-                let c = self.nodes.len();
-                self.nodes[slot] = Node::from_box(bounds, c as u32, 0);
-                self.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
-                self.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
-                self.flatten(&children[0], c, depth + 1);
-                self.flatten(&children[1], c + 1, depth + 1);
-            }
+        let t = temp[from];
+        if t.count > 0 {
+            self.nodes[slot] = Node::from_box(&t.b.aabb(), t.index, t.count);
+            return;
         }
+        let c = self.nodes.len();
+        self.nodes[slot] = Node::from_box(&t.b.aabb(), c as u32, 0);
+        self.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
+        self.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
+        self.flatten(temp, from + 1, c, depth + 1);
+        self.flatten(temp, t.index as usize, c + 1, depth + 1);
     }
 
     /// Root box (empty for an empty BVH).
@@ -308,56 +365,104 @@ impl Bvh {
     }
 }
 
-fn build_rec(ctx: &Ctx, idx: &mut [u32], offset: usize, depth: u32) -> BuildNode {
+/// Builds the subtree over `idx` (primitives `offset..`) into `out[0..2·len − 1]`, which is
+/// the build array from slot `base` on; slot 0 of `out` is the subtree's root. `bb` and `cb` are the boxes of the primitives and of their centroids.
+#[allow(clippy::too_many_arguments)]
+fn build_node(
+    ctx: &Ctx,
+    idx: &mut [u32],
+    out: &mut [Temp],
+    base: usize,
+    offset: usize,
+    bb: B3,
+    cb: B3,
+    depth: u32,
+) {
     let n = idx.len();
-    let mut bounds = Aabb::EMPTY;
-    let mut cbounds = Aabb::EMPTY;
-    for &i in idx.iter() {
-        bounds = bounds.union(&ctx.bounds[i as usize]);
-        cbounds.grow(ctx.centroids[i as usize]);
-    }
-    let leaf = || BuildNode::Leaf {
-        bounds,
-        first: offset as u32,
+    let leaf = Temp {
+        b: bb,
+        index: offset as u32,
         count: n as u32,
     };
     if n <= 1 {
-        return leaf();
+        out[0] = leaf;
+        return;
     }
-    let ext = cbounds.extent();
-    let split = if depth >= SAH_DEPTH || ext.max_element() <= 0.0 {
-        if n <= ctx.params.max_leaf {
-            return leaf();
-        }
-        median_split(ctx, idx, ext)
+    let ext = cb.max - cb.min;
+    let forced = depth >= SAH_DEPTH || ext.max_element() <= 0.0;
+    let sah = if forced {
+        None
     } else {
-        match sah_split(ctx, idx, &bounds, &cbounds) {
-            SahResult::Leaf if n <= ctx.params.max_leaf => return leaf(),
-            SahResult::Split(m) => m,
-            SahResult::Leaf => median_split(ctx, idx, ext),
+        sah_split(ctx, idx, &bb, &cb)
+    };
+    let split = match sah {
+        Some(s) => s,
+        None if n <= ctx.params.max_leaf => {
+            out[0] = leaf;
+            return;
         }
+        None => median_split(ctx, idx, ext),
     };
     let (l, r) = idx.split_at_mut(split);
-    let (left, right) = if n >= PARALLEL_MIN {
-        rayon::join(
-            || build_rec(ctx, l, offset, depth + 1),
-            || build_rec(ctx, r, offset + split, depth + 1),
-        )
-    } else {
-        (
-            build_rec(ctx, l, offset, depth + 1),
-            build_rec(ctx, r, offset + split, depth + 1),
-        )
+    let (lb, lc) = bounds_of(ctx, l);
+    let (rb, rc) = bounds_of(ctx, r);
+    let (root, rest) = out.split_at_mut(1);
+    let (lo, ro) = rest.split_at_mut(2 * split - 1);
+    root[0] = Temp {
+        b: bb,
+        index: (base + 2 * split) as u32,
+        count: 0,
     };
-    BuildNode::Inner {
-        bounds,
-        children: Box::new([left, right]),
+    if n >= PARALLEL_MIN {
+        rayon::join(
+            || build_node(ctx, l, lo, base + 1, offset, lb, lc, depth + 1),
+            || {
+                build_node(
+                    ctx,
+                    r,
+                    ro,
+                    base + 2 * split,
+                    offset + split,
+                    rb,
+                    rc,
+                    depth + 1,
+                )
+            },
+        );
+    } else {
+        build_node(ctx, l, lo, base + 1, offset, lb, lc, depth + 1);
+        build_node(
+            ctx,
+            r,
+            ro,
+            base + 2 * split,
+            offset + split,
+            rb,
+            rc,
+            depth + 1,
+        );
     }
 }
 
+fn bounds_of(ctx: &Ctx, idx: &[u32]) -> (B3, B3) {
+    let mut bb = B3::EMPTY;
+    let mut cb = B3::EMPTY;
+    for &i in idx {
+        bb = bb.union(&ctx.boxes[i as usize]);
+        cb.grow(ctx.centroids[i as usize]);
+    }
+    (bb, cb)
+}
+
 /// Splits at the middle of the list, ordered by centroid along the widest axis.
-fn median_split(ctx: &Ctx, idx: &mut [u32], ext: Vec3) -> usize {
-    let axis = widest(ext);
+fn median_split(ctx: &Ctx, idx: &mut [u32], ext: Vec3A) -> usize {
+    let axis = if ext.x >= ext.y && ext.x >= ext.z {
+        0
+    } else if ext.y >= ext.z {
+        1
+    } else {
+        2
+    };
     let mid = idx.len() / 2;
     idx.select_nth_unstable_by(mid, |&a, &b| {
         let ca = ctx.centroids[a as usize][axis];
@@ -367,94 +472,77 @@ fn median_split(ctx: &Ctx, idx: &mut [u32], ext: Vec3) -> usize {
     mid
 }
 
-fn widest(e: Vec3) -> usize {
-    if e.x >= e.y && e.x >= e.z {
-        0
-    } else if e.y >= e.z {
-        1
-    } else {
-        2
-    }
-}
-
-enum SahResult {
-    Leaf,
-    Split(usize),
-}
-
 /// Binned SAH over all three axes: centroids fall into `BINS` equal bins per axis, every
-/// plane between bins is costed, and the cheapest is compared with a leaf.
-fn sah_split(ctx: &Ctx, idx: &mut [u32], bounds: &Aabb, cb: &Aabb) -> SahResult {
+/// plane between bins is costed, and the cheapest is compared with a leaf. Returns the
+/// split position after partitioning `idx`, or `None` when a leaf is cheaper or no plane
+/// separates the primitives.
+fn sah_split(ctx: &Ctx, idx: &mut [u32], bb: &B3, cb: &B3) -> Option<usize> {
     let n = idx.len();
-    let ext = cb.extent();
-    let mut best = (f32::INFINITY, 0usize, 0usize);
+    let ext = cb.max - cb.min;
     let mut bin_count = [[0u32; BINS]; 3];
-    let mut bin_box = [[Aabb::EMPTY; BINS]; 3];
-    let scale = Vec3::select(ext.cmpgt(Vec3::ZERO), (BINS as f32) / ext, Vec3::ZERO);
-    let bin_of = |c: Vec3, axis: usize| -> usize {
-        let b = ((c[axis] - cb.min[axis]) * scale[axis]) as usize;
-        b.min(BINS - 1)
-    };
+    let mut bin_box = [[B3::EMPTY; BINS]; 3];
+    let scale = Vec3A::select(
+        ext.cmpgt(Vec3A::ZERO),
+        Vec3A::splat(BINS as f32) / ext,
+        Vec3A::ZERO,
+    );
+    let top = Vec3A::splat((BINS - 1) as f32);
+    let bin3 = |c: Vec3A| ((c - cb.min) * scale).min(top).max(Vec3A::ZERO).as_uvec3();
     for &i in idx.iter() {
-        let c = ctx.centroids[i as usize];
-        let b = &ctx.bounds[i as usize];
+        let k = bin3(ctx.centroids[i as usize]);
+        let b = &ctx.boxes[i as usize];
         for axis in 0..3 {
-            let k = bin_of(c, axis);
+            let k = k[axis] as usize;
             bin_count[axis][k] += 1;
             bin_box[axis][k] = bin_box[axis][k].union(b);
         }
     }
+    let p = &ctx.params;
+    let mut best = (f32::INFINITY, 0usize, 0usize);
     for axis in 0..3 {
         if ext[axis] <= 0.0 {
             continue;
         }
-        // Sweep from the right: cost of everything right of plane k (between bins k-1, k).
+        // Sweep from the right: cost of everything right of plane k (between bins k−1, k).
         let mut right_cost = [0.0f32; BINS];
-        let mut acc = Aabb::EMPTY;
-        let mut cnt = 0u32;
+        let mut acc = B3::EMPTY;
+        let mut cnt = 0usize;
         for k in (1..BINS).rev() {
             acc = acc.union(&bin_box[axis][k]);
-            cnt += bin_count[axis][k];
-            right_cost[k] = acc.surface_area() * cnt as f32;
+            cnt += bin_count[axis][k] as usize;
+            right_cost[k] = acc.area() * p.blocks(cnt);
         }
-        let mut acc = Aabb::EMPTY;
-        let mut cnt = 0u32;
+        let mut acc = B3::EMPTY;
+        let mut cnt = 0usize;
         for k in 1..BINS {
             acc = acc.union(&bin_box[axis][k - 1]);
-            cnt += bin_count[axis][k - 1];
-            let cost = acc.surface_area() * cnt as f32 + right_cost[k];
-            if cnt > 0 && (cnt as usize) < n && cost < best.0 {
+            cnt += bin_count[axis][k - 1] as usize;
+            let cost = acc.area() * p.blocks(cnt) + right_cost[k];
+            if cnt > 0 && cnt < n && cost < best.0 {
                 best = (cost, axis, k);
             }
         }
     }
-    let area = bounds.surface_area();
-    let p = &ctx.params;
-    let leaf_cost = p.intersect_cost * n as f32;
-    let split_cost = if area > 0.0 {
-        p.traversal_cost + p.intersect_cost * best.0 / area
-    } else {
-        f32::INFINITY
-    };
-    if split_cost.is_nan() || split_cost >= leaf_cost || !best.0.is_finite() {
-        return SahResult::Leaf;
+    let area = bb.area();
+    let leaf_cost = p.intersect_cost * p.blocks(n);
+    let split_cost = p.traversal_cost + p.intersect_cost * best.0 / area;
+    let leaf_ok = n <= p.max_leaf;
+    if !best.0.is_finite() || (leaf_ok && (split_cost.is_nan() || split_cost >= leaf_cost)) {
+        return None;
     }
     let (_, axis, k) = best;
     // In-place partition by the same bin function, so the two sides match the costed ones.
     let mut lo = 0usize;
     let mut hi = n;
     while lo < hi {
-        if bin_of(ctx.centroids[idx[lo] as usize], axis) < k {
+        if (bin3(ctx.centroids[idx[lo] as usize])[axis] as usize) < k {
             lo += 1;
         } else {
             hi -= 1;
             idx.swap(lo, hi);
         }
     }
-    if lo == 0 || lo == n {
-        return SahResult::Leaf;
-    }
-    SahResult::Split(lo)
+    (lo > 0 && lo < n).then_some(lo)
 }
 
 /// `γ(n) = nε / (1 − nε)` with ε = 2⁻²⁴, the bound on the relative error of n roundings.
@@ -465,7 +553,7 @@ const fn gamma(n: f32) -> f32 {
 
 /// Far distances are scaled by `1 + 2γ(3)` so that the box test never misses a box the exact
 /// ray meets (Ize, "Robust BVH Ray Traversal", JCGT 2013).
-const FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3.0);
+pub(crate) const FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3.0);
 
 /// A ray prepared for slab tests: origin, reciprocal direction, and per axis whether the
 /// direction is negative (then the near plane is the box's max).

@@ -3,6 +3,7 @@
 
 mod accel;
 mod bvh;
+mod bvh4;
 mod camera;
 mod film;
 mod integrator;
@@ -11,6 +12,7 @@ mod sampler;
 mod scene;
 mod shade;
 mod shapes;
+mod simd;
 mod triangle;
 
 pub use accel::{Scene, SceneError, SceneStats, SkipReason, SkippedInstance};

@@ -147,11 +147,20 @@ pub struct Instance {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum LightKind {
     /// Light travels along `direction` (world space, unit).
-    Directional { direction: Vec3 },
-    Point { position: Vec3 },
+    Directional {
+        direction: Vec3,
+    },
+    Point {
+        position: Vec3,
+    },
     /// `exponent` is OpenGL's spot exponent (dropOffRate·128, or 0.01 when that is ≤ 0);
     /// `cut_off` the half angle in radians.
-    Spot { position: Vec3, direction: Vec3, exponent: f32, cut_off: f32 },
+    Spot {
+        position: Vec3,
+        direction: Vec3,
+        exponent: f32,
+        cut_off: f32,
+    },
 }
 
 /// A light: kind and `color × intensity`.

@@ -2,6 +2,8 @@
 
 use glam::Vec3;
 
+use crate::simd::F4;
+
 /// A triangle as stored in a mesh BVH leaf: its three object-space vertices inline (no index
 /// indirection in the hot loop) and its index in [`crate::Mesh::triangles`]. 40 bytes.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -132,6 +134,148 @@ pub(crate) fn intersect(
     })
 }
 
+/// Four triangles in SoA order for [`intersect4`]: `v[vertex][axis][lane]`, and their
+/// indices in [`crate::Mesh::triangles`]. Unused lanes hold NaN vertices (which no ray hits)
+/// and `u32::MAX`. 160 bytes, 40 per triangle.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+pub(crate) struct Tri4 {
+    pub v: [[[f32; 4]; 3]; 3],
+    pub prim: [u32; 4],
+}
+
+impl Tri4 {
+    /// Packs up to four `(vertices, index)` triangles.
+    pub fn new(tris: &[([Vec3; 3], u32)]) -> Tri4 {
+        let mut p = Tri4 {
+            v: [[[f32::NAN; 4]; 3]; 3],
+            prim: [u32::MAX; 4],
+        };
+        for (lane, (v, prim)) in tris.iter().take(4).enumerate() {
+            for (k, vk) in v.iter().enumerate() {
+                for axis in 0..3 {
+                    p.v[k][axis][lane] = vk[axis];
+                }
+            }
+            p.prim[lane] = *prim;
+        }
+        p
+    }
+
+    /// Lane `lane` as a scalar triangle.
+    #[inline]
+    pub fn lane(&self, lane: usize) -> Tri {
+        Tri {
+            v: std::array::from_fn(|k| std::array::from_fn(|axis| self.v[k][axis][lane])),
+            prim: self.prim[lane],
+        }
+    }
+}
+
+/// A ray prepared for the 4-wide mesh BVH: the slab-test data for [`crate::bvh4`] and the
+/// watertight-test data of [`TriRay`], both broadcast to four lanes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct TriRay4 {
+    pub scalar: TriRay,
+    pub org4: [F4; 3],
+    pub inv4: [F4; 3],
+    /// `inv4 · (1 + 2γ(3))`: far distances computed with it are the conservative ones of
+    /// Ize 2013 without a multiply per node.
+    pub inv_far4: [F4; 3],
+    /// Per axis, the rows of `Node4::b` holding the near and the far planes.
+    pub slab: [(usize, usize); 3],
+    po: [F4; 3],
+    s: [F4; 3],
+}
+
+impl TriRay4 {
+    /// Prepares `origin + t·dir`; `dir` must be finite and non-zero.
+    #[inline]
+    pub fn new(origin: Vec3, dir: Vec3) -> TriRay4 {
+        let scalar = TriRay::new(origin, dir);
+        let inv = Vec3::ONE / dir;
+        let slab = std::array::from_fn(|a| {
+            if inv[a].is_sign_negative() {
+                (2 * a + 1, 2 * a)
+            } else {
+                (2 * a, 2 * a + 1)
+            }
+        });
+        TriRay4 {
+            scalar,
+            org4: std::array::from_fn(|a| F4::splat(origin[a])),
+            inv4: std::array::from_fn(|a| F4::splat(inv[a])),
+            inv_far4: std::array::from_fn(|a| F4::splat(inv[a] * crate::bvh::FAR_SCALE)),
+            slab,
+            po: std::array::from_fn(|a| F4::splat(scalar.org[a])),
+            s: std::array::from_fn(|a| F4::splat(scalar.s[a])),
+        }
+    }
+}
+
+/// Hits of [`intersect4`]: lane mask and per-lane `t` and barycentrics.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Hit4 {
+    pub mask: u32,
+    pub t: [f32; 4],
+    pub u: [f32; 4],
+    pub v: [f32; 4],
+}
+
+/// [`intersect`] on four triangles at once, with the same operations in the same order, so
+/// each lane gives bit for bit the scalar answer. Lanes with an edge function exactly 0 are
+/// redone by the scalar test, which has the double-precision fallback.
+#[inline(always)]
+pub(crate) fn intersect4(r: &TriRay4, p: &Tri4, t_min: f32, t_max: f32, cull_back: bool) -> Hit4 {
+    let [kx, ky, kz] = r.scalar.k;
+    let ld = |k: usize, axis: usize| F4::load(&p.v[k][axis]);
+    let az = ld(0, kz) - r.po[2];
+    let bz = ld(1, kz) - r.po[2];
+    let cz = ld(2, kz) - r.po[2];
+    let ax = (ld(0, kx) - r.po[0]) - r.s[0] * az;
+    let ay = (ld(0, ky) - r.po[1]) - r.s[1] * az;
+    let bx = (ld(1, kx) - r.po[0]) - r.s[0] * bz;
+    let by = (ld(1, ky) - r.po[1]) - r.s[1] * bz;
+    let cx = (ld(2, kx) - r.po[0]) - r.s[0] * cz;
+    let cy = (ld(2, ky) - r.po[1]) - r.s[1] * cz;
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    let zero = F4::splat(0.0);
+    let neg = u.lt(zero) | v.lt(zero) | w.lt(zero);
+    let pos = u.gt(zero) | v.gt(zero) | w.gt(zero);
+    let on_edge = u.eq(zero) | v.eq(zero) | w.eq(zero);
+    let det = u + v + w;
+    let mut ok = det.ne(zero).and_not(neg & pos);
+    if cull_back {
+        ok = ok.and_not(det.lt(zero));
+    }
+    let sz = r.s[2];
+    let t_scaled = u * (sz * az) + v * (sz * bz) + w * (sz * cz);
+    let inv_det = F4::splat(1.0) / det;
+    let t = t_scaled * inv_det;
+    let ok = ok & t.gt(F4::splat(t_min)) & t.le(F4::splat(t_max));
+    let edge_bits = on_edge.bits();
+    let mut out = Hit4 {
+        mask: ok.bits() & !edge_bits,
+        t: t.to_array(),
+        u: (v * inv_det).to_array(),
+        v: (w * inv_det).to_array(),
+    };
+    let mut e = edge_bits;
+    while e != 0 {
+        let lane = e.trailing_zeros() as usize;
+        e &= e - 1;
+        if let Some(h) = intersect(&r.scalar, &p.lane(lane), t_min, t_max, cull_back) {
+            out.mask |= 1 << lane;
+            out.t[lane] = h.t;
+            out.u[lane] = h.u;
+            out.v[lane] = h.v;
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -198,6 +342,56 @@ mod tests {
         let t = tri([0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]);
         let r = TriRay::new(Vec3::new(-1.0, 0.25, 0.0), Vec3::new(1.0, 0.0, 0.0));
         assert!(intersect(&r, &t, 0.0, f32::INFINITY, false).is_none());
+    }
+
+    #[test]
+    fn packet_test_equals_scalar_test() {
+        // Random-ish triangles and rays, including shared vertices (exact edge hits): every
+        // lane must agree bit for bit with the scalar test.
+        let mut seed = 12345u32;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32 * 4.0 - 2.0
+        };
+        for _ in 0..2000 {
+            let shared = Vec3::new(rnd(), rnd(), rnd());
+            let tris: Vec<([Vec3; 3], u32)> = (0..3)
+                .map(|i| {
+                    (
+                        [
+                            shared,
+                            Vec3::new(rnd(), rnd(), rnd()),
+                            Vec3::new(rnd(), rnd(), rnd()),
+                        ],
+                        i,
+                    )
+                })
+                .collect();
+            let p = Tri4::new(&tris);
+            let o = Vec3::new(rnd(), rnd(), rnd()) * 3.0;
+            // Aim at the shared vertex half the time.
+            let d = if rnd() > 0.0 {
+                shared - o
+            } else {
+                Vec3::new(rnd(), rnd(), rnd())
+            };
+            if d == Vec3::ZERO {
+                continue;
+            }
+            let r4 = TriRay4::new(o, d);
+            for cull in [false, true] {
+                let h = intersect4(&r4, &p, 0.0, f32::INFINITY, cull);
+                for lane in 0..4 {
+                    let s = intersect(&r4.scalar, &p.lane(lane), 0.0, f32::INFINITY, cull);
+                    let got = (h.mask >> lane & 1 == 1).then(|| TriHit {
+                        t: h.t[lane],
+                        u: h.u[lane],
+                        v: h.v[lane],
+                    });
+                    assert_eq!(got, s, "lane {lane}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -1,0 +1,256 @@
+//! Four f32 lanes for the 4-wide BVH and the 4-triangle leaf test: SSE on x86_64 (part of
+//! the base instruction set, so no runtime detection), plain arrays elsewhere. Only the
+//! operations the traversal needs, with the NaN rules it relies on spelled out.
+
+#[cfg(target_arch = "x86_64")]
+mod imp {
+    // Since Rust 1.87 these intrinsics are safe where SSE is enabled (always on x86_64);
+    // the `unsafe` blocks keep the crate building with older compilers (rust-version).
+    #![allow(unused_unsafe)]
+    use std::arch::x86_64::*;
+    use std::ops::{Add, BitAnd, BitOr, Div, Mul, Sub};
+
+    /// Four f32 lanes.
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct F4(__m128);
+
+    /// A per-lane mask produced by comparisons.
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct M4(__m128);
+
+    impl F4 {
+        #[inline(always)]
+        pub fn splat(x: f32) -> F4 {
+            F4(unsafe { _mm_set1_ps(x) })
+        }
+        #[inline(always)]
+        pub fn load(a: &[f32; 4]) -> F4 {
+            // SAFETY: `a` is 16 readable bytes; the unaligned load has no other requirement.
+            F4(unsafe { _mm_loadu_ps(a.as_ptr()) })
+        }
+        #[inline(always)]
+        pub fn to_array(self) -> [f32; 4] {
+            let mut a = [0.0f32; 4];
+            // SAFETY: `a` is 16 writable bytes.
+            unsafe { _mm_storeu_ps(a.as_mut_ptr(), self.0) };
+            a
+        }
+        /// `max(self, acc)` per lane, `acc` where `self` is NaN (maxps returns its second
+        /// operand when either is NaN).
+        #[inline(always)]
+        pub fn max_keep(self, acc: F4) -> F4 {
+            F4(unsafe { _mm_max_ps(self.0, acc.0) })
+        }
+        /// `min(self, acc)` per lane, `acc` where `self` is NaN.
+        #[inline(always)]
+        pub fn min_keep(self, acc: F4) -> F4 {
+            F4(unsafe { _mm_min_ps(self.0, acc.0) })
+        }
+        #[inline(always)]
+        pub fn le(self, o: F4) -> M4 {
+            M4(unsafe { _mm_cmple_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn lt(self, o: F4) -> M4 {
+            M4(unsafe { _mm_cmplt_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn gt(self, o: F4) -> M4 {
+            M4(unsafe { _mm_cmpgt_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn eq(self, o: F4) -> M4 {
+            M4(unsafe { _mm_cmpeq_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn ne(self, o: F4) -> M4 {
+            M4(unsafe { _mm_cmpneq_ps(self.0, o.0) })
+        }
+    }
+
+    impl M4 {
+        /// Lane i set ⇔ bit i set.
+        #[inline(always)]
+        pub fn bits(self) -> u32 {
+            (unsafe { _mm_movemask_ps(self.0) }) as u32
+        }
+        /// `self & !o`.
+        #[inline(always)]
+        pub fn and_not(self, o: M4) -> M4 {
+            M4(unsafe { _mm_andnot_ps(o.0, self.0) })
+        }
+    }
+
+    impl BitAnd for M4 {
+        type Output = M4;
+        #[inline(always)]
+        fn bitand(self, o: M4) -> M4 {
+            M4(unsafe { _mm_and_ps(self.0, o.0) })
+        }
+    }
+
+    impl BitOr for M4 {
+        type Output = M4;
+        #[inline(always)]
+        fn bitor(self, o: M4) -> M4 {
+            M4(unsafe { _mm_or_ps(self.0, o.0) })
+        }
+    }
+
+    macro_rules! op {
+        ($tr:ident, $f:ident, $intr:ident) => {
+            impl $tr for F4 {
+                type Output = F4;
+                #[inline(always)]
+                fn $f(self, o: F4) -> F4 {
+                    F4(unsafe { $intr(self.0, o.0) })
+                }
+            }
+        };
+    }
+    op!(Add, add, _mm_add_ps);
+    op!(Sub, sub, _mm_sub_ps);
+    op!(Mul, mul, _mm_mul_ps);
+    op!(Div, div, _mm_div_ps);
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+mod imp {
+    use std::ops::{Add, BitAnd, BitOr, Div, Mul, Sub};
+
+    /// Four f32 lanes.
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct F4([f32; 4]);
+
+    /// A per-lane mask produced by comparisons.
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct M4([bool; 4]);
+
+    fn map(a: [f32; 4], b: [f32; 4], f: impl Fn(f32, f32) -> f32) -> F4 {
+        F4(std::array::from_fn(|i| f(a[i], b[i])))
+    }
+    fn cmp(a: [f32; 4], b: [f32; 4], f: impl Fn(f32, f32) -> bool) -> M4 {
+        M4(std::array::from_fn(|i| f(a[i], b[i])))
+    }
+
+    impl F4 {
+        #[inline(always)]
+        pub fn splat(x: f32) -> F4 {
+            F4([x; 4])
+        }
+        #[inline(always)]
+        pub fn load(a: &[f32; 4]) -> F4 {
+            F4(*a)
+        }
+        #[inline(always)]
+        pub fn to_array(self) -> [f32; 4] {
+            self.0
+        }
+        /// `max(self, acc)` per lane, `acc` where `self` is NaN.
+        #[inline(always)]
+        pub fn max_keep(self, acc: F4) -> F4 {
+            map(self.0, acc.0, |x, a| if x > a { x } else { a })
+        }
+        /// `min(self, acc)` per lane, `acc` where `self` is NaN.
+        #[inline(always)]
+        pub fn min_keep(self, acc: F4) -> F4 {
+            map(self.0, acc.0, |x, a| if x < a { x } else { a })
+        }
+        #[inline(always)]
+        pub fn le(self, o: F4) -> M4 {
+            cmp(self.0, o.0, |a, b| a <= b)
+        }
+        #[inline(always)]
+        pub fn lt(self, o: F4) -> M4 {
+            cmp(self.0, o.0, |a, b| a < b)
+        }
+        #[inline(always)]
+        pub fn gt(self, o: F4) -> M4 {
+            cmp(self.0, o.0, |a, b| a > b)
+        }
+        #[inline(always)]
+        pub fn eq(self, o: F4) -> M4 {
+            cmp(self.0, o.0, |a, b| a == b)
+        }
+        #[inline(always)]
+        pub fn ne(self, o: F4) -> M4 {
+            cmp(self.0, o.0, |a, b| a != b)
+        }
+    }
+
+    impl M4 {
+        /// Lane i set ⇔ bit i set.
+        #[inline(always)]
+        pub fn bits(self) -> u32 {
+            (0..4).map(|i| (self.0[i] as u32) << i).sum()
+        }
+        /// `self & !o`.
+        #[inline(always)]
+        pub fn and_not(self, o: M4) -> M4 {
+            M4(std::array::from_fn(|i| self.0[i] && !o.0[i]))
+        }
+    }
+
+    impl BitAnd for M4 {
+        type Output = M4;
+        #[inline(always)]
+        fn bitand(self, o: M4) -> M4 {
+            M4(std::array::from_fn(|i| self.0[i] && o.0[i]))
+        }
+    }
+
+    impl BitOr for M4 {
+        type Output = M4;
+        #[inline(always)]
+        fn bitor(self, o: M4) -> M4 {
+            M4(std::array::from_fn(|i| self.0[i] || o.0[i]))
+        }
+    }
+
+    macro_rules! op {
+        ($tr:ident, $f:ident, $o:tt) => {
+            impl $tr for F4 {
+                type Output = F4;
+                #[inline(always)]
+                fn $f(self, o: F4) -> F4 {
+                    map(self.0, o.0, |a, b| a $o b)
+                }
+            }
+        };
+    }
+    op!(Add, add, +);
+    op!(Sub, sub, -);
+    op!(Mul, mul, *);
+    op!(Div, div, /);
+}
+
+pub(crate) use imp::F4;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nan_keeps_the_accumulator() {
+        let x = F4::load(&[f32::NAN, 1.0, 5.0, f32::NAN]);
+        let acc = F4::splat(2.0);
+        assert_eq!(x.max_keep(acc).to_array(), [2.0, 2.0, 5.0, 2.0]);
+        assert_eq!(x.min_keep(acc).to_array(), [2.0, 1.0, 2.0, 2.0]);
+    }
+
+    #[test]
+    fn masks_and_arithmetic() {
+        let a = F4::load(&[1.0, 2.0, 3.0, 4.0]);
+        let b = F4::splat(2.5);
+        assert_eq!(a.le(b).bits(), 0b0011);
+        assert_eq!(a.gt(b).bits(), 0b1100);
+        assert_eq!((a.le(b) | a.eq(F4::splat(4.0))).bits(), 0b1011);
+        assert_eq!(a.le(b).and_not(a.eq(F4::splat(1.0))).bits(), 0b0010);
+        assert_eq!(
+            ((a - b) * b / F4::splat(0.5) + b).to_array(),
+            [-5.0, 0.0, 5.0, 10.0]
+        );
+        assert_eq!(a.ne(F4::splat(2.0)).bits(), 0b1101);
+        assert_eq!(a.lt(F4::splat(2.0)).bits(), 0b0001);
+    }
+}
