@@ -23,6 +23,16 @@
 //   trailing components of its name are tried relative to the including file's directory and
 //   its ancestors. Coin alone would leave it empty (scenes/chesschairs.iv names an IRIX path).
 // Nodes are replaced in place (never removed) so that Switch child indices keep their meaning.
+//
+// With --sgi, two places where Coin's picking departs from SGI Inventor (and so from the spec
+// ivray follows) are undone, so that the remaining differences are ivray's own:
+// - QuadMesh: Coin splits quad (r, c) along the diagonal (r, c)-(r+1, c+1) (it emits a
+//   QUAD_STRIP that SoShape cuts into (v0, v1, v3), (v0, v3, v2)); SGI emits a triangle strip,
+//   whose diagonal is (r+1, c)-(r, c+1) (spec 4.6). Each QuadMesh becomes an IndexedFaceSet
+//   of SGI's triangles on the same coordinates.
+// - IndexedFaceSet: Coin stops generating a face set's polygons at an empty polygon
+//   ("-1, -1" in coordIndex; buildings/Barcelona.iv loses its floor and most walls), SGI skips
+//   polygons of fewer than 3 vertices and goes on. They are removed from coordIndex.
 
 #include <Inventor/SbLinear.h>
 #include <Inventor/SbViewportRegion.h>
@@ -120,6 +130,7 @@ struct Options {
   std::vector<View> views;
   std::vector<std::pair<int, int>> probes;
   bool no_nurbs = false;
+  bool sgi = false;
   bool quiet_coin = true;
 };
 
@@ -137,6 +148,8 @@ void usage() {
       "    (AZ, EL, FOV in degrees; default size 128x128, FOV 45)\n"
       "  --probe X,Y           print the pick path of pixel (X, Y) of every view\n"
       "  --no-nurbs            remove NURBS surfaces before picking\n"
+      "  --sgi                 undo two Coin departures from SGI Inventor (see the top of\n"
+      "                        coinpick.cpp): QuadMesh diagonals, IndexedFaceSet empty faces\n"
       "  --dump-scene FILE     write the scene as picked (after the edits) to FILE\n"
       "  --coin-warnings       show Coin's read warnings\n"
       "Prints one line per view: view NAME size W H eye X Y Z target X Y Z up X Y Z fov DEG\n");
@@ -254,6 +267,8 @@ bool parse_args(int argc, char **argv, Options &o) {
       o.probes.emplace_back(x, y);
     } else if (a == "--no-nurbs") {
       o.no_nurbs = true;
+    } else if (a == "--sgi") {
+      o.sgi = true;
     } else if (a == "--coin-warnings") {
       o.quiet_coin = false;
     } else if (a == "-h" || a == "--help") {
@@ -447,6 +462,64 @@ int resolve_missing_includes(SoNode *root, const std::string &scene_path) {
     if (!changed) break;
   }
   return resolved;
+}
+
+// An IndexedFaceSet holding SGI's triangulation of a QuadMesh (spec 4.6): quad (r, c) gives
+// (P[r,c], P[r+1,c], P[r,c+1]) and (P[r,c+1], P[r+1,c], P[r+1,c+1]).
+SoNode *make_sgi_quadmesh(SoNode *old) {
+  SoQuadMesh *qm = static_cast<SoQuadMesh *>(old);
+  SoIndexedFaceSet *ifs = new SoIndexedFaceSet;
+  ifs->vertexProperty.setValue(qm->vertexProperty.getValue());
+  const int rows = qm->verticesPerColumn.getValue();
+  const int cols = qm->verticesPerRow.getValue();
+  const int start = qm->startIndex.getValue();
+  std::vector<int32_t> idx;
+  for (int r = 0; r + 1 < rows; ++r) {
+    for (int c = 0; c + 1 < cols; ++c) {
+      const int32_t a = start + r * cols + c, b = start + (r + 1) * cols + c;
+      idx.insert(idx.end(), {a, b, a + 1, -1, a + 1, b, b + 1, -1});
+    }
+  }
+  ifs->coordIndex.setValues(0, int(idx.size()), idx.data());
+  ifs->coordIndex.setNum(int(idx.size()));
+  return ifs;
+}
+
+// Removes polygons of fewer than 3 vertices from every IndexedFaceSet's coordIndex (the
+// other index lists do not matter for depth). Returns the number of polygons removed.
+int drop_short_polygons(SoNode *root) {
+  SoPathList paths;
+  collect_paths(root, SoIndexedFaceSet::getClassTypeId(), paths);
+  std::set<SoNode *> done;
+  int removed = 0;
+  for (int i = 0; i < paths.getLength(); ++i) {
+    SoNode *n = static_cast<SoFullPath *>(paths[i])->getTail();
+    if (!done.insert(n).second) continue;
+    SoIndexedFaceSet *ifs = static_cast<SoIndexedFaceSet *>(n);
+    const int num = ifs->coordIndex.getNum();
+    const int32_t *ci = ifs->coordIndex.getValues(0);
+    std::vector<int32_t> out, poly;
+    int dropped = 0;
+    for (int k = 0; k <= num; ++k) {
+      if (k == num || ci[k] < 0) {
+        if (poly.size() >= 3) {
+          out.insert(out.end(), poly.begin(), poly.end());
+          out.push_back(-1);
+        } else if (k < num || !poly.empty()) {
+          ++dropped;
+        }
+        poly.clear();
+      } else {
+        poly.push_back(ci[k]);
+      }
+    }
+    if (dropped) {
+      ifs->coordIndex.setNum(int(out.size()));
+      ifs->coordIndex.setValues(0, int(out.size()), out.data());
+      removed += dropped;
+    }
+  }
+  return removed;
 }
 
 ShapeClass classify(const SoNode *n) {
@@ -643,6 +716,11 @@ int main(int argc, char **argv) {
         replace_everywhere(scene, SoIndexedNurbsSurface::getClassTypeId(), make_placeholder);
   }
   removed += replace_everywhere(scene, SoPickStyle::getClassTypeId(), make_neutral_pickstyle);
+  if (opt.sgi) {
+    int quadmeshes = replace_everywhere(scene, SoQuadMesh::getClassTypeId(), make_sgi_quadmesh);
+    int short_polygons = drop_short_polygons(scene);
+    std::printf("sgi quadmeshes %d short_polygons %d\n", quadmeshes, short_polygons);
+  }
   int wrapped = replace_everywhere(scene, SoDrawStyle::getClassTypeId(), make_drawstyle_wrapper);
 
   std::printf("scene %s bbox %.9g %.9g %.9g %.9g %.9g %.9g replaced %d drawstyles %d\n",

@@ -19,7 +19,10 @@
 //!   (default `target/coin-diff`);
 //! - `IVRAY_COIN_DIFF_FILTER`: comma-separated substrings; only matching models run;
 //! - `IVRAY_COIN_DIFF_VIEWS`: comma-separated view names (see [`VIEWS`]) to run;
-//! - `IVRAY_COIN_DIFF_JOBS`: parallel models (default: available cores).
+//! - `IVRAY_COIN_DIFF_JOBS`: parallel models (default: available cores);
+//! - `IVRAY_COIN_DIFF_SGI=1`: run coinpick with `--sgi`, which undoes Coin's two known
+//!   departures from SGI Inventor (QuadMesh diagonals, empty IndexedFaceSet polygons); output
+//!   then goes to `target/coin-diff-sgi`.
 //!
 //! The quick tests at the bottom (PFM reading, the comparison arithmetic) run in the normal
 //! suite.
@@ -40,7 +43,7 @@ const REQUIRED_AGREEMENT_PCT: f64 = 99.5;
 const DEPTH_REL_TOL: f64 = 1e-4;
 /// Relative depth tolerance on pixels where Coin hit a NURBS surface: Coin picks GLU's
 /// tessellation, whose density differs from ivray's, so those depths only agree to the
-/// tessellation error. Counted separately (`nurbs_loose`) so the strict figure stays visible.
+/// tessellation error. See [`compare`]; the strict figure is reported as well.
 const NURBS_DEPTH_REL_TOL: f64 = 2e-2;
 const DEFAULT_MODELS: &str = "/usr/share/inventor/data/models";
 
@@ -231,9 +234,8 @@ struct Stats {
     ivray_only: usize,
     /// Both hit, depth differs by more than [`DEPTH_REL_TOL`] (relative to Coin's).
     depth_bad: usize,
-    /// Of `depth_bad`, pixels on a NURBS surface in Coin that are within
-    /// [`NURBS_DEPTH_REL_TOL`].
-    nurbs_loose: usize,
+    /// Disagreements excused by the NURBS policy (see [`compare`]).
+    nurbs_excused: usize,
     /// Pixels where Coin hit a NURBS surface.
     nurbs_pixels: usize,
     /// Largest relative depth difference among pixels both hit.
@@ -247,7 +249,7 @@ impl Stats {
         self.coin_only + self.ivray_only + self.depth_bad
     }
     fn mismatches(&self) -> usize {
-        self.mismatches_strict() - self.nurbs_loose
+        self.mismatches_strict() - self.nurbs_excused
     }
     fn pct(&self, bad: usize) -> f64 {
         if self.either == 0 {
@@ -267,6 +269,13 @@ impl Stats {
 }
 
 /// Compares Coin's and ivray's depth images pixel by pixel. `class` is Coin's class map.
+///
+/// NURBS policy: Coin picks GLU's tessellation of a NURBS surface and ivray its own, so on
+/// NURBS the two agree only up to the tessellation. A disagreement is excused (and counted
+/// in `nurbs_excused`) when it is a depth difference of at most [`NURBS_DEPTH_REL_TOL`] on a
+/// pixel where Coin hit a NURBS surface, or any disagreement within one pixel of a NURBS
+/// silhouette (a 3×3 neighbourhood holding both NURBS and non-NURBS pixels in Coin's map) or
+/// a hit/miss difference next to a NURBS pixel.
 fn compare(coin: &Image, ivray: &Image, class: &[u8]) -> Result<Stats, String> {
     if (coin.width, coin.height) != (ivray.width, ivray.height) {
         return Err(format!(
@@ -274,12 +283,28 @@ fn compare(coin: &Image, ivray: &Image, class: &[u8]) -> Result<Stats, String> {
             coin.width, coin.height, ivray.width, ivray.height
         ));
     }
+    let (w, h) = (coin.width, coin.height);
+    let class_at = |x: usize, y: usize| class.get(y * w + x).copied().unwrap_or(0);
+    // (any NURBS, any non-NURBS) in the 3×3 neighbourhood of (x, y).
+    let around = |x: usize, y: usize| {
+        let (mut nurbs, mut other) = (false, false);
+        for yy in y.saturating_sub(1)..(y + 2).min(h) {
+            for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                if class_at(xx, yy) == CLASS_NURBS {
+                    nurbs = true;
+                } else {
+                    other = true;
+                }
+            }
+        }
+        (nurbs, other)
+    };
     let mut s = Stats::default();
-    for y in 0..coin.height {
-        for x in 0..coin.width {
+    for y in 0..h {
+        for x in 0..w {
             let c = coin.at(x, y);
             let i = ivray.at(x, y);
-            let cls = class.get(y * coin.width + x).copied().unwrap_or(0);
+            let cls = class_at(x, y);
             // A NaN from ivray counts as a hit with a wrong depth: it must never pass.
             let hc = c.is_finite();
             let hi = !(i.is_infinite() && i > 0.0);
@@ -292,32 +317,44 @@ fn compare(coin: &Image, ivray: &Image, class: &[u8]) -> Result<Stats, String> {
             if cls == CLASS_NURBS {
                 s.nurbs_pixels += 1;
             }
-            let mut note = None;
-            if hc && !hi {
-                s.coin_only += 1;
-                note = Some(format!(
-                    "({x},{y}) coin {c} ivray miss [{}]",
-                    class_name(cls)
-                ));
-            } else if hi && !hc {
-                s.ivray_only += 1;
-                note = Some(format!("({x},{y}) coin miss ivray {i}"));
+            let (near_nurbs, near_other) = around(x, y);
+            let note = if hc != hi {
+                if hc {
+                    s.coin_only += 1;
+                } else {
+                    s.ivray_only += 1;
+                }
+                if near_nurbs {
+                    s.nurbs_excused += 1;
+                    None
+                } else if hc {
+                    Some(format!(
+                        "({x},{y}) coin {c} ivray miss [{}]",
+                        class_name(cls)
+                    ))
+                } else {
+                    Some(format!("({x},{y}) coin miss ivray {i}"))
+                }
             } else {
                 let rel = ((f64::from(i) - f64::from(c)) / f64::from(c)).abs();
                 let rel = if rel.is_nan() { f64::INFINITY } else { rel };
                 s.max_rel = s.max_rel.max(rel);
-                if rel > DEPTH_REL_TOL {
+                if rel <= DEPTH_REL_TOL {
+                    None
+                } else {
                     s.depth_bad += 1;
-                    if cls == CLASS_NURBS && rel <= NURBS_DEPTH_REL_TOL {
-                        s.nurbs_loose += 1;
+                    let loose = cls == CLASS_NURBS && rel <= NURBS_DEPTH_REL_TOL;
+                    if loose || (near_nurbs && near_other) {
+                        s.nurbs_excused += 1;
+                        None
                     } else {
-                        note = Some(format!(
+                        Some(format!(
                             "({x},{y}) coin {c} ivray {i} rel {rel:.2e} [{}]",
                             class_name(cls)
-                        ));
+                        ))
                     }
                 }
-            }
+            };
             if let Some(n) = note {
                 if s.examples.len() < 6 {
                     s.examples.push(n);
@@ -388,21 +425,39 @@ fn stamp(p: &Path) -> String {
     }
 }
 
+/// What identifies coinpick's behaviour: a hash of its source next to the workspace (so a
+/// rebuild of the same source keeps the cache), else the binary's size and time.
+fn coinpick_identity(coinpick: &Path) -> String {
+    let src = workspace_root().join("tools/coinpick/coinpick.cpp");
+    match fs::read(&src) {
+        Ok(bytes) => {
+            // FNV-1a: a cache key, not a security boundary.
+            let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+            });
+            format!("coinpick-src:{h:016x}")
+        }
+        Err(_) => stamp(coinpick),
+    }
+}
+
 /// Runs coinpick on one model for all views, or reuses its earlier output: Coin's answer
-/// depends only on the model, the views and the coinpick binary, and earth/indigo take
+/// depends only on the model, the views, coinpick and its flags, and earth/indigo take
 /// 10–15 s a view.
 fn coin_pick(
     coinpick: &Path,
+    flags: &[&str],
     scene: &Path,
     views: &[(&str, &str)],
     dir: &Path,
 ) -> Result<Vec<CoinView>, String> {
     let specs: Vec<String> = views.iter().map(|(n, s)| format!("{n}:{s}")).collect();
     let key = format!(
-        "{}\n{}\n{}\n",
-        stamp(coinpick),
+        "{}\n{}\n{}\n{}\n",
+        coinpick_identity(coinpick),
         stamp(scene),
-        specs.join(" ")
+        specs.join(" "),
+        flags.join(" ")
     );
     let key_file = dir.join("coin.key");
     let out_file = dir.join("coin.stdout");
@@ -420,7 +475,7 @@ fn coin_pick(
     }
     let _ = fs::remove_file(&key_file);
     let mut cmd = Command::new(coinpick);
-    cmd.arg(scene).arg("--out-dir").arg(dir);
+    cmd.arg(scene).arg("--out-dir").arg(dir).args(flags);
     for s in &specs {
         // Output files are NAME.depth.pfm; prefix the name so they read NAME.coin.*.
         cmd.arg("--view").arg(s.replacen(':', ".coin:", 1));
@@ -469,15 +524,22 @@ fn ivray_args(scene: &Path, v: &CoinView, png: &Path, depth: &Path) -> Vec<Strin
         "regular".into(),
         "--aov".into(),
         format!("depth={}", depth.display()),
-        "--camera-eye".into(),
+        "--eye".into(),
         fmt3(&v.eye),
-        "--camera-target".into(),
+        "--look-at".into(),
         fmt3(&v.target),
-        "--camera-up".into(),
+        "--up".into(),
         fmt3(&v.up),
         "--fov".into(),
         format!("{}", v.fov_deg),
         "--no-cull".into(),
+        // scenes/chesschairs.iv includes ../chess/chessboard.iv (via its IRIX path); coinpick
+        // resolves it the same way.
+        "--allow-outside-includes".into(),
+        "--quiet".into(),
+        // The models run in parallel already.
+        "--threads".into(),
+        "1".into(),
     ]
 }
 
@@ -504,6 +566,7 @@ fn env_list(name: &str) -> Option<Vec<String>> {
 fn check_model(
     ivray: &Path,
     coinpick: &Path,
+    flags: &[&str],
     models: &Path,
     scene: &Path,
     views: &[(&str, &str)],
@@ -520,7 +583,7 @@ fn check_model(
             seconds: 0.0,
         }];
     }
-    let coin_views = match coin_pick(coinpick, scene, views, &dir) {
+    let coin_views = match coin_pick(coinpick, flags, scene, views, &dir) {
         Ok(v) => v,
         Err(e) => {
             return vec![Row {
@@ -589,9 +652,19 @@ fn visibility_matches_coin_ray_picking() {
         "no DISPLAY: Coin needs an X display to tessellate NURBS; run tools/coin-diff.sh (Xvfb)"
     );
     let ivray = PathBuf::from(env!("CARGO_BIN_EXE_ivray"));
+    // IVRAY_COIN_DIFF_SGI=1 undoes Coin's two known departures from SGI Inventor
+    // (`coinpick --sgi`: QuadMesh diagonals, empty IndexedFaceSet polygons).
+    let sgi = std::env::var("IVRAY_COIN_DIFF_SGI").is_ok_and(|v| v == "1");
+    let flags: &[&str] = if sgi { &["--sgi"] } else { &[] };
     let out_root = std::env::var_os("IVRAY_COIN_DIFF_OUT")
         .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("target/coin-diff"));
+        .unwrap_or_else(|| {
+            root.join(if sgi {
+                "target/coin-diff-sgi"
+            } else {
+                "target/coin-diff"
+            })
+        });
     fs::create_dir_all(&out_root).expect("create the output directory");
 
     let filter = env_list("IVRAY_COIN_DIFF_FILTER");
@@ -628,7 +701,7 @@ fn visibility_matches_coin_ray_picking() {
             s.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(scene) = files.get(i) else { break };
-                let r = check_model(&ivray, &coinpick, &models, scene, &views, &out_root);
+                let r = check_model(&ivray, &coinpick, flags, &models, scene, &views, &out_root);
                 rows.lock().unwrap_or_else(|e| e.into_inner()).extend(r);
             });
         }
@@ -640,7 +713,7 @@ fn visibility_matches_coin_ray_picking() {
     // and the details of every failing view.
     let mut tsv = String::from(
         "model\tview\twidth\theight\teither\tcoin_hits\tivray_hits\tcoin_only\tivray_only\t\
-         depth_bad\tnurbs_pixels\tnurbs_loose\tmax_rel\tagree_pct\tagree_strict_pct\tpass\tseconds\terror\n",
+         depth_bad\tnurbs_pixels\tnurbs_excused\tmax_rel\tagree_pct\tagree_strict_pct\tpass\tseconds\terror\n",
     );
     let mut per_model: BTreeMap<&str, Vec<&Row>> = BTreeMap::new();
     let mut failures = Vec::new();
@@ -663,7 +736,7 @@ fn visibility_matches_coin_ray_picking() {
                     s.ivray_only,
                     s.depth_bad,
                     s.nurbs_pixels,
-                    s.nurbs_loose,
+                    s.nurbs_excused,
                     s.max_rel,
                     s.agreement(),
                     s.agreement_strict(),
@@ -672,13 +745,14 @@ fn visibility_matches_coin_ray_picking() {
                 );
                 if !pass {
                     failures.push(format!(
-                        "{} {}: {:.3}% ({} coin-only, {} ivray-only, {} depth) e.g. {}",
+                        "{} {}: {:.3}% ({} coin-only, {} ivray-only, {} depth, {} NURBS-excused) e.g. {}",
                         r.model,
                         r.view,
                         s.agreement(),
                         s.coin_only,
                         s.ivray_only,
-                        s.depth_bad - s.nurbs_loose,
+                        s.depth_bad,
+                        s.nurbs_excused,
                         s.examples.join("; ")
                     ));
                 }
@@ -703,8 +777,8 @@ fn visibility_matches_coin_ray_picking() {
 
     println!();
     println!(
-        "{:<28} {:>5} {:>8} {:>7} {:>7} {:>7} {:>9} {:>9}  worst view",
-        "model", "views", "either", "c-only", "i-only", "depth", "min agree", "strict"
+        "{:<28} {:>5} {:>8} {:>7} {:>7} {:>7} {:>7} {:>9} {:>9}  worst view",
+        "model", "views", "either", "c-only", "i-only", "depth", "nurbs", "min agree", "strict"
     );
     for (model, rs) in &per_model {
         let ok: Vec<&Stats> = rs.iter().filter_map(|r| r.result.as_ref().ok()).collect();
@@ -720,13 +794,14 @@ fn visibility_matches_coin_ray_picking() {
             .fold(100.0, f64::min);
         let (worst_pct, worst_view) = worst.map_or((100.0, "-"), |(p, r)| (p, r.view.as_str()));
         println!(
-            "{:<28} {:>5} {:>8} {:>7} {:>7} {:>7} {:>8.3}% {:>8.3}%  {}{}",
+            "{:<28} {:>5} {:>8} {:>7} {:>7} {:>7} {:>7} {:>8.3}% {:>8.3}%  {}{}",
             model,
             rs.len(),
             sum(|s| s.either),
             sum(|s| s.coin_only),
             sum(|s| s.ivray_only),
-            sum(|s| s.depth_bad - s.nurbs_loose),
+            sum(|s| s.depth_bad),
+            sum(|s| s.nurbs_excused),
             worst_pct.max(0.0),
             strict,
             worst_view,
@@ -791,29 +866,47 @@ fn pfm_rows_are_read_bottom_to_top_in_either_byte_order() {
 fn comparison_counts_mask_and_depth_disagreements() {
     let inf = f32::INFINITY;
     let img = |d: Vec<f32>| Image {
-        width: 4,
+        width: 8,
         height: 2,
         data: d,
     };
-    // Pixel by pixel: agree; coin only; ivray only; both miss (not counted); depth off by
-    // 2e-4 relative (bad); depth off by 5e-5 (fine); NURBS 1e-3 off (loose); ivray NaN (bad).
-    let coin = img(vec![4.0, 4.0, inf, inf, 10.0, 10.0, 2.0, 3.0]);
-    let ivray = img(vec![4.0, inf, 5.0, inf, 10.002, 10.0005, 2.002, f32::NAN]);
-    let class = [5, 5, 0, 0, 1, 1, CLASS_NURBS, 5];
+    // Row 0: agree; coin only; ivray only; both miss (not counted); depth off by 2e-4
+    // relative (bad); depth off by 5e-5 (fine); two misses.
+    // Row 1: ivray NaN (bad); four misses; NURBS pixel ivray misses (excused: next to NURBS);
+    // NURBS pixel 1e-3 off (excused: within the NURBS tolerance).
+    let coin = img(vec![
+        4.0, 4.0, inf, inf, 10.0, 10.0, inf, inf, //
+        3.0, inf, inf, inf, inf, inf, 2.0, 2.0,
+    ]);
+    let ivray = img(vec![
+        4.0,
+        inf,
+        5.0,
+        inf,
+        10.002,
+        10.0005,
+        inf,
+        inf, //
+        f32::NAN,
+        inf,
+        inf,
+        inf,
+        inf,
+        inf,
+        inf,
+        2.002,
+    ]);
+    let n = CLASS_NURBS;
+    let class = [5, 5, 0, 0, 1, 1, 0, 0, 5, 0, 0, 0, 0, 0, n, n];
     let s = compare(&coin, &ivray, &class).expect("same size");
-    assert_eq!(s.either, 7);
-    assert_eq!((s.coin_only, s.ivray_only), (1, 1));
-    assert_eq!(s.depth_bad, 3, "10.002, the NURBS pixel and NaN");
-    assert_eq!(s.nurbs_loose, 1);
-    assert_eq!(s.nurbs_pixels, 1);
+    assert_eq!(s.either, 8);
+    assert_eq!((s.coin_only, s.ivray_only), (2, 1));
+    assert_eq!(s.depth_bad, 3, "10.002, NaN and the NURBS pixel");
+    assert_eq!(s.nurbs_excused, 2);
+    assert_eq!(s.nurbs_pixels, 2);
     assert_eq!(s.mismatches(), 4);
-    // 3 of 7 agree in the pass/fail figure, 2 of 7 strictly.
-    assert!(
-        (s.agreement() - 300.0 / 7.0).abs() < 1e-9,
-        "{}",
-        s.agreement()
-    );
-    assert!((s.agreement_strict() - 200.0 / 7.0).abs() < 1e-9);
+    assert_eq!(s.agreement(), 50.0);
+    assert_eq!(s.agreement_strict(), 25.0);
     let small = Image {
         width: 2,
         height: 2,
