@@ -13,7 +13,7 @@ use glam::{Affine3A, Mat3A, Vec3};
 use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
-use crate::bvh4::{Bvh4, Node4};
+use crate::bvh4::{BoxRay4, Bvh4, Node4};
 use crate::ray::{Hit, Interaction, Ray};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
@@ -135,9 +135,9 @@ pub struct SceneStats {
     /// Triangles dropped while building (zero area, NaN or ±∞ vertices, indices out of
     /// range), each mesh counted once.
     pub degenerate_triangles: usize,
-    /// Nodes of the top-level BVH.
+    /// Nodes of the top-level BVH (4-wide, 128 bytes each).
     pub top_nodes: usize,
-    /// Nodes of all mesh BVHs together.
+    /// Nodes of all mesh BVHs together (4-wide, 128 bytes each).
     pub mesh_nodes: usize,
     /// Deepest BVH (top and mesh levels counted separately).
     pub max_depth: u32,
@@ -163,10 +163,11 @@ struct Placed {
     index: u32,
 }
 
-/// A mesh's 4-wide BVH with its triangle packets.
+/// A mesh's 4-wide BVH with its triangle packets (in leaf order).
 #[derive(Debug, Default)]
 struct MeshAccel {
     bvh: Bvh4,
+    packets: Vec<Tri4>,
     triangles: usize,
     dropped: usize,
     depth: u32,
@@ -177,7 +178,7 @@ struct MeshAccel {
 #[derive(Debug)]
 pub struct Scene {
     desc: SceneDesc,
-    top: Bvh,
+    top: Bvh4,
     /// Instances in top-level leaf order.
     placed: Vec<Placed>,
     /// For each description instance, its position in `placed`, or `u32::MAX` if skipped.
@@ -322,8 +323,18 @@ fn build_mesh(mesh: &Mesh) -> MeshAccel {
     let boxes: Vec<Aabb> = tris.iter().map(|t| Aabb::from_points(t.0)).collect();
     let bin = Bvh::build(&boxes, BuildParams::TRIANGLES);
     let ordered: Vec<_> = bin.order.iter().map(|&i| tris[i as usize]).collect();
+    let mut packets = Vec::with_capacity(tris.len() / 3 + 1);
+    // Each leaf (≤ max_leaf = 8 triangles) becomes packets of four, the last one padded.
+    let bvh = Bvh4::from_binary(&bin, |first, count| {
+        let start = packets.len();
+        for chunk in ordered[first..first + count].chunks(4) {
+            packets.push(Tri4::new(chunk));
+        }
+        (start, packets.len() - start)
+    });
     MeshAccel {
-        bvh: Bvh4::from_binary(&bin, &ordered),
+        bvh,
+        packets,
         triangles: tris.len(),
         dropped,
         depth: bin.depth,
@@ -444,8 +455,10 @@ impl Scene {
             });
         }
 
-        let top = Bvh::build(&boxes, BuildParams::INSTANCES);
-        let placed: Vec<Placed> = top.order.iter().map(|&i| placed[i as usize]).collect();
+        let top_bin = Bvh::build(&boxes, BuildParams::INSTANCES);
+        let placed: Vec<Placed> = top_bin.order.iter().map(|&i| placed[i as usize]).collect();
+        // Leaves hold up to max_leaf = 2 instances, referenced in place.
+        let top = Bvh4::from_binary(&top_bin, |first, count| (first, count));
         let mut slot = vec![u32::MAX; desc.instances.len()];
         for (k, p) in placed.iter().enumerate() {
             slot[p.index as usize] = k as u32;
@@ -458,13 +471,9 @@ impl Scene {
         stats.degenerate_triangles = meshes.iter().map(|m| m.dropped).sum();
         stats.top_nodes = top.nodes.len();
         stats.mesh_nodes = meshes.iter().map(|m| m.bvh.nodes.len()).sum();
-        stats.max_depth = meshes.iter().map(|m| m.depth).fold(top.depth, u32::max);
-        stats.accel_bytes = (stats.top_nodes + stats.mesh_nodes)
-            * std::mem::size_of::<crate::bvh::Node>()
-            + stats.mesh_nodes
-                * (std::mem::size_of::<Node4>() - std::mem::size_of::<crate::bvh::Node>())
-            + meshes.iter().map(|m| m.bvh.packets.len()).sum::<usize>()
-                * std::mem::size_of::<Tri4>()
+        stats.max_depth = meshes.iter().map(|m| m.depth).fold(top_bin.depth, u32::max);
+        stats.accel_bytes = (stats.top_nodes + stats.mesh_nodes) * std::mem::size_of::<Node4>()
+            + meshes.iter().map(|m| m.packets.len()).sum::<usize>() * std::mem::size_of::<Tri4>()
             + placed.len() * (std::mem::size_of::<Placed>() + 4)
             + world_normal_from_object.len() * std::mem::size_of::<Mat3A>();
 
@@ -497,7 +506,7 @@ impl Scene {
 
     /// World box of all instances (their object boxes' transformed corners).
     pub fn bounds(&self) -> Aabb {
-        self.top.bounds()
+        self.top.bounds
     }
 
     /// The closest hit with `t_min < t < t_max`, or `None`. `ray.dir` need not be unit: `t`
@@ -509,10 +518,10 @@ impl Scene {
             return None;
         }
         let mut best = Best::new(t_max);
-        let rb = crate::bvh::RayBox::new(ray.origin, ray.dir);
+        let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
         self.top.traverse(&rb, t_min, &mut tm, |first, count, tm| {
-            for p in &self.placed[first as usize..(first + count) as usize] {
+            for p in self.placed.get(first..first + count).unwrap_or_default() {
                 self.intersect_placed(p, ray, t_min, &mut best);
             }
             *tm = best.t;
@@ -548,11 +557,11 @@ impl Scene {
         if !valid(ray) {
             return false;
         }
-        let rb = crate::bvh::RayBox::new(ray.origin, ray.dir);
+        let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
         let mut hit = false;
         self.top.traverse(&rb, t_min, &mut tm, |first, count, _| {
-            for p in &self.placed[first as usize..(first + count) as usize] {
+            for p in self.placed.get(first..first + count).unwrap_or_default() {
                 if self.occluded_placed(p, ray, t_min, t_max) {
                     hit = true;
                     return true;
@@ -581,7 +590,7 @@ impl Scene {
                 }
                 Kind::Mesh(m) => {
                     let tr = TriRay4::new(o, d);
-                    for pk in &self.meshes[m as usize].bvh.packets {
+                    for pk in &self.meshes[m as usize].packets {
                         offer_packet(&tr, pk, t_min, p, &mut best);
                     }
                 }
@@ -609,13 +618,14 @@ impl Scene {
                 let mesh = &self.meshes[m as usize];
                 let tr = TriRay4::new(o, d);
                 let mut tm = best.t;
-                mesh.bvh.traverse(&tr, t_min, &mut tm, |packets, tm| {
-                    for pk in packets {
-                        offer_packet(&tr, pk, t_min, p, best);
-                    }
-                    *tm = best.t;
-                    false
-                });
+                mesh.bvh
+                    .traverse(&tr.boxes, t_min, &mut tm, |first, count, tm| {
+                        for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
+                            offer_packet(&tr, pk, t_min, p, best);
+                        }
+                        *tm = best.t;
+                        false
+                    });
             }
         }
     }
@@ -633,20 +643,21 @@ impl Scene {
                 let tr = TriRay4::new(o, d);
                 let mut tm = t_max;
                 let mut hit = false;
-                mesh.bvh.traverse(&tr, t_min, &mut tm, |packets, _| {
-                    for pk in packets {
-                        let h = triangle::intersect4(&tr, pk, t_min, t_max, p.cull_back);
-                        // t ≤ t_max from the test; the any-hit range is open at t_max.
-                        let below = (0..4)
-                            .filter(|&l| h.t[l] < t_max)
-                            .fold(0, |m, l| m | 1 << l);
-                        if h.mask & below != 0 {
-                            hit = true;
-                            return true;
+                mesh.bvh
+                    .traverse(&tr.boxes, t_min, &mut tm, |first, count, _| {
+                        for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
+                            let h = triangle::intersect4(&tr, pk, t_min, t_max, p.cull_back);
+                            // t ≤ t_max from the test; the any-hit range is open at t_max.
+                            let below = (0..4)
+                                .filter(|&l| h.t[l] < t_max)
+                                .fold(0, |m, l| m | 1 << l);
+                            if h.mask & below != 0 {
+                                hit = true;
+                                return true;
+                            }
                         }
-                    }
-                    false
-                });
+                        false
+                    });
                 hit
             }
         }

@@ -3,6 +3,8 @@
 //! closure per leaf. Both levels of the scene's two-level BVH (triangles of one mesh, instances
 //! of the scene) use this one module.
 
+use std::mem::MaybeUninit;
+
 use glam::{Affine3A, Vec3, Vec3A};
 
 /// An axis-aligned box. The empty box has `min = +∞`, `max = −∞`, so that unions with it are
@@ -170,6 +172,41 @@ pub(crate) struct Bvh {
     pub depth: u32,
 }
 
+/// A traversal stack of `(node, entry distance)` pairs that is not cleared when created
+/// (zeroing a few hundred bytes per ray was a measurable share of a query).
+pub(crate) struct Stack<const N: usize> {
+    items: [MaybeUninit<(u32, f32)>; N],
+    len: usize,
+}
+
+impl<const N: usize> Stack<N> {
+    #[inline(always)]
+    pub fn new() -> Self {
+        Stack {
+            items: [const { MaybeUninit::uninit() }; N],
+            len: 0,
+        }
+    }
+
+    /// Pushes an entry. Panics (never UB) if the tree is deeper than the bound `N` was
+    /// chosen for, which the builder's depth limit rules out.
+    #[inline(always)]
+    pub fn push(&mut self, e: (u32, f32)) {
+        self.items[self.len] = MaybeUninit::new(e);
+        self.len += 1;
+    }
+
+    #[inline(always)]
+    pub fn pop(&mut self) -> Option<(u32, f32)> {
+        if self.len == 0 {
+            return None;
+        }
+        self.len -= 1;
+        // SAFETY: entries below `len` were written by `push` and not popped since.
+        Some(unsafe { self.items[self.len].assume_init() })
+    }
+}
+
 /// SAH bins per axis.
 const BINS: usize = 32;
 /// Past this depth the builder splits at the object median, which halves the count, so the
@@ -301,66 +338,6 @@ impl Bvh {
         match self.nodes.first() {
             Some(n) => Aabb::new(Vec3::from(n.lo), Vec3::from(n.hi)),
             None => Aabb::EMPTY,
-        }
-    }
-
-    /// Visits, front to back, every leaf whose box meets the ray segment `[t_min, *t_max]`
-    /// (conservatively). `leaf(first, count, t_max)` tests the leaf's primitives, may lower
-    /// `*t_max`, and returns true to stop the traversal (any-hit queries).
-    #[inline(always)]
-    pub fn traverse<F>(&self, ray: &RayBox, t_min: f32, t_max: &mut f32, mut leaf: F)
-    where
-        F: FnMut(u32, u32, &mut f32) -> bool,
-    {
-        let nodes = self.nodes.as_slice();
-        let Some(root) = nodes.first() else { return };
-        if ray.hit(root, t_min, *t_max).is_nan() {
-            return;
-        }
-        let mut stack = [(0u32, 0.0f32); STACK];
-        let mut sp = 0usize;
-        let mut cur = 0usize;
-        loop {
-            let node = &nodes[cur];
-            if node.count == 0 {
-                let c = node.index as usize;
-                let (a, b) = (&nodes[c], &nodes[c + 1]);
-                let ta = ray.hit(a, t_min, *t_max);
-                let tb = ray.hit(b, t_min, *t_max);
-                let hit_a = !ta.is_nan();
-                let hit_b = !tb.is_nan();
-                if hit_a && hit_b {
-                    let (near, far, t_far) = if tb < ta {
-                        (c + 1, c, ta)
-                    } else {
-                        (c, c + 1, tb)
-                    };
-                    stack[sp] = (far as u32, t_far);
-                    sp += 1;
-                    cur = near;
-                    continue;
-                } else if hit_a {
-                    cur = c;
-                    continue;
-                } else if hit_b {
-                    cur = c + 1;
-                    continue;
-                }
-            } else if leaf(node.index, node.count, t_max) {
-                return;
-            }
-            // Pop the next node that can still hold a hit closer than the current best.
-            loop {
-                if sp == 0 {
-                    return;
-                }
-                sp -= 1;
-                let (n, t) = stack[sp];
-                if t <= *t_max {
-                    cur = n as usize;
-                    break;
-                }
-            }
         }
     }
 }
@@ -555,120 +532,14 @@ const fn gamma(n: f32) -> f32 {
 /// ray meets (Ize, "Robust BVH Ray Traversal", JCGT 2013).
 pub(crate) const FAR_SCALE: f32 = 1.0 + 2.0 * gamma(3.0);
 
-/// A ray prepared for slab tests: origin, reciprocal direction, and per axis whether the
-/// direction is negative (then the near plane is the box's max).
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct RayBox {
-    org: [f32; 3],
-    inv: [f32; 3],
-    neg: [bool; 3],
-}
-
-/// `max(x, acc)` that keeps `acc` when `x` is NaN (acc is never NaN here). NaN comes from
-/// `0 · ∞`: a ray parallel to a slab with its origin exactly on the slab's plane, which must
-/// count as inside.
-#[inline(always)]
-fn max_keep(x: f32, acc: f32) -> f32 {
-    if x > acc {
-        x
-    } else {
-        acc
-    }
-}
-
-#[inline(always)]
-fn min_keep(x: f32, acc: f32) -> f32 {
-    if x < acc {
-        x
-    } else {
-        acc
-    }
-}
-
-impl RayBox {
-    /// Prepares `origin + t·dir` (any length, zero components allowed).
-    #[inline]
-    pub fn new(origin: Vec3, dir: Vec3) -> RayBox {
-        let inv = Vec3::ONE / dir;
-        RayBox {
-            org: origin.to_array(),
-            inv: inv.to_array(),
-            neg: [
-                inv.x.is_sign_negative(),
-                inv.y.is_sign_negative(),
-                inv.z.is_sign_negative(),
-            ],
-        }
-    }
-
-    /// Conservative slab test (Ize 2013): returns the entry distance when the segment
-    /// `[t_min, t_max]` meets the node's box (then `t_min ≤ result ≤ t_max`), and NaN
-    /// otherwise. Touching counts as a hit.
-    #[inline(always)]
-    pub fn hit(&self, node: &Node, t_min: f32, t_max: f32) -> f32 {
-        let mut near = t_min;
-        let mut far = f32::INFINITY;
-        for a in 0..3 {
-            let (n, f) = if self.neg[a] {
-                (node.hi[a], node.lo[a])
-            } else {
-                (node.lo[a], node.hi[a])
-            };
-            near = max_keep((n - self.org[a]) * self.inv[a], near);
-            far = min_keep((f - self.org[a]) * self.inv[a], far);
-        }
-        let far = min_keep(far * FAR_SCALE, t_max);
-        if near <= far {
-            near
-        } else {
-            f32::NAN
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn node(lo: [f32; 3], hi: [f32; 3]) -> Node {
-        Node {
-            lo,
-            index: 0,
-            hi,
-            count: 1,
-        }
-    }
 
     #[test]
     fn node_is_32_bytes() {
         assert_eq!(std::mem::size_of::<Node>(), 32);
         assert_eq!(std::mem::align_of::<Node>(), 32);
-    }
-
-    #[test]
-    fn slab_hits_and_misses() {
-        let n = node([-1.0; 3], [1.0; 3]);
-        // From z = 5 towards −z: enters the box at z = 1, t = 4.
-        let r = RayBox::new(Vec3::new(0.0, 0.0, 5.0), Vec3::new(0.0, 0.0, -1.0));
-        assert_eq!(r.hit(&n, 0.0, f32::INFINITY), 4.0);
-        // Segment ends before the box.
-        assert!(r.hit(&n, 0.0, 3.0).is_nan());
-        // Parallel ray outside the x slab.
-        let r = RayBox::new(Vec3::new(2.0, 0.0, 5.0), Vec3::new(0.0, 0.0, -1.0));
-        assert!(r.hit(&n, 0.0, f32::INFINITY).is_nan());
-    }
-
-    #[test]
-    fn slab_origin_on_plane_with_zero_direction_counts_as_inside() {
-        // Origin exactly on x = −1 and on x = +1, direction has dx = 0 (and −0): 0·∞ = NaN
-        // must not reject the box.
-        let n = node([-1.0; 3], [1.0; 3]);
-        for x in [-1.0, 1.0] {
-            for dx in [0.0, -0.0] {
-                let r = RayBox::new(Vec3::new(x, 0.0, 5.0), Vec3::new(dx, 0.0, -1.0));
-                assert_eq!(r.hit(&n, 0.0, f32::INFINITY), 4.0, "x {x} dx {dx}");
-            }
-        }
     }
 
     #[test]

@@ -1,18 +1,19 @@
-//! The mesh BVH as the traversal sees it: a 4-wide tree collapsed from the binary SAH tree,
-//! each node holding its four children's boxes in SoA order so that one SIMD slab test covers
-//! all four, and leaves of 4-triangle packets tested together (`triangle::intersect4`).
+//! The BVH as the traversal sees it, at both levels: a 4-wide tree collapsed from the binary
+//! SAH tree, each node holding its four children's boxes in SoA order so that one SIMD slab
+//! test covers all four. Leaves are ranges of items the caller owns: triangle packets for a
+//! mesh (`triangle::intersect4`), instances for the scene.
 
 use glam::Vec3;
 
-use crate::bvh::{Aabb, Bvh, Node};
+use crate::bvh::{Aabb, Bvh, Node, Stack};
 use crate::simd::F4;
-use crate::triangle::{Tri4, TriRay4};
 
-/// A 4-wide node, 128 bytes (two cache lines). `b[2·axis]` holds the four children's lower
+/// A 4-wide node, 128 bytes: two cache lines, aligned so that they are the pair the
+/// hardware's adjacent-line prefetcher fetches together. `b[2·axis]` holds the four children's lower
 /// bounds on that axis, `b[2·axis + 1]` the upper ones; unused slots have an empty box
 /// (+∞, −∞), which no ray meets.
 #[derive(Clone, Copy, Debug)]
-#[repr(C, align(64))]
+#[repr(C, align(128))]
 pub(crate) struct Node4 {
     pub b: [[f32; 4]; 6],
     /// Child references (see [`leaf_ref`]).
@@ -20,47 +21,48 @@ pub(crate) struct Node4 {
     _pad: [u32; 4],
 }
 
-/// Leaf references have the top bit set, the first packet in bits 3..31 and the packet
-/// count minus one in bits 0..3; inner references are node indices.
+/// Leaf references have the top bit set, the first item in bits 3..31 and the item count
+/// minus one in bits 0..3; inner references are node indices.
 const LEAF: u32 = 1 << 31;
-/// An unused slot.
+/// An unused slot (its box is empty, so it is never followed).
 const NONE: u32 = u32::MAX;
-/// Packets per leaf the encoding allows.
-const MAX_PACKETS: usize = 8;
+/// Items per leaf the encoding allows.
+pub(crate) const MAX_ITEMS: usize = 8;
 
-fn leaf_ref(first_packet: usize, packets: usize) -> u32 {
-    debug_assert!((1..=MAX_PACKETS).contains(&packets));
-    LEAF | ((first_packet as u32) << 3) | (packets as u32 - 1)
-}
-
-/// The mesh BVH: nodes (root at 0) and triangle packets in leaf order.
+/// A 4-wide BVH: nodes, root at 0.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Bvh4 {
     pub nodes: Vec<Node4>,
-    pub packets: Vec<Tri4>,
     pub bounds: Aabb,
 }
 
 impl Bvh4 {
-    /// Collapses a binary BVH over `tris` (in the binary BVH's primitive order already):
-    /// each 4-wide node takes the binary node's children and repeatedly opens the largest
-    /// inner child until it has four. Leaves become packets of four (the last one padded).
-    pub fn from_binary(bin: &Bvh, tris: &[([Vec3; 3], u32)]) -> Bvh4 {
+    /// Collapses a binary BVH: each 4-wide node takes the binary node's children and
+    /// repeatedly opens the largest inner child until it has four. For each binary leaf
+    /// `make_leaf(first_prim, prims)` stores the leaf's items and returns where they are,
+    /// `(first_item, items)` with `1 ≤ items ≤ MAX_ITEMS`.
+    pub fn from_binary(
+        bin: &Bvh,
+        mut make_leaf: impl FnMut(usize, usize) -> (usize, usize),
+    ) -> Bvh4 {
         let mut out = Bvh4 {
             nodes: Vec::new(),
-            packets: Vec::new(),
             bounds: bin.bounds(),
         };
         if bin.nodes.is_empty() {
             return out;
         }
         out.nodes.reserve(bin.nodes.len() / 3 + 1);
-        out.packets.reserve(tris.len() / 3 + 1);
-        out.collapse(bin, tris, 0);
+        out.collapse(bin, &mut make_leaf, 0);
         out
     }
 
-    fn collapse(&mut self, bin: &Bvh, tris: &[([Vec3; 3], u32)], at: usize) -> u32 {
+    fn collapse(
+        &mut self,
+        bin: &Bvh,
+        make_leaf: &mut impl FnMut(usize, usize) -> (usize, usize),
+        at: usize,
+    ) -> u32 {
         let mut kids: Vec<usize> = Vec::with_capacity(4);
         let root = &bin.nodes[at];
         if root.count > 0 {
@@ -97,9 +99,11 @@ impl Bvh4 {
         for (lane, &k) in kids.iter().enumerate() {
             let n = bin.nodes[k];
             let r = if n.count > 0 {
-                self.push_leaf(&tris[n.index as usize..(n.index + n.count) as usize])
+                let (first, items) = make_leaf(n.index as usize, n.count as usize);
+                debug_assert!((1..=MAX_ITEMS).contains(&items));
+                LEAF | ((first as u32) << 3) | (items.clamp(1, MAX_ITEMS) as u32 - 1)
             } else {
-                self.collapse(bin, tris, k)
+                self.collapse(bin, make_leaf, k)
             };
             let node = &mut self.nodes[slot];
             for axis in 0..3 {
@@ -111,46 +115,32 @@ impl Bvh4 {
         slot as u32
     }
 
-    fn push_leaf(&mut self, tris: &[([Vec3; 3], u32)]) -> u32 {
-        let first = self.packets.len();
-        // A leaf larger than the encoding allows is split over several 4-wide nodes would be
-        // needed; the builder's max_leaf (8) keeps leaves to 2 packets, far below the limit.
-        let tris = &tris[..tris.len().min(4 * MAX_PACKETS)];
-        for chunk in tris.chunks(4) {
-            self.packets.push(Tri4::new(chunk));
-        }
-        leaf_ref(first, self.packets.len() - first)
-    }
-
-    /// Visits, front to back, every leaf whose box meets `[t_min, *t_max]`. `leaf(packets,
-    /// t_max)` tests them, may lower `*t_max`, and returns true to stop.
+    /// Visits, front to back, every leaf whose box meets `[t_min, *t_max]` (conservatively).
+    /// `leaf(first_item, items, t_max)` tests the leaf's items, may lower `*t_max`, and
+    /// returns true to stop (any-hit queries).
     #[inline(always)]
-    pub fn traverse<F>(&self, ray: &TriRay4, t_min: f32, t_max: &mut f32, mut leaf: F)
+    pub fn traverse<F>(&self, ray: &BoxRay4, t_min: f32, t_max: &mut f32, mut leaf: F)
     where
-        F: FnMut(&[Tri4], &mut f32) -> bool,
+        F: FnMut(usize, usize, &mut f32) -> bool,
     {
         let nodes = self.nodes.as_slice();
         if nodes.is_empty() {
             return;
         }
-        // A small fixed stack covers every real tree; deeper ones spill to the heap.
-        let mut stack = [(0u32, 0.0f32); STACK4];
-        let mut spill: Vec<(u32, f32)> = Vec::new();
-        let mut sp = 0usize;
+        let mut stack = Stack::<STACK4>::new();
         let mut cur = 0u32;
         let t_min4 = F4::splat(t_min);
         loop {
             if cur & LEAF != 0 {
                 let first = ((cur & !LEAF) >> 3) as usize;
                 let count = (cur & 7) as usize + 1;
-                if let Some(p) = self.packets.get(first..first + count) {
-                    if leaf(p, t_max) {
-                        return;
-                    }
+                if leaf(first, count, t_max) {
+                    return;
                 }
             } else if let Some(node) = nodes.get(cur as usize) {
-                // Conservative slab test of the four children (Ize 2013), NaN-safe as in
-                // `RayBox::hit`: maxps/minps keep the accumulator when a lane is NaN.
+                // Conservative slab test of the four children (Ize 2013). NaN-safe: a lane
+                // is NaN only for 0·∞ (origin on a slab plane, direction parallel to it),
+                // and maxps/minps then keep the accumulator, so that slab counts as inside.
                 let mut near = t_min4;
                 let mut far = F4::splat(*t_max);
                 for a in 0..3 {
@@ -163,14 +153,29 @@ impl Bvh4 {
                 let mut mask = near.le(far).bits();
                 if mask != 0 {
                     let d = near.to_array();
-                    // Collect hit children, nearest last, and push all but the nearest.
-                    let mut hits = [(0u32, 0.0f32); 4];
-                    let mut nh = 0;
+                    let l0 = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    if mask == 0 {
+                        // One child: no ordering, no stack (the common case deep down).
+                        cur = node.child[l0];
+                        continue;
+                    }
+                    let l1 = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let (c0, c1) = ((node.child[l0], d[l0]), (node.child[l1], d[l1]));
+                    let (near_c, far_c) = if c1.1 < c0.1 { (c1, c0) } else { (c0, c1) };
+                    if mask == 0 {
+                        stack.push(far_c);
+                        cur = near_c.0;
+                        continue;
+                    }
+                    // Three or four: sort by decreasing distance, push all but the nearest.
+                    let mut hits = [far_c, near_c, (0, 0.0), (0, 0.0)];
+                    let mut nh = 2;
                     while mask != 0 {
                         let lane = mask.trailing_zeros() as usize;
                         mask &= mask - 1;
                         let mut j = nh;
-                        // Insertion by decreasing distance.
                         while j > 0 && hits[j - 1].1 < d[lane] {
                             hits[j] = hits[j - 1];
                             j -= 1;
@@ -179,12 +184,7 @@ impl Bvh4 {
                         nh += 1;
                     }
                     for &h in &hits[..nh - 1] {
-                        if sp < STACK4 {
-                            stack[sp] = h;
-                            sp += 1;
-                        } else {
-                            spill.push(h);
-                        }
+                        stack.push(h);
                     }
                     cur = hits[nh - 1].0;
                     continue;
@@ -192,14 +192,7 @@ impl Bvh4 {
             }
             // Pop the next node that can still hold a hit closer than the current best.
             loop {
-                let (n, t) = if let Some(e) = spill.pop() {
-                    e
-                } else if sp > 0 {
-                    sp -= 1;
-                    stack[sp]
-                } else {
-                    return;
-                };
+                let Some((n, t)) = stack.pop() else { return };
                 if t <= *t_max {
                     cur = n;
                     break;
@@ -209,9 +202,41 @@ impl Bvh4 {
     }
 }
 
-/// Entries of the fixed traversal stack: at most 3 are pushed per level, and SAH trees over
-/// millions of triangles stay below depth 30.
-const STACK4: usize = 64;
+/// A ray prepared for the 4-wide slab test, broadcast to four lanes.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BoxRay4 {
+    org4: [F4; 3],
+    inv4: [F4; 3],
+    /// `inv4 · (1 + 2γ(3))`: far distances computed with it are the conservative ones of
+    /// Ize 2013 without a multiply per node.
+    inv_far4: [F4; 3],
+    /// Per axis, the rows of `Node4::b` holding the near and the far planes.
+    slab: [(usize, usize); 3],
+}
+
+impl BoxRay4 {
+    /// Prepares `origin + t·dir` (any length; zero components allowed).
+    #[inline]
+    pub fn new(origin: Vec3, dir: Vec3) -> BoxRay4 {
+        let inv = Vec3::ONE / dir;
+        BoxRay4 {
+            org4: std::array::from_fn(|a| F4::splat(origin[a])),
+            inv4: std::array::from_fn(|a| F4::splat(inv[a])),
+            inv_far4: std::array::from_fn(|a| F4::splat(inv[a] * crate::bvh::FAR_SCALE)),
+            slab: std::array::from_fn(|a| {
+                if inv[a].is_sign_negative() {
+                    (2 * a + 1, 2 * a)
+                } else {
+                    (2 * a, 2 * a + 1)
+                }
+            }),
+        }
+    }
+}
+
+/// Stack bound: at most 3 entries are pushed per level, and the 4-wide tree is no deeper
+/// than the binary one it was collapsed from.
+const STACK4: usize = 3 * crate::bvh::STACK;
 
 fn area(n: &Node) -> f32 {
     Aabb::new(Vec3::from(n.lo), Vec3::from(n.hi)).surface_area()
@@ -222,13 +247,83 @@ mod tests {
     use super::*;
     use crate::bvh::BuildParams;
 
+    fn node(lo: [f32; 3], hi: [f32; 3]) -> Bvh4 {
+        // One child in lane 0, a leaf of one item.
+        let mut n = Node4 {
+            b: [
+                [f32::INFINITY; 4],
+                [f32::NEG_INFINITY; 4],
+                [f32::INFINITY; 4],
+                [f32::NEG_INFINITY; 4],
+                [f32::INFINITY; 4],
+                [f32::NEG_INFINITY; 4],
+            ],
+            child: [NONE; 4],
+            _pad: [0; 4],
+        };
+        for a in 0..3 {
+            n.b[2 * a][0] = lo[a];
+            n.b[2 * a + 1][0] = hi[a];
+        }
+        n.child[0] = LEAF;
+        Bvh4 {
+            nodes: vec![n],
+            bounds: Aabb::new(Vec3::from(lo), Vec3::from(hi)),
+        }
+    }
+
+    /// Whether the ray segment reaches the leaf.
+    fn reached(b: &Bvh4, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> bool {
+        let mut tm = t_max;
+        let mut got = false;
+        b.traverse(&BoxRay4::new(o, d), t_min, &mut tm, |_, _, _| {
+            got = true;
+            false
+        });
+        got
+    }
+
+    #[test]
+    fn slab_hits_and_misses() {
+        let b = node([-1.0; 3], [1.0; 3]);
+        // From z = 5 towards −z: enters the box at z = 1, t = 4.
+        let (o, d) = (Vec3::new(0.0, 0.0, 5.0), Vec3::new(0.0, 0.0, -1.0));
+        assert!(reached(&b, o, d, 0.0, f32::INFINITY));
+        // The segment ends before the box, or starts after it (exit at t = 6).
+        assert!(!reached(&b, o, d, 0.0, 3.99));
+        assert!(!reached(&b, o, d, 6.01, f32::INFINITY));
+        // Touching counts: the segment ends exactly at the entry.
+        assert!(reached(&b, o, d, 0.0, 4.0));
+        // A parallel ray outside the x slab.
+        assert!(!reached(
+            &b,
+            Vec3::new(2.0, 0.0, 5.0),
+            d,
+            0.0,
+            f32::INFINITY
+        ));
+    }
+
+    #[test]
+    fn slab_origin_on_plane_with_zero_direction_counts_as_inside() {
+        // Origin exactly on x = −1 and on x = +1, direction with dx = 0 (and −0): 0·∞ = NaN
+        // must not reject the box.
+        let b = node([-1.0; 3], [1.0; 3]);
+        for x in [-1.0, 1.0] {
+            for dx in [0.0, -0.0] {
+                let (o, d) = (Vec3::new(x, 0.0, 5.0), Vec3::new(dx, 0.0, -1.0));
+                assert!(reached(&b, o, d, 0.0, f32::INFINITY), "x {x} dx {dx}");
+            }
+        }
+    }
+
     #[test]
     fn node4_is_two_cache_lines() {
         assert_eq!(std::mem::size_of::<Node4>(), 128);
     }
 
     #[test]
-    fn collapse_keeps_every_triangle_once() {
+    fn collapse_keeps_every_primitive_once() {
         let tris: Vec<([Vec3; 3], u32)> = (0..1000u32)
             .map(|i| {
                 let p = Vec3::new((i % 10) as f32, ((i / 10) % 10) as f32, (i / 100) as f32);
@@ -237,17 +332,27 @@ mod tests {
             .collect();
         let boxes: Vec<Aabb> = tris.iter().map(|t| Aabb::from_points(t.0)).collect();
         let bin = Bvh::build(&boxes, BuildParams::TRIANGLES);
-        let ordered: Vec<_> = bin.order.iter().map(|&i| tris[i as usize]).collect();
-        let b4 = Bvh4::from_binary(&bin, &ordered);
+        let mut ranges = Vec::new();
+        let b4 = Bvh4::from_binary(&bin, |first, count| {
+            ranges.push((first, count));
+            (first, count)
+        });
+        // Every primitive in exactly one leaf, and every leaf reachable from the nodes.
         let mut seen = vec![0; tris.len()];
-        for p in &b4.packets {
-            for &prim in &p.prim {
-                if prim != u32::MAX {
-                    seen[prim as usize] += 1;
-                }
+        for &(first, count) in &ranges {
+            assert!((1..=MAX_ITEMS).contains(&count));
+            for k in first..first + count {
+                seen[bin.order[k] as usize] += 1;
             }
         }
         assert!(seen.iter().all(|&s| s == 1));
+        let leaf_refs = b4
+            .nodes
+            .iter()
+            .flat_map(|n| n.child)
+            .filter(|&c| c != NONE && c & LEAF != 0)
+            .count();
+        assert_eq!(leaf_refs, ranges.len());
         // Fewer nodes than the binary tree: each 4-wide node replaces about three.
         assert!(
             b4.nodes.len() * 2 < bin.nodes.len(),

@@ -2,6 +2,7 @@
 
 use glam::Vec3;
 
+use crate::bvh4::BoxRay4;
 use crate::simd::F4;
 
 /// A triangle as stored in a mesh BVH leaf: its three object-space vertices inline (no index
@@ -172,18 +173,12 @@ impl Tri4 {
     }
 }
 
-/// A ray prepared for the 4-wide mesh BVH: the slab-test data for [`crate::bvh4`] and the
-/// watertight-test data of [`TriRay`], both broadcast to four lanes.
+/// A ray prepared for a mesh: the 4-wide slab test's data and the watertight test's, the
+/// latter broadcast to four lanes.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct TriRay4 {
+    pub boxes: BoxRay4,
     pub scalar: TriRay,
-    pub org4: [F4; 3],
-    pub inv4: [F4; 3],
-    /// `inv4 · (1 + 2γ(3))`: far distances computed with it are the conservative ones of
-    /// Ize 2013 without a multiply per node.
-    pub inv_far4: [F4; 3],
-    /// Per axis, the rows of `Node4::b` holding the near and the far planes.
-    pub slab: [(usize, usize); 3],
     po: [F4; 3],
     s: [F4; 3],
 }
@@ -193,20 +188,9 @@ impl TriRay4 {
     #[inline]
     pub fn new(origin: Vec3, dir: Vec3) -> TriRay4 {
         let scalar = TriRay::new(origin, dir);
-        let inv = Vec3::ONE / dir;
-        let slab = std::array::from_fn(|a| {
-            if inv[a].is_sign_negative() {
-                (2 * a + 1, 2 * a)
-            } else {
-                (2 * a, 2 * a + 1)
-            }
-        });
         TriRay4 {
+            boxes: BoxRay4::new(origin, dir),
             scalar,
-            org4: std::array::from_fn(|a| F4::splat(origin[a])),
-            inv4: std::array::from_fn(|a| F4::splat(inv[a])),
-            inv_far4: std::array::from_fn(|a| F4::splat(inv[a] * crate::bvh::FAR_SCALE)),
-            slab,
             po: std::array::from_fn(|a| F4::splat(scalar.org[a])),
             s: std::array::from_fn(|a| F4::splat(scalar.s[a])),
         }
