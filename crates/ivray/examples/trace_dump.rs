@@ -1,0 +1,435 @@
+//! Kernel benchmark for peer comparisons (bench/embree_compare.py): the world-space triangles
+//! and primary rays of a scene, dumped as raw little-endian files, and ivray's own build time
+//! and single-ray throughput on exactly those triangles and rays.
+//!
+//! ```text
+//! cargo run --release -p ivray --example trace_dump -- SCENE.iv --size 1024x1024 --dump DIR
+//! cargo run --release -p ivray --example trace_dump -- --raw DIR      # triangles + rays of DIR
+//! ```
+//!
+//! With a scene: it is prepared as `ivray render` does (viewer camera, `--allow-outside-includes`
+//! to follow chesschairs' absolute includes), every mesh instance is flattened into one
+//! world-space triangle list (analytic shapes are left out: a peer that only knows triangles
+//! gets the same triangles), and one ray is generated through each pixel centre, in 16×16
+//! tiles as the renderer traces them. With `--raw DIR` (for instance a dump of
+//! `cargo bench -p render --bench trace -- --dump DIR`) the triangles and rays are read back.
+//!
+//! The flattened triangles become a one-mesh scene (identity transform, no culling), which is
+//! built `--reps` times and traced `--reps` times on one thread and on all cores. The prepared
+//! scene itself (two-level BVH, analytic shapes, culling as the file says) is traced too, as
+//! the renderer sees it. Results are `key value` lines on stdout, times are medians.
+//!
+//! Files written to `--dump DIR` (the format of the render crate's trace bench): `vertices.f32`
+//! (n×3), `indices.u32` (m×3), `rays.f32` (k×6: origin, unit direction), `hit_t.f32` (k; +inf
+//! on a miss), `hit_prim.u32` (k; 0xFFFFFFFF on a miss), `meta.txt`.
+
+use std::error::Error;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+use glam::{Affine3A, Vec3};
+use ivray::render::{
+    Hit, Instance, LightSetId, Material, MaterialId, Mesh, MeshId, Ray, Scene, SceneDesc, Shape,
+    Sidedness,
+};
+use ivray::{prepare_file, PrepareOptions};
+
+type Res<T> = Result<T, Box<dyn Error>>;
+
+struct Args {
+    scene: Option<PathBuf>,
+    raw: Option<PathBuf>,
+    dump: Option<PathBuf>,
+    size: (u32, u32),
+    reps: usize,
+    outside: bool,
+}
+
+fn parse_args() -> Res<Args> {
+    let mut a = Args {
+        scene: None,
+        raw: None,
+        dump: None,
+        size: (1024, 1024),
+        reps: 5,
+        outside: false,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(s) = it.next() {
+        let mut value = |name: &str| it.next().ok_or_else(|| format!("{name} needs a value"));
+        match s.as_str() {
+            "--raw" => a.raw = Some(PathBuf::from(value("--raw")?)),
+            "--dump" => a.dump = Some(PathBuf::from(value("--dump")?)),
+            "--reps" => a.reps = value("--reps")?.parse::<usize>()?.max(1),
+            "--size" => {
+                let v = value("--size")?;
+                let (w, h) = v.split_once('x').ok_or("--size wants WxH")?;
+                a.size = (w.parse()?, h.parse()?);
+                if a.size.0 == 0 || a.size.1 == 0 {
+                    return Err("--size must be at least 1x1".into());
+                }
+            }
+            "--allow-outside-includes" => a.outside = true,
+            _ if s.starts_with("--") => return Err(format!("unknown option {s}").into()),
+            _ => a.scene = Some(PathBuf::from(s)),
+        }
+    }
+    if a.scene.is_some() == a.raw.is_some() {
+        return Err("give either a scene file or --raw DIR".into());
+    }
+    Ok(a)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// CPU time of the calling thread in seconds (Linux), which a loaded machine distorts less
+/// than wall time; `None` elsewhere.
+fn thread_cpu_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
+/// A `/proc/self/status` field in bytes (VmRSS, VmHWM).
+fn status_kib(field: &str) -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with(field))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Resets the peak resident set (VmHWM) to the current one, so that the next VmHWM reading is
+/// the peak of what follows.
+fn reset_peak() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
+fn read_f32s(path: &Path) -> Res<Vec<f32>> {
+    let b = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    if b.len() % 4 != 0 {
+        return Err(format!("{}: size is not a multiple of 4", path.display()).into());
+    }
+    Ok(b.chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect())
+}
+
+fn read_u32s(path: &Path) -> Res<Vec<u32>> {
+    Ok(read_f32s(path)?.into_iter().map(f32::to_bits).collect())
+}
+
+fn write_file(dir: &Path, name: &str, bytes: &[u8]) -> Res<()> {
+    let path = dir.join(name);
+    let mut f = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    f.write_all(bytes)?;
+    Ok(())
+}
+
+/// A one-mesh scene over world-space triangles: identity transform, no culling.
+fn flat_desc(positions: Vec<Vec3>, triangles: Vec<[u32; 3]>) -> SceneDesc {
+    SceneDesc {
+        meshes: vec![Mesh {
+            positions,
+            triangles,
+            ..Mesh::default()
+        }],
+        materials: vec![Material::default()],
+        instances: vec![Instance {
+            shape: Shape::Mesh(MeshId(0)),
+            world_from_object: Affine3A::IDENTITY,
+            material: MaterialId(0),
+            lights: LightSetId(0),
+            sidedness: Sidedness::AsIs,
+        }],
+        ..SceneDesc::default()
+    }
+}
+
+/// Every mesh instance's triangles in world space, in instance order (indices out of range are
+/// dropped; degenerate triangles are kept, as a peer would get them).
+fn flatten(scene: &Scene) -> (Vec<Vec3>, Vec<[u32; 3]>, usize) {
+    let desc = scene.desc();
+    let skipped: Vec<u32> = scene.skipped().iter().map(|s| s.instance).collect();
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    let mut analytic = 0;
+    for (i, inst) in desc.instances.iter().enumerate() {
+        if skipped.contains(&(i as u32)) {
+            continue;
+        }
+        let Shape::Mesh(id) = inst.shape else {
+            analytic += 1;
+            continue;
+        };
+        let Some(m) = desc.meshes.get(id.0 as usize) else {
+            continue;
+        };
+        let base = positions.len() as u32;
+        positions.extend(
+            m.positions
+                .iter()
+                .map(|&p| inst.world_from_object.transform_point3(p)),
+        );
+        let n = m.positions.len() as u32;
+        triangles.extend(
+            m.triangles
+                .iter()
+                .filter(|t| t.iter().all(|&k| k < n))
+                .map(|t| t.map(|k| k + base)),
+        );
+    }
+    (positions, triangles, analytic)
+}
+
+/// One ray through each pixel centre of the camera, in 16×16 tiles, rows within a tile.
+fn primary_rays(gen: &ivray::render::RayGenerator, w: u32, h: u32) -> Vec<Ray> {
+    const TILE: u32 = 16;
+    let mut rays = Vec::with_capacity(w as usize * h as usize);
+    for ty in (0..h).step_by(TILE as usize) {
+        for tx in (0..w).step_by(TILE as usize) {
+            for y in ty..(ty + TILE).min(h) {
+                for x in tx..(tx + TILE).min(w) {
+                    rays.push(gen.ray(x as f32 + 0.5, y as f32 + 0.5));
+                }
+            }
+        }
+    }
+    rays
+}
+
+struct TraceTimes {
+    single_wall: f64,
+    single_cpu: f64,
+    multi_wall: f64,
+    threads: usize,
+}
+
+/// Median wall (and thread CPU) time of tracing all rays closest-hit, on one thread and on
+/// every core (chunks of 1024 rays handed out by an atomic counter, as a work queue).
+fn time_trace(scene: &Scene, rays: &[Ray], reps: usize) -> TraceTimes {
+    let trace = |r: &Ray| scene.intersect(r, 0.0, f32::INFINITY);
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mut walls = Vec::new();
+    let mut cpus = Vec::new();
+    for _ in 0..reps {
+        let c0 = thread_cpu_s();
+        let t = Instant::now();
+        let mut acc = 0u32;
+        for r in rays {
+            acc = acc.wrapping_add(trace(r).map_or(0, |h| h.prim));
+        }
+        std::hint::black_box(acc);
+        walls.push(t.elapsed().as_secs_f64());
+        if let (Some(c0), Some(c1)) = (c0, thread_cpu_s()) {
+            cpus.push(c1 - c0);
+        }
+    }
+    let mut multi = Vec::new();
+    for _ in 0..reps {
+        let next = AtomicUsize::new(0);
+        let t = Instant::now();
+        std::thread::scope(|s| {
+            for _ in 0..threads {
+                s.spawn(|| {
+                    let mut acc = 0u32;
+                    loop {
+                        let i = next.fetch_add(1024, Ordering::Relaxed);
+                        let Some(chunk) = rays.get(i..(i + 1024).min(rays.len())) else {
+                            break;
+                        };
+                        if chunk.is_empty() {
+                            break;
+                        }
+                        for r in chunk {
+                            acc = acc.wrapping_add(trace(r).map_or(0, |h| h.prim));
+                        }
+                    }
+                    std::hint::black_box(acc);
+                });
+            }
+        });
+        multi.push(t.elapsed().as_secs_f64());
+    }
+    TraceTimes {
+        single_wall: median(walls),
+        single_cpu: if cpus.is_empty() {
+            f64::NAN
+        } else {
+            median(cpus)
+        },
+        multi_wall: median(multi),
+        threads,
+    }
+}
+
+fn report_trace(prefix: &str, rays: usize, t: &TraceTimes) {
+    let mr = |s: f64| rays as f64 / s / 1e6;
+    println!("{prefix}trace1_s {:.6}", t.single_wall);
+    println!("{prefix}trace1_mrays {:.3}", mr(t.single_wall));
+    println!("{prefix}trace1_cpu_mrays {:.3}", mr(t.single_cpu));
+    println!("{prefix}traceN_s {:.6}", t.multi_wall);
+    println!("{prefix}traceN_mrays {:.3}", mr(t.multi_wall));
+    println!("{prefix}threads {}", t.threads);
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Res<()> {
+    let a = parse_args()?;
+    let (positions, triangles, rays) = if let Some(path) = &a.scene {
+        let mut opts = PrepareOptions::default();
+        opts.read.allow_outside_includes = a.outside;
+        let (w, h) = a.size;
+        let prepared = prepare_file(path, &opts, w as f32 / h as f32)?;
+        let gen = prepared.camera.ray_generator(w, h)?;
+        let rays = primary_rays(&gen, w, h);
+        let (positions, triangles, analytic) = flatten(&prepared.scene);
+        println!("scene {}", path.display());
+        println!("camera {}", prepared.camera_source);
+        println!("analytic_instances_left_out {analytic}");
+
+        // The scene as the renderer sees it: two-level BVH, analytic shapes, culling.
+        let st = *prepared.scene.stats();
+        let desc = prepared.scene.desc().clone();
+        let mut builds = Vec::new();
+        for _ in 0..a.reps {
+            let d = desc.clone();
+            let t = Instant::now();
+            let s = Scene::build(d)?;
+            builds.push(t.elapsed().as_secs_f64());
+            drop(s);
+        }
+        println!("scene_instances {}", st.instances);
+        println!("scene_triangles_placed {}", st.triangles_instanced);
+        println!("scene_triangles_unique {}", st.triangles_unique);
+        println!("scene_build_ms {:.3}", median(builds) * 1e3);
+        println!("scene_accel_bytes {}", st.accel_bytes);
+        let hits = rays
+            .iter()
+            .filter(|r| prepared.scene.intersect(r, 0.0, f32::INFINITY).is_some())
+            .count();
+        println!("scene_hits {hits}");
+        let t = time_trace(&prepared.scene, &rays, a.reps);
+        report_trace("scene_", rays.len(), &t);
+        (positions, triangles, rays)
+    } else {
+        let dir = a.raw.as_deref().ok_or("no --raw folder")?;
+        let v = read_f32s(&dir.join("vertices.f32"))?;
+        let i = read_u32s(&dir.join("indices.u32"))?;
+        let r = read_f32s(&dir.join("rays.f32"))?;
+        if v.len() % 3 != 0 || i.len() % 3 != 0 || r.len() % 6 != 0 {
+            return Err("raw files: vertices and indices need 3 values each, rays 6".into());
+        }
+        let positions = v
+            .chunks_exact(3)
+            .map(|c| Vec3::new(c[0], c[1], c[2]))
+            .collect();
+        let triangles = i.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+        let rays = r
+            .chunks_exact(6)
+            .map(|c| Ray::new(Vec3::new(c[0], c[1], c[2]), Vec3::new(c[3], c[4], c[5])))
+            .collect();
+        println!("raw {}", dir.display());
+        (positions, triangles, rays)
+    };
+
+    // The flattened triangles: what the peer gets.
+    let desc = flat_desc(positions, triangles);
+    println!("vertices {}", desc.meshes[0].positions.len());
+    println!("triangles {}", desc.meshes[0].triangles.len());
+    println!("rays {}", rays.len());
+
+    // Peak resident growth of one build (the description is cloned before the reset, so only
+    // the acceleration structures and the builder's scratch count).
+    let d = desc.clone();
+    let have_peak = reset_peak();
+    let rss0 = status_kib("VmRSS:");
+    let scene = Scene::build(d)?;
+    let (hwm, rss1) = (status_kib("VmHWM:"), status_kib("VmRSS:"));
+    if let (true, Some(r0), Some(h), Some(r1)) = (have_peak, rss0, hwm, rss1) {
+        println!("build_peak_rss_bytes {}", h.saturating_sub(r0));
+        println!("build_kept_rss_bytes {}", r1.saturating_sub(r0));
+    }
+    let mut builds = Vec::new();
+    for _ in 0..a.reps {
+        let d = desc.clone();
+        let t = Instant::now();
+        let s = Scene::build(d)?;
+        builds.push(t.elapsed().as_secs_f64());
+        drop(s);
+    }
+    let st = *scene.stats();
+    println!("build_ms {:.3}", median(builds) * 1e3);
+    println!(
+        "build_threads {}",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    );
+    println!("triangles_kept {}", st.triangles_unique);
+    println!("accel_bytes {}", st.accel_bytes);
+    println!(
+        "accel_bytes_per_triangle {:.2}",
+        st.accel_bytes as f64 / st.triangles_unique.max(1) as f64
+    );
+
+    let hits: Vec<Option<Hit>> = rays
+        .iter()
+        .map(|r| scene.intersect(r, 0.0, f32::INFINITY))
+        .collect();
+    let n_hit = hits.iter().filter(|h| h.is_some()).count();
+    let sum_t: f64 = hits.iter().flatten().map(|h| f64::from(h.t)).sum();
+    println!("hits {n_hit}");
+    println!("sum_t {sum_t:.6}");
+    let t = time_trace(&scene, &rays, a.reps);
+    report_trace("", rays.len(), &t);
+
+    if let Some(dir) = &a.dump {
+        std::fs::create_dir_all(dir)?;
+        let m = &desc.meshes[0];
+        let mut b = Vec::with_capacity(m.positions.len() * 12);
+        for p in &m.positions {
+            for c in p.to_array() {
+                b.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        write_file(dir, "vertices.f32", &b)?;
+        let mut b = Vec::with_capacity(m.triangles.len() * 12);
+        for k in m.triangles.iter().flatten() {
+            b.extend_from_slice(&k.to_le_bytes());
+        }
+        write_file(dir, "indices.u32", &b)?;
+        let mut b = Vec::with_capacity(rays.len() * 24);
+        for r in &rays {
+            for c in r.origin.to_array().into_iter().chain(r.dir.to_array()) {
+                b.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        write_file(dir, "rays.f32", &b)?;
+        let mut bt = Vec::with_capacity(hits.len() * 4);
+        let mut bp = Vec::with_capacity(hits.len() * 4);
+        for h in &hits {
+            bt.extend_from_slice(&h.map_or(f32::INFINITY, |h| h.t).to_le_bytes());
+            bp.extend_from_slice(&h.map_or(u32::MAX, |h| h.prim).to_le_bytes());
+        }
+        write_file(dir, "hit_t.f32", &bt)?;
+        write_file(dir, "hit_prim.u32", &bp)?;
+        let meta = format!(
+            "vertices {}\ntriangles {}\nrays {}\nray_layout ox oy oz dx dy dz (f32 le), t in (0, inf)\n",
+            m.positions.len(),
+            m.triangles.len(),
+            rays.len()
+        );
+        write_file(dir, "meta.txt", meta.as_bytes())?;
+        println!("dumped {}", dir.display());
+    }
+    Ok(())
+}
