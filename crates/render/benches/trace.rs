@@ -29,6 +29,7 @@ struct Args {
     image: u32,
     dump: Option<PathBuf>,
     reps: u32,
+    no_avx: bool,
 }
 
 fn args() -> Args {
@@ -37,6 +38,7 @@ fn args() -> Args {
         image: 1024,
         dump: None,
         reps: 3,
+        no_avx: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(s) = it.next() {
@@ -49,6 +51,7 @@ fn args() -> Args {
             "--lat" => a.lat = num("--lat").max(3),
             "--image" => a.image = num("--image").max(1),
             "--reps" => a.reps = num("--reps").max(1),
+            "--no-avx" => a.no_avx = true,
             "--dump" => a.dump = Some(PathBuf::from(it.next().expect("--dump needs a folder"))),
             // cargo bench passes --bench; ignore flags meant for the libtest harness.
             _ => {}
@@ -199,7 +202,9 @@ fn main() {
         build_s = build_s.min(t.elapsed().as_secs_f64());
         scene = Some(s);
     }
-    let scene = scene.expect("built at least once");
+    let mut scene = scene.expect("built at least once");
+    // `--no-avx`: the 8-wide node test in two 128-bit halves, for comparison.
+    scene.set_wide_simd(!a.no_avx);
     let st = *scene.stats();
 
     let trace_one = |r: &Ray| scene.intersect(r, 0.0, f32::INFINITY);

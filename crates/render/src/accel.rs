@@ -13,7 +13,7 @@ use glam::{Affine3A, Mat3A, Vec3};
 use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
-use crate::bvh4::{BoxRay4, Bvh4, Node4};
+use crate::bvh4::{BoxRay4, Bvh4, Bvh8, Node4, WideNode};
 use crate::ray::{Hit, Interaction, Ray};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
@@ -137,7 +137,7 @@ pub struct SceneStats {
     pub degenerate_triangles: usize,
     /// Nodes of the top-level BVH (4-wide, 128 bytes each).
     pub top_nodes: usize,
-    /// Nodes of all mesh BVHs together (4-wide, 128 bytes each).
+    /// Nodes of all mesh BVHs together (8-wide, 256 bytes each).
     pub mesh_nodes: usize,
     /// Deepest BVH (top and mesh levels counted separately).
     pub max_depth: u32,
@@ -163,10 +163,10 @@ struct Placed {
     index: u32,
 }
 
-/// A mesh's 4-wide BVH with its triangle packets (in leaf order).
+/// A mesh's 8-wide BVH with its triangle packets (in leaf order).
 #[derive(Debug, Default)]
 struct MeshAccel {
-    bvh: Bvh4,
+    bvh: Bvh8,
     packets: Vec<Tri4>,
     triangles: usize,
     dropped: usize,
@@ -190,6 +190,9 @@ pub struct Scene {
     meshes: Vec<MeshAccel>,
     skipped: Vec<SkippedInstance>,
     stats: SceneStats,
+    /// The CPU has AVX: mesh traversal uses the 256-bit node test.
+    #[cfg(target_arch = "x86_64")]
+    avx: bool,
 }
 
 /// The closest hit so far; `(t, instance, prim)` compared lexicographically so that exact
@@ -325,7 +328,7 @@ fn build_mesh(mesh: &Mesh) -> MeshAccel {
     let ordered: Vec<_> = bin.order.iter().map(|&i| tris[i as usize]).collect();
     let mut packets = Vec::with_capacity(tris.len() / 3 + 1);
     // Each leaf (≤ max_leaf = 8 triangles) becomes packets of four, the last one padded.
-    let bvh = Bvh4::from_binary(&bin, |first, count| {
+    let bvh = Bvh8::from_binary(&bin, |first, count| {
         let start = packets.len();
         for chunk in ordered[first..first + count].chunks(4) {
             packets.push(Tri4::new(chunk));
@@ -472,7 +475,8 @@ impl Scene {
         stats.top_nodes = top.nodes.len();
         stats.mesh_nodes = meshes.iter().map(|m| m.bvh.nodes.len()).sum();
         stats.max_depth = meshes.iter().map(|m| m.depth).fold(top_bin.depth, u32::max);
-        stats.accel_bytes = (stats.top_nodes + stats.mesh_nodes) * std::mem::size_of::<Node4>()
+        stats.accel_bytes = stats.top_nodes * std::mem::size_of::<Node4>()
+            + stats.mesh_nodes * std::mem::size_of::<WideNode<2>>()
             + meshes.iter().map(|m| m.packets.len()).sum::<usize>() * std::mem::size_of::<Tri4>()
             + placed.len() * (std::mem::size_of::<Placed>() + 4)
             + world_normal_from_object.len() * std::mem::size_of::<Mat3A>();
@@ -486,7 +490,21 @@ impl Scene {
             meshes,
             skipped,
             stats,
+            #[cfg(target_arch = "x86_64")]
+            avx: std::is_x86_feature_detected!("avx"),
         })
+    }
+
+    /// Chooses the 8-wide node test: with `true` (the default) 256-bit AVX where the CPU has
+    /// it, with `false` always two 128-bit halves. The answers are bit for bit the same; this
+    /// exists so that tests and benchmarks can compare the two paths.
+    pub fn set_wide_simd(&mut self, enabled: bool) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            self.avx = enabled && std::is_x86_feature_detected!("avx");
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = enabled;
     }
 
     /// The description the scene was built from.
@@ -520,13 +538,14 @@ impl Scene {
         let mut best = Best::new(t_max);
         let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
-        self.top.traverse(&rb, t_min, &mut tm, |first, count, tm| {
-            for p in self.placed.get(first..first + count).unwrap_or_default() {
-                self.intersect_placed(p, ray, t_min, &mut best);
-            }
-            *tm = best.t;
-            false
-        });
+        self.top
+            .traverse::<_, false>(&rb, t_min, &mut tm, |first, count, tm| {
+                for p in self.placed.get(first..first + count).unwrap_or_default() {
+                    self.intersect_placed(p, ray, t_min, &mut best);
+                }
+                *tm = best.t;
+                false
+            });
         best.found.then(|| self.finish(ray, &best))
     }
 
@@ -560,15 +579,16 @@ impl Scene {
         let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
         let mut hit = false;
-        self.top.traverse(&rb, t_min, &mut tm, |first, count, _| {
-            for p in self.placed.get(first..first + count).unwrap_or_default() {
-                if self.occluded_placed(p, ray, t_min, t_max) {
-                    hit = true;
-                    return true;
+        self.top
+            .traverse::<_, false>(&rb, t_min, &mut tm, |first, count, _| {
+                for p in self.placed.get(first..first + count).unwrap_or_default() {
+                    if self.occluded_placed(p, ray, t_min, t_max) {
+                        hit = true;
+                        return true;
+                    }
                 }
-            }
-            false
-        });
+                false
+            });
         hit
     }
 
@@ -617,15 +637,13 @@ impl Scene {
             Kind::Mesh(m) => {
                 let mesh = &self.meshes[m as usize];
                 let tr = TriRay4::new(o, d);
-                let mut tm = best.t;
-                mesh.bvh
-                    .traverse(&tr.boxes, t_min, &mut tm, |first, count, tm| {
-                        for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
-                            offer_packet(&tr, pk, t_min, p, best);
-                        }
-                        *tm = best.t;
-                        false
-                    });
+                #[cfg(target_arch = "x86_64")]
+                if self.avx {
+                    // SAFETY: `avx` was set from `is_x86_feature_detected!("avx")`.
+                    unsafe { mesh_closest_avx(mesh, &tr, t_min, p, best) };
+                    return;
+                }
+                mesh_closest::<false>(mesh, &tr, t_min, p, best);
             }
         }
     }
@@ -641,24 +659,12 @@ impl Scene {
             Kind::Mesh(m) => {
                 let mesh = &self.meshes[m as usize];
                 let tr = TriRay4::new(o, d);
-                let mut tm = t_max;
-                let mut hit = false;
-                mesh.bvh
-                    .traverse(&tr.boxes, t_min, &mut tm, |first, count, _| {
-                        for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
-                            let h = triangle::intersect4(&tr, pk, t_min, t_max, p.cull_back);
-                            // t ≤ t_max from the test; the any-hit range is open at t_max.
-                            let below = (0..4)
-                                .filter(|&l| h.t[l] < t_max)
-                                .fold(0, |m, l| m | 1 << l);
-                            if h.mask & below != 0 {
-                                hit = true;
-                                return true;
-                            }
-                        }
-                        false
-                    });
-                hit
+                #[cfg(target_arch = "x86_64")]
+                if self.avx {
+                    // SAFETY: `avx` was set from `is_x86_feature_detected!("avx")`.
+                    return unsafe { mesh_any_avx(mesh, &tr, t_min, t_max, p.cull_back) };
+                }
+                mesh_any::<false>(mesh, &tr, t_min, t_max, p.cull_back)
             }
         }
     }
@@ -772,6 +778,87 @@ impl Scene {
             }
         }
     }
+}
+
+/// Closest hit in one mesh instance, offered to `best`.
+#[inline(always)]
+fn mesh_closest<const AVX: bool>(
+    mesh: &MeshAccel,
+    tr: &TriRay4,
+    t_min: f32,
+    p: &Placed,
+    best: &mut Best,
+) {
+    let mut tm = best.t;
+    mesh.bvh
+        .traverse::<_, AVX>(&tr.boxes, t_min, &mut tm, |first, count, tm| {
+            for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
+                offer_packet(tr, pk, t_min, p, best);
+            }
+            *tm = best.t;
+            false
+        });
+}
+
+/// Any hit with `t_min < t < t_max` in one mesh instance.
+#[inline(always)]
+fn mesh_any<const AVX: bool>(
+    mesh: &MeshAccel,
+    tr: &TriRay4,
+    t_min: f32,
+    t_max: f32,
+    cull_back: bool,
+) -> bool {
+    let mut tm = t_max;
+    let mut hit = false;
+    mesh.bvh
+        .traverse::<_, AVX>(&tr.boxes, t_min, &mut tm, |first, count, _| {
+            for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
+                let h = triangle::intersect4(tr, pk, t_min, t_max, cull_back);
+                // t ≤ t_max from the test; the any-hit range is open at t_max.
+                let below = (0..4)
+                    .filter(|&l| h.t[l] < t_max)
+                    .fold(0, |m, l| m | 1 << l);
+                if h.mask & below != 0 {
+                    hit = true;
+                    return true;
+                }
+            }
+            false
+        });
+    hit
+}
+
+/// [`mesh_closest`] compiled with AVX, for the 8-wide node test in 256-bit registers.
+///
+/// # Safety
+/// The CPU must support AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn mesh_closest_avx(
+    mesh: &MeshAccel,
+    tr: &TriRay4,
+    t_min: f32,
+    p: &Placed,
+    best: &mut Best,
+) {
+    mesh_closest::<true>(mesh, tr, t_min, p, best)
+}
+
+/// [`mesh_any`] compiled with AVX.
+///
+/// # Safety
+/// The CPU must support AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn mesh_any_avx(
+    mesh: &MeshAccel,
+    tr: &TriRay4,
+    t_min: f32,
+    t_max: f32,
+    cull_back: bool,
+) -> bool {
+    mesh_any::<true>(mesh, tr, t_min, t_max, cull_back)
 }
 
 /// Tests a packet and offers its hits (lower triangle index first on exact ties, which

@@ -1,6 +1,6 @@
-//! The BVH as the traversal sees it, at both levels: a 4-wide tree collapsed from the binary
-//! SAH tree, each node holding its four children's boxes in SoA order so that one SIMD slab
-//! test covers all four. Leaves are ranges of items the caller owns: triangle packets for a
+//! The BVH as the traversal sees it, at both levels: a 4- or 8-wide tree collapsed from the
+//! binary SAH tree, each node holding its children's boxes in SoA order so that one SIMD slab
+//! test covers four of them. Leaves are ranges of items the caller owns: triangle packets for a
 //! mesh (`triangle::intersect4`), instances for the scene.
 
 use glam::Vec3;
@@ -8,18 +8,34 @@ use glam::Vec3;
 use crate::bvh::{Aabb, Bvh, Node, Stack};
 use crate::simd::F4;
 
-/// A 4-wide node, 128 bytes: two cache lines, aligned so that they are the pair the
-/// hardware's adjacent-line prefetcher fetches together. `b[2·axis]` holds the four children's lower
-/// bounds on that axis, `b[2·axis + 1]` the upper ones; unused slots have an empty box
-/// (+∞, −∞), which no ray meets.
+/// A node with `4·Q` children: 128 bytes for Q = 1 (two cache lines, aligned so that they
+/// are the pair the hardware's adjacent-line prefetcher fetches together), 256 for Q = 2.
+/// `b[2·axis][q]` holds the lower bounds of children 4q..4q+4 on that axis, `b[2·axis + 1]`
+/// the upper ones; unused slots have an empty box (+∞, −∞), which no ray meets.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(128))]
-pub(crate) struct Node4 {
-    pub b: [[f32; 4]; 6],
-    /// Child references (see [`leaf_ref`]).
-    pub child: [u32; 4],
-    _pad: [u32; 4],
+pub(crate) struct WideNode<const Q: usize> {
+    pub b: [[[f32; 4]; Q]; 6],
+    /// Child references (see `LEAF`).
+    pub child: [[u32; 4]; Q],
 }
+
+impl<const Q: usize> WideNode<Q> {
+    const EMPTY: Self = WideNode {
+        b: [
+            [[f32::INFINITY; 4]; Q],
+            [[f32::NEG_INFINITY; 4]; Q],
+            [[f32::INFINITY; 4]; Q],
+            [[f32::NEG_INFINITY; 4]; Q],
+            [[f32::INFINITY; 4]; Q],
+            [[f32::NEG_INFINITY; 4]; Q],
+        ],
+        child: [[NONE; 4]; Q],
+    };
+}
+
+/// The 4-wide node.
+pub(crate) type Node4 = WideNode<1>;
 
 /// Leaf references have the top bit set, the first item in bits 3..31 and the item count
 /// minus one in bits 0..3; inner references are node indices.
@@ -29,14 +45,19 @@ const NONE: u32 = u32::MAX;
 /// Items per leaf the encoding allows.
 pub(crate) const MAX_ITEMS: usize = 8;
 
-/// A 4-wide BVH: nodes, root at 0.
+/// A BVH with `4·Q` children per node: nodes, root at 0.
 #[derive(Clone, Debug, Default)]
-pub(crate) struct Bvh4 {
-    pub nodes: Vec<Node4>,
+pub(crate) struct WideBvh<const Q: usize> {
+    pub nodes: Vec<WideNode<Q>>,
     pub bounds: Aabb,
 }
 
-impl Bvh4 {
+/// The 4-wide BVH.
+pub(crate) type Bvh4 = WideBvh<1>;
+/// The 8-wide BVH.
+pub(crate) type Bvh8 = WideBvh<2>;
+
+impl<const Q: usize> WideBvh<Q> {
     /// Collapses a binary BVH: each 4-wide node takes the binary node's children and
     /// repeatedly opens the largest inner child until it has four. For each binary leaf
     /// `make_leaf(first_prim, prims)` stores the leaf's items and returns where they are,
@@ -44,8 +65,8 @@ impl Bvh4 {
     pub fn from_binary(
         bin: &Bvh,
         mut make_leaf: impl FnMut(usize, usize) -> (usize, usize),
-    ) -> Bvh4 {
-        let mut out = Bvh4 {
+    ) -> Self {
+        let mut out = WideBvh {
             nodes: Vec::new(),
             bounds: bin.bounds(),
         };
@@ -63,13 +84,13 @@ impl Bvh4 {
         make_leaf: &mut impl FnMut(usize, usize) -> (usize, usize),
         at: usize,
     ) -> u32 {
-        let mut kids: Vec<usize> = Vec::with_capacity(4);
+        let mut kids: Vec<usize> = Vec::with_capacity(4 * Q);
         let root = &bin.nodes[at];
         if root.count > 0 {
             kids.push(at);
         } else {
             kids.extend([root.index as usize, root.index as usize + 1]);
-            while kids.len() < 4 {
+            while kids.len() < 4 * Q {
                 // Open the inner child with the largest surface area.
                 let pick = kids
                     .iter()
@@ -84,18 +105,7 @@ impl Bvh4 {
             }
         }
         let slot = self.nodes.len();
-        self.nodes.push(Node4 {
-            b: [
-                [f32::INFINITY; 4],
-                [f32::NEG_INFINITY; 4],
-                [f32::INFINITY; 4],
-                [f32::NEG_INFINITY; 4],
-                [f32::INFINITY; 4],
-                [f32::NEG_INFINITY; 4],
-            ],
-            child: [NONE; 4],
-            _pad: [0; 4],
-        });
+        self.nodes.push(WideNode::EMPTY);
         for (lane, &k) in kids.iter().enumerate() {
             let n = bin.nodes[k];
             let r = if n.count > 0 {
@@ -106,11 +116,12 @@ impl Bvh4 {
                 self.collapse(bin, make_leaf, k)
             };
             let node = &mut self.nodes[slot];
+            let (q, l) = (lane / 4, lane % 4);
             for axis in 0..3 {
-                node.b[2 * axis][lane] = n.lo[axis];
-                node.b[2 * axis + 1][lane] = n.hi[axis];
+                node.b[2 * axis][q][l] = n.lo[axis];
+                node.b[2 * axis + 1][q][l] = n.hi[axis];
             }
-            node.child[lane] = r;
+            node.child[q][l] = r;
         }
         slot as u32
     }
@@ -118,16 +129,24 @@ impl Bvh4 {
     /// Visits, front to back, every leaf whose box meets `[t_min, *t_max]` (conservatively).
     /// `leaf(first_item, items, t_max)` tests the leaf's items, may lower `*t_max`, and
     /// returns true to stop (any-hit queries).
+    ///
+    /// With `AVX` the 8-wide node test uses 256-bit registers: only call it that way from a
+    /// function compiled with `#[target_feature(enable = "avx")]` after checking the CPU.
     #[inline(always)]
-    pub fn traverse<F>(&self, ray: &BoxRay4, t_min: f32, t_max: &mut f32, mut leaf: F)
-    where
+    pub fn traverse<F, const AVX: bool>(
+        &self,
+        ray: &BoxRay4,
+        t_min: f32,
+        t_max: &mut f32,
+        mut leaf: F,
+    ) where
         F: FnMut(usize, usize, &mut f32) -> bool,
     {
         let nodes = self.nodes.as_slice();
         if nodes.is_empty() {
             return;
         }
-        let mut stack = Stack::<STACK4>::new();
+        let mut stack = Stack::<STACK_WIDE>::new();
         let mut cur = 0u32;
         let t_min4 = F4::splat(t_min);
         loop {
@@ -141,36 +160,67 @@ impl Bvh4 {
                 // Conservative slab test of the four children (Ize 2013). NaN-safe: a lane
                 // is NaN only for 0·∞ (origin on a slab plane, direction parallel to it),
                 // and maxps/minps then keep the accumulator, so that slab counts as inside.
-                let mut near = t_min4;
-                let mut far = F4::splat(*t_max);
-                for a in 0..3 {
-                    let (ni, fi) = ray.slab[a];
-                    let lo = F4::load(&node.b[ni]);
-                    let hi = F4::load(&node.b[fi]);
-                    near = ((lo - ray.org4[a]) * ray.inv4[a]).max_keep(near);
-                    far = ((hi - ray.org4[a]) * ray.inv_far4[a]).min_keep(far);
+                let mut mask = 0u32;
+                let mut d = [0.0f32; 8];
+                #[cfg(target_arch = "x86_64")]
+                if AVX && Q == 2 {
+                    use crate::simd::avx::F8;
+                    let mut near = F8::splat(t_min);
+                    let mut far = F8::splat(*t_max);
+                    for a in 0..3 {
+                        let (ni, fi) = ray.slab[a];
+                        let (o, inv, inv_far) = (
+                            F8::splat(ray.org[a]),
+                            F8::splat(ray.inv[a]),
+                            F8::splat(ray.inv_far[a]),
+                        );
+                        let lo = F8::load(node.b[ni].first_chunk::<2>().unwrap_or(&[[0.0; 4]; 2]));
+                        let hi = F8::load(node.b[fi].first_chunk::<2>().unwrap_or(&[[0.0; 4]; 2]));
+                        near = lo.sub(o).mul(inv).max_keep(near);
+                        far = hi.sub(o).mul(inv_far).min_keep(far);
+                    }
+                    mask = near.le_bits(far);
+                    d = near.to_array();
                 }
-                let mut mask = near.le(far).bits();
+                for q in 0..if AVX && cfg!(target_arch = "x86_64") && Q == 2 {
+                    0
+                } else {
+                    Q
+                } {
+                    let mut near = t_min4;
+                    let mut far = F4::splat(*t_max);
+                    for a in 0..3 {
+                        let (ni, fi) = ray.slab[a];
+                        let lo = F4::load(&node.b[ni][q]);
+                        let hi = F4::load(&node.b[fi][q]);
+                        near = ((lo - ray.org4[a]) * ray.inv4[a]).max_keep(near);
+                        far = ((hi - ray.org4[a]) * ray.inv_far4[a]).min_keep(far);
+                    }
+                    mask |= near.le(far).bits() << (4 * q);
+                    d[4 * q..4 * q + 4].copy_from_slice(&near.to_array());
+                }
+                let child = |lane: usize| node.child[lane / 4][lane % 4];
                 if mask != 0 {
-                    let d = near.to_array();
                     let l0 = mask.trailing_zeros() as usize;
                     mask &= mask - 1;
                     if mask == 0 {
                         // One child: no ordering, no stack (the common case deep down).
-                        cur = node.child[l0];
+                        cur = child(l0);
                         continue;
                     }
                     let l1 = mask.trailing_zeros() as usize;
                     mask &= mask - 1;
-                    let (c0, c1) = ((node.child[l0], d[l0]), (node.child[l1], d[l1]));
+                    let (c0, c1) = ((child(l0), d[l0]), (child(l1), d[l1]));
                     let (near_c, far_c) = if c1.1 < c0.1 { (c1, c0) } else { (c0, c1) };
                     if mask == 0 {
                         stack.push(far_c);
                         cur = near_c.0;
                         continue;
                     }
-                    // Three or four: sort by decreasing distance, push all but the nearest.
-                    let mut hits = [far_c, near_c, (0, 0.0), (0, 0.0)];
+                    // More: sort by decreasing distance, push all but the nearest.
+                    let mut hits = [(0u32, 0.0f32); 8];
+                    hits[0] = far_c;
+                    hits[1] = near_c;
                     let mut nh = 2;
                     while mask != 0 {
                         let lane = mask.trailing_zeros() as usize;
@@ -180,7 +230,7 @@ impl Bvh4 {
                             hits[j] = hits[j - 1];
                             j -= 1;
                         }
-                        hits[j] = (node.child[lane], d[lane]);
+                        hits[j] = (child(lane), d[lane]);
                         nh += 1;
                     }
                     for &h in &hits[..nh - 1] {
@@ -205,6 +255,9 @@ impl Bvh4 {
 /// A ray prepared for the 4-wide slab test, broadcast to four lanes.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct BoxRay4 {
+    org: [f32; 3],
+    inv: [f32; 3],
+    inv_far: [f32; 3],
     org4: [F4; 3],
     inv4: [F4; 3],
     /// `inv4 · (1 + 2γ(3))`: far distances computed with it are the conservative ones of
@@ -219,7 +272,11 @@ impl BoxRay4 {
     #[inline]
     pub fn new(origin: Vec3, dir: Vec3) -> BoxRay4 {
         let inv = Vec3::ONE / dir;
+        let inv_far = inv * crate::bvh::FAR_SCALE;
         BoxRay4 {
+            org: origin.to_array(),
+            inv: inv.to_array(),
+            inv_far: inv_far.to_array(),
             org4: std::array::from_fn(|a| F4::splat(origin[a])),
             inv4: std::array::from_fn(|a| F4::splat(inv[a])),
             inv_far4: std::array::from_fn(|a| F4::splat(inv[a] * crate::bvh::FAR_SCALE)),
@@ -234,9 +291,9 @@ impl BoxRay4 {
     }
 }
 
-/// Stack bound: at most 3 entries are pushed per level, and the 4-wide tree is no deeper
-/// than the binary one it was collapsed from.
-const STACK4: usize = 3 * crate::bvh::STACK;
+/// Stack bound: at most 7 entries are pushed per level, and a wide tree is no deeper than
+/// the binary one it was collapsed from.
+const STACK_WIDE: usize = 7 * crate::bvh::STACK;
 
 fn area(n: &Node) -> f32 {
     Aabb::new(Vec3::from(n.lo), Vec3::from(n.hi)).surface_area()
@@ -249,23 +306,12 @@ mod tests {
 
     fn node(lo: [f32; 3], hi: [f32; 3]) -> Bvh4 {
         // One child in lane 0, a leaf of one item.
-        let mut n = Node4 {
-            b: [
-                [f32::INFINITY; 4],
-                [f32::NEG_INFINITY; 4],
-                [f32::INFINITY; 4],
-                [f32::NEG_INFINITY; 4],
-                [f32::INFINITY; 4],
-                [f32::NEG_INFINITY; 4],
-            ],
-            child: [NONE; 4],
-            _pad: [0; 4],
-        };
+        let mut n = Node4::EMPTY;
         for a in 0..3 {
-            n.b[2 * a][0] = lo[a];
-            n.b[2 * a + 1][0] = hi[a];
+            n.b[2 * a][0][0] = lo[a];
+            n.b[2 * a + 1][0][0] = hi[a];
         }
-        n.child[0] = LEAF;
+        n.child[0][0] = LEAF;
         Bvh4 {
             nodes: vec![n],
             bounds: Aabb::new(Vec3::from(lo), Vec3::from(hi)),
@@ -276,7 +322,7 @@ mod tests {
     fn reached(b: &Bvh4, o: Vec3, d: Vec3, t_min: f32, t_max: f32) -> bool {
         let mut tm = t_max;
         let mut got = false;
-        b.traverse(&BoxRay4::new(o, d), t_min, &mut tm, |_, _, _| {
+        b.traverse::<_, false>(&BoxRay4::new(o, d), t_min, &mut tm, |_, _, _| {
             got = true;
             false
         });
@@ -320,6 +366,7 @@ mod tests {
     #[test]
     fn node4_is_two_cache_lines() {
         assert_eq!(std::mem::size_of::<Node4>(), 128);
+        assert_eq!(std::mem::size_of::<WideNode<2>>(), 256);
     }
 
     #[test]
@@ -349,7 +396,7 @@ mod tests {
         let leaf_refs = b4
             .nodes
             .iter()
-            .flat_map(|n| n.child)
+            .flat_map(|n| n.child.into_iter().flatten())
             .filter(|&c| c != NONE && c & LEAF != 0)
             .count();
         assert_eq!(leaf_refs, ranges.len());

@@ -226,6 +226,60 @@ mod imp {
 
 pub(crate) use imp::F4;
 
+/// Eight f32 lanes with AVX, for the 8-wide node test. Only to be executed after
+/// `is_x86_feature_detected!("avx")`: the methods are inlined into code compiled with
+/// `#[target_feature(enable = "avx")]`, and executing them without AVX would fault.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx {
+    #![allow(unused_unsafe)]
+    use std::arch::x86_64::*;
+
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct F8(__m256);
+
+    // SAFETY (all methods): AVX is available whenever these run (see the module docs); the
+    // loads and stores touch exactly the 32 bytes of their argument.
+    impl F8 {
+        #[inline(always)]
+        pub fn splat(x: f32) -> F8 {
+            F8(unsafe { _mm256_set1_ps(x) })
+        }
+        #[inline(always)]
+        pub fn load(a: &[[f32; 4]; 2]) -> F8 {
+            F8(unsafe { _mm256_loadu_ps(a.as_ptr() as *const f32) })
+        }
+        #[inline(always)]
+        pub fn to_array(self) -> [f32; 8] {
+            let mut a = [0.0f32; 8];
+            unsafe { _mm256_storeu_ps(a.as_mut_ptr(), self.0) };
+            a
+        }
+        #[inline(always)]
+        pub fn sub(self, o: F8) -> F8 {
+            F8(unsafe { _mm256_sub_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn mul(self, o: F8) -> F8 {
+            F8(unsafe { _mm256_mul_ps(self.0, o.0) })
+        }
+        /// As `F4::max_keep`: vmaxps returns its second operand when either is NaN.
+        #[inline(always)]
+        pub fn max_keep(self, acc: F8) -> F8 {
+            F8(unsafe { _mm256_max_ps(self.0, acc.0) })
+        }
+        /// As `F4::min_keep`.
+        #[inline(always)]
+        pub fn min_keep(self, acc: F8) -> F8 {
+            F8(unsafe { _mm256_min_ps(self.0, acc.0) })
+        }
+        /// Bit i set where lane i of `self ≤ o` (ordered, so false for NaN).
+        #[inline(always)]
+        pub fn le_bits(self, o: F8) -> u32 {
+            (unsafe { _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(self.0, o.0)) }) as u32
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

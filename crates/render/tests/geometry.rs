@@ -498,8 +498,10 @@ fn random_scene(seed: u64) -> Scene {
 
 #[test]
 fn bvh_equals_brute_force_on_random_scenes() {
+    // Seeds 0..3 with the default node test (AVX where the CPU has it), 3..6 without.
     for seed in 0..6u64 {
-        let s = random_scene(seed);
+        let mut s = random_scene(seed);
+        s.set_wide_simd(seed < 3);
         let mut rng = Rng(1000 + seed);
         let b = s.bounds();
         let mut hits = 0;
@@ -662,9 +664,11 @@ fn assert_watertight(mesh: Mesh, m: Affine3A, origins: &[Vec3], per_edge: usize,
         .iter()
         .map(|&p| m.transform_point3(p))
         .collect();
-    let s = Scene::build(desc(vec![mesh], vec![inst(Shape::Mesh(MeshId(0)), m)])).unwrap();
+    let mut s = Scene::build(desc(vec![mesh], vec![inst(Shape::Mesh(MeshId(0)), m)])).unwrap();
     let mut shot = 0usize;
-    for &o in origins {
+    for (k, &o) in origins.iter().enumerate() {
+        // Alternate the two node-test paths (they must agree bit for bit anyway).
+        s.set_wide_simd(k % 2 == 0);
         let o = m.transform_point3(o);
         for &p in &tg {
             let r = Ray::new(o, p - o);
