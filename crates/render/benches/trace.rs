@@ -160,6 +160,16 @@ fn best_of<F: FnMut() -> f64>(reps: u32, mut f: F) -> f64 {
     (0..reps).map(|_| f()).fold(f64::INFINITY, f64::min)
 }
 
+/// CPU time of the whole process (all threads) in seconds, from /proc (10 ms resolution).
+fn process_cpu_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the command name (which is in parentheses): utime is field 14, stime 15.
+    let rest = s.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 /// CPU time of the calling thread in seconds (Linux), so that single-thread figures stay
 /// meaningful on a loaded machine; `None` elsewhere.
 fn thread_cpu_s() -> Option<f64> {
@@ -194,12 +204,17 @@ fn main() {
         ..SceneDesc::default()
     };
     let mut build_s = f64::INFINITY;
+    let mut build_cpu = f64::INFINITY;
     let mut scene = None;
     for _ in 0..a.reps {
         let d = desc.clone();
+        let c = process_cpu_s();
         let t = Instant::now();
         let s = Scene::build(d).expect("bench scene builds");
         build_s = build_s.min(t.elapsed().as_secs_f64());
+        if let (Some(c0), Some(c1)) = (c, process_cpu_s()) {
+            build_cpu = build_cpu.min(c1 - c0);
+        }
         scene = Some(s);
     }
     let mut scene = scene.expect("built at least once");
@@ -262,10 +277,11 @@ fn main() {
     );
     println!("  mesh generation  {:.1} ms", gen_s * 1e3);
     println!(
-        "  BVH build        {:.1} ms (best of {}, {} threads)",
+        "  BVH build        {:.1} ms (best of {}, {} threads; {:.0} ms CPU)",
         build_s * 1e3,
         a.reps,
-        rayon::current_num_threads()
+        rayon::current_num_threads(),
+        build_cpu * 1e3
     );
     println!(
         "  BVH nodes        {} (depth {})",

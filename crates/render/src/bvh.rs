@@ -158,8 +158,14 @@ impl BuildParams {
         intersect_cost: 4.0,
     };
 
+    /// ⌈n / block⌉ (block is 1 or 4; a shift rather than a division in the SAH sweep).
+    #[inline(always)]
     fn blocks(&self, n: usize) -> f32 {
-        n.div_ceil(self.block.max(1)) as f32
+        if self.block == 4 {
+            ((n + 3) >> 2) as f32
+        } else {
+            n.div_ceil(self.block.max(1)) as f32
+        }
     }
 }
 
@@ -449,22 +455,35 @@ fn median_split(ctx: &Ctx, idx: &mut [u32], ext: Vec3A) -> usize {
     mid
 }
 
-/// Binned SAH over all three axes: centroids fall into `BINS` equal bins per axis, every
+/// Binned SAH over all three axes: centroids fall into up to `BINS` equal bins per axis
+/// (fewer for small nodes, where the sweep would otherwise cost more than the binning), every
 /// plane between bins is costed, and the cheapest is compared with a leaf. Returns the
 /// split position after partitioning `idx`, or `None` when a leaf is cheaper or no plane
 /// separates the primitives.
 fn sah_split(ctx: &Ctx, idx: &mut [u32], bb: &B3, cb: &B3) -> Option<usize> {
+    // Small nodes get small bin arrays: clearing 3 × 32 boxes per node was a visible share
+    // of the build, most nodes being small.
+    if idx.len() <= 16 {
+        sah_split_bins::<16>(ctx, idx, bb, cb)
+    } else {
+        sah_split_bins::<BINS>(ctx, idx, bb, cb)
+    }
+}
+
+fn sah_split_bins<const NB: usize>(ctx: &Ctx, idx: &mut [u32], bb: &B3, cb: &B3) -> Option<usize> {
     let n = idx.len();
     let ext = cb.max - cb.min;
-    let mut bin_count = [[0u32; BINS]; 3];
-    let mut bin_box = [[B3::EMPTY; BINS]; 3];
+    // About one bin per primitive for small nodes, at least 4.
+    let nb = n.clamp(4, NB);
+    let mut bin_count = [[0u32; NB]; 3];
+    let mut bin_box = [[B3::EMPTY; NB]; 3];
     let scale = Vec3A::select(
         ext.cmpgt(Vec3A::ZERO),
-        Vec3A::splat(BINS as f32) / ext,
+        Vec3A::splat(nb as f32) / ext,
         Vec3A::ZERO,
     );
-    let top = Vec3A::splat((BINS - 1) as f32);
-    let bin3 = |c: Vec3A| ((c - cb.min) * scale).min(top).max(Vec3A::ZERO).as_uvec3();
+    let top = Vec3A::splat((nb - 1) as f32);
+    let bin3 = |c: Vec3A| crate::simd::trunc3(((c - cb.min) * scale).min(top).max(Vec3A::ZERO));
     for &i in idx.iter() {
         let k = bin3(ctx.centroids[i as usize]);
         let b = &ctx.boxes[i as usize];
@@ -481,17 +500,17 @@ fn sah_split(ctx: &Ctx, idx: &mut [u32], bb: &B3, cb: &B3) -> Option<usize> {
             continue;
         }
         // Sweep from the right: cost of everything right of plane k (between bins k−1, k).
-        let mut right_cost = [0.0f32; BINS];
+        let mut right_cost = [0.0f32; NB];
         let mut acc = B3::EMPTY;
         let mut cnt = 0usize;
-        for k in (1..BINS).rev() {
+        for k in (1..nb).rev() {
             acc = acc.union(&bin_box[axis][k]);
             cnt += bin_count[axis][k] as usize;
             right_cost[k] = acc.area() * p.blocks(cnt);
         }
         let mut acc = B3::EMPTY;
         let mut cnt = 0usize;
-        for k in 1..BINS {
+        for k in 1..nb {
             acc = acc.union(&bin_box[axis][k - 1]);
             cnt += bin_count[axis][k - 1] as usize;
             let cost = acc.area() * p.blocks(cnt) + right_cost[k];

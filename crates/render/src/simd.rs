@@ -226,6 +226,28 @@ mod imp {
 
 pub(crate) use imp::F4;
 
+/// Truncates the x, y, z lanes (which must lie in `0..2³¹`) to integers: one cvttps2dq on
+/// x86_64 instead of three saturating scalar conversions (the SAH builder's binning).
+#[inline(always)]
+pub(crate) fn trunc3(v: glam::Vec3A) -> [u32; 3] {
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unused_unsafe)]
+    {
+        use std::arch::x86_64::{__m128, _mm_cvttps_epi32, _mm_storeu_si128};
+        let mut out = [0i32; 4];
+        // SAFETY: SSE2 is part of x86_64; the store writes exactly the 16 bytes of `out`.
+        unsafe {
+            let i = _mm_cvttps_epi32(__m128::from(v));
+            _mm_storeu_si128(out.as_mut_ptr().cast(), i);
+        }
+        [out[0] as u32, out[1] as u32, out[2] as u32]
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        [v.x as u32, v.y as u32, v.z as u32]
+    }
+}
+
 /// Eight f32 lanes with AVX, for the 8-wide node test. Only to be executed after
 /// `is_x86_feature_detected!("avx")`: the methods are inlined into code compiled with
 /// `#[target_feature(enable = "avx")]`, and executing them without AVX would fault.
