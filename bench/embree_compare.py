@@ -102,6 +102,14 @@ def status_bytes(field):
 
 
 def reset_peak():
+    """Returns freed heap to the system (so that a later trim cannot make a build look
+    smaller), then resets VmHWM to the current resident set."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
     try:
         with open("/proc/self/clear_refs", "w") as f:
             f.write("5")
@@ -153,19 +161,23 @@ def embree_build_child(dump, reps):
 
 
 def embree_memory_child(dump):
-    """Memory child: a fresh process, so that no freed memory of earlier builds is reused."""
+    """Memory child: a fresh process that loads only the triangles (no rays), so that no
+    freed memory of earlier work is reused or trimmed while the build is measured."""
     from embreex import rtcore
 
-    v, i, o, d, _, _ = load_dump(dump)
+    v = np.fromfile(Path(dump) / "vertices.f32", dtype="<f4").reshape(-1, 3)
+    i = np.fromfile(Path(dump) / "indices.u32", dtype="<u4").reshape(-1, 3).astype(np.int32)
+    o1 = np.zeros((1, 3), dtype=np.float32)
+    d1 = np.array([[0, 0, 1]], dtype=np.float32)
     dev = rtcore.EmbreeDevice()
     # Warm up the device and TBB's pool on one triangle, outside the figure.
     tri = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.float32)
-    embree_build(dev, tri, np.array([[0, 1, 2]], dtype=np.int32), o[:1], d[:1])
+    embree_build(dev, tri, np.array([[0, 1, 2]], dtype=np.int32), o1, d1)
     have = reset_peak()
-    rss0 = status_bytes("VmRSS:")
-    scene, _, _ = embree_build(dev, v, i, o[:1], d[:1])
-    hwm, rss1 = status_bytes("VmHWM:"), status_bytes("VmRSS:")
-    print(json.dumps({"peak": hwm - rss0 if have else None, "kept": rss1 - rss0,
+    rss0, anon0 = status_bytes("VmRSS:"), status_bytes("RssAnon:")
+    scene, _, _ = embree_build(dev, v, i, o1, d1)
+    hwm, anon1 = status_bytes("VmHWM:"), status_bytes("RssAnon:")
+    print(json.dumps({"peak": hwm - rss0 if have else None, "kept": anon1 - anon0,
                       "buffers": 16 * len(v) + 12 * len(i)}))
     del scene
 
@@ -258,13 +270,47 @@ class Embree:
         }
 
 
+DIRECT = None  # path of the compiled embree_direct.c, or None
+
+
+def build_direct(work):
+    """Compiles bench/embree_direct.c against the libembree4 that embreex ships."""
+    global DIRECT
+    import embreex
+
+    libs = Path(embreex.__file__).resolve().parent.parent / "embreex.libs"
+    lib = sorted(libs.glob("libembree4*.so*"))
+    if not lib:
+        log(f"   no libembree4 in {libs}: the C loop is skipped")
+        return
+    out = Path(work) / "embree_direct"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = ["gcc", "-O2", "-o", str(out), str(ROOT / "bench" / "embree_direct.c"), f"-L{libs}",
+           f"-l:{lib[0].name}", f"-Wl,-rpath,{libs}", "-lpthread", "-lm"]
+    log("  $", " ".join(cmd))
+    try:
+        subprocess.run(cmd, check=True)
+        DIRECT = out
+    except (OSError, subprocess.CalledProcessError) as e:
+        log(f"   cannot compile the C loop ({e}): it is skipped")
+
+
+def run_direct(dump, reps, pin=False):
+    cmd = (["taskset", "-c", "0"] if pin else []) + [str(DIRECT), str(dump), str(reps)]
+    log("  $", " ".join(cmd))
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    if p.returncode != 0:
+        sys.exit(f"embree_direct failed ({p.returncode}):\n{p.stderr}")
+    return parse_kv(p.stdout)
+
+
 def measure(name, first_argv, raw_dir, args):
-    """One case: `rounds` × (ivray process, Embree in this process), then the pinned builds."""
-    size = args.size
+    """One case: `rounds` × (ivray process, embreex in this process, Embree C process), then the
+    builds pinned to one core."""
     log(f"== {name}")
     ivs = [run_ivray(first_argv + ["--reps", str(args.reps)])]
     em = Embree(raw_dir)
-    rounds = []
+    rounds, cs = [], []
     for k in range(args.rounds):
         if k > 0:
             ivs.append(run_ivray(first_argv_no_dump(first_argv) + ["--reps", str(args.reps)]))
@@ -272,35 +318,50 @@ def measure(name, first_argv, raw_dir, args):
         t1, c1 = em.trace1(args.reps)
         tn = em.trace_n(args.reps)
         rounds.append({"build": eb, "copy": ec, "t1": t1, "c1": c1, "tn": tn})
+        if DIRECT:
+            cs.append(run_direct(raw_dir, args.reps))
     floor = em.floor(args.reps)
     agree = em.agreement()
     iv1 = run_ivray(["--raw", str(raw_dir), "--reps", str(args.build_reps)], pin=True)
-    em1 = embree_pinned_build(raw_dir, args.build_reps)
-    mem = embree_child("--embree-memory-child", raw_dir)
+    if DIRECT:
+        c1core = run_direct(raw_dir, args.build_reps, pin=True)
+        em_build, em_build1 = med([c["build_ms"] for c in cs]), c1core["build_ms"]
+        mem = {"peak": cs[0].get("build_peak_rss_bytes"), "kept": cs[0]["build_kept_rss_bytes"],
+               "buffers": cs[0]["buffer_bytes"]}
+    else:
+        em_build = med([x["build"] for x in rounds]) * 1e3
+        em_build1 = embree_pinned_build(raw_dir, args.build_reps)["commit_s"] * 1e3
+        mem = embree_child("--embree-memory-child", raw_dir)
     rays = len(em.o)
     tris = len(em.i)
     mr = lambda s: rays / s / 1e6
     iv = lambda k: med([r.get(k) for r in ivs])
+    cm = lambda k: med([c.get(k) for c in cs]) if cs else float("nan")
     r = {
         "case": name,
-        "size": size,
+        "size": args.size,
         "triangles": tris,
         "vertices": len(em.v),
         "rays": rays,
         "hit_fraction": agree["embree_hits"] / rays,
         "ivray_build_ms": iv("build_ms"),
         "ivray_build_ms_1core": iv1.get("build_ms"),
-        "embree_build_ms": med([x["build"] for x in rounds]) * 1e3,
-        "embree_build_ms_1core": em1["commit_s"] * 1e3,
+        "embree_build_ms": em_build,
+        "embree_build_ms_1core": em_build1,
+        "embreex_commit_ms": med([x["build"] for x in rounds]) * 1e3,
         "embree_mesh_copy_ms": med([x["copy"] for x in rounds]) * 1e3,
         "ivray_1t_mrays": iv("trace1_mrays"),
         "ivray_1t_cpu_mrays": iv("trace1_cpu_mrays"),
-        "embree_1t_mrays": mr(med([x["t1"] for x in rounds])),
-        "embree_1t_cpu_mrays": mr(med([x["c1"] for x in rounds])),
         "ivray_nt_mrays": iv("traceN_mrays"),
-        "embree_nt_mrays": mr(med([x["tn"] for x in rounds])),
+        "embreec_1t_mrays": mr(cm("trace1_s")),
+        "embreec_1t_cpu_mrays": mr(cm("trace1_cpu_s")),
+        "embreec_nt_mrays": mr(cm("traceN_s")),
+        "embreec_mask_disagree": cm("mask_disagree"),
+        "embreex_1t_mrays": mr(med([x["t1"] for x in rounds])),
+        "embreex_1t_cpu_mrays": mr(med([x["c1"] for x in rounds])),
+        "embreex_nt_mrays": mr(med([x["tn"] for x in rounds])),
         "threads": em.threads,
-        "embree_floor_ns_per_ray": floor / rays * 1e9,
+        "embreex_floor_ns_per_ray": floor / rays * 1e9,
         "ivray_accel_bytes_per_tri": iv("accel_bytes_per_triangle"),
         "ivray_build_peak_bytes_per_tri": iv("build_peak_rss_bytes") / tris,
         "ivray_build_kept_bytes_per_tri": iv("build_kept_rss_bytes") / tris,
@@ -311,18 +372,22 @@ def measure(name, first_argv, raw_dir, args):
         "ivray_sum_t": iv("sum_t"),
         **agree,
         "scene_ivray_1t_mrays": iv("scene_trace1_mrays"),
+        "scene_ivray_1t_cpu_mrays": iv("scene_trace1_cpu_mrays"),
         "scene_ivray_nt_mrays": iv("scene_traceN_mrays"),
         "scene_ivray_build_ms": iv("scene_build_ms"),
         "scene_triangles_placed": iv("scene_triangles_placed"),
         "scene_analytic_left_out": iv("analytic_instances_left_out"),
         "ivray_rounds": ivs,
-        "embree_rounds": rounds,
+        "embreex_rounds": rounds,
+        "embreec_rounds": cs,
     }
-    r["ratio_1t"] = r["ivray_1t_mrays"] / r["embree_1t_mrays"]
-    r["ratio_1t_cpu"] = r["ivray_1t_cpu_mrays"] / r["embree_1t_cpu_mrays"]
-    r["ratio_nt"] = r["ivray_nt_mrays"] / r["embree_nt_mrays"]
-    log(f"   ivray {r['ivray_1t_mrays']:.2f} / Embree {r['embree_1t_mrays']:.2f} Mrays/s on 1 thread "
-        f"({r['ratio_1t']:.2f}x); build {r['ivray_build_ms']:.1f} / {r['embree_build_ms']:.1f} ms")
+    for peer in ("embreec", "embreex"):
+        r[f"ratio_1t_{peer}"] = r["ivray_1t_mrays"] / r[f"{peer}_1t_mrays"]
+        r[f"ratio_1t_cpu_{peer}"] = r["ivray_1t_cpu_mrays"] / r[f"{peer}_1t_cpu_mrays"]
+        r[f"ratio_nt_{peer}"] = r["ivray_nt_mrays"] / r[f"{peer}_nt_mrays"]
+    log(f"   1 thread Mrays/s: ivray {r['ivray_1t_mrays']:.2f}, Embree C {r['embreec_1t_mrays']:.2f}, "
+        f"embreex {r['embreex_1t_mrays']:.2f}; build ms ivray {r['ivray_build_ms']:.1f}, "
+        f"Embree {r['embree_build_ms']:.1f}")
     return r
 
 
@@ -339,45 +404,52 @@ def first_argv_no_dump(argv):
 
 
 def table(results):
+    n = results[0]["threads"] if results else 2
     lines = [
-        "| case | triangles | rays (hit %) | build ms ivray / Embree (all cores) | build ms 1 core ivray / Embree "
-        "| 1 thread Mrays/s ivray / Embree (ratio) | per CPU s ivray / Embree (ratio) "
-        f"| {results[0]['threads'] if results else 2} threads Mrays/s ivray / Embree (ratio) | hit masks |",
+        "| case | triangles | rays (hit %) | 1 thread Mrays/s: ivray / Embree C / embreex | ivray ÷ Embree C "
+        "| per CPU s: ivray / Embree C (ratio) | ivray ÷ embreex "
+        f"| {n} threads Mrays/s: ivray / Embree C / embreex | hit masks (ivray vs embreex; vs C) |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in results:
         mask = "agree" if r["mask_disagree"] == 0 else f"{r['mask_disagree']} differ"
         if r["prim_disagree"]:
             mask += f", {r['prim_disagree']} prim ids differ"
-        mask += f", t rel. diff ≤ {r['t_rel_max']:.1e}"
+        mask += f", t rel. diff ≤ {r['t_rel_max']:.0e}; "
+        c = r["embreec_mask_disagree"]
+        mask += "–" if c != c else ("agree" if c == 0 else f"{int(c)} differ")
         lines.append(
             f"| {r['case']} | {r['triangles']} | {r['rays']} ({100 * r['hit_fraction']:.0f} %) "
-            f"| {r['ivray_build_ms']:.1f} / {r['embree_build_ms']:.1f} "
-            f"| {r['ivray_build_ms_1core']:.1f} / {r['embree_build_ms_1core']:.1f} "
-            f"| {r['ivray_1t_mrays']:.2f} / {r['embree_1t_mrays']:.2f} ({r['ratio_1t']:.2f}×) "
-            f"| {r['ivray_1t_cpu_mrays']:.2f} / {r['embree_1t_cpu_mrays']:.2f} ({r['ratio_1t_cpu']:.2f}×) "
-            f"| {r['ivray_nt_mrays']:.2f} / {r['embree_nt_mrays']:.2f} ({r['ratio_nt']:.2f}×) | {mask} |"
+            f"| {r['ivray_1t_mrays']:.2f} / {r['embreec_1t_mrays']:.2f} / {r['embreex_1t_mrays']:.2f} "
+            f"| **{r['ratio_1t_embreec']:.2f}×** "
+            f"| {r['ivray_1t_cpu_mrays']:.2f} / {r['embreec_1t_cpu_mrays']:.2f} ({r['ratio_1t_cpu_embreec']:.2f}×) "
+            f"| {r['ratio_1t_embreex']:.2f}× "
+            f"| {r['ivray_nt_mrays']:.2f} / {r['embreec_nt_mrays']:.2f} / {r['embreex_nt_mrays']:.2f} "
+            f"| {mask} |"
         )
     lines += [
         "",
-        "| case | ivray accel B/tri | ivray build RSS peak / kept B/tri | Embree build RSS peak / kept B/tri "
-        "| Embree kept − its vertex+index copy B/tri | embreex mesh copy ms | embreex floor ns/ray "
-        "| ivray as rendered: placed tris, 1 thr / all Mrays/s, build ms |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| case | build ms, all cores: ivray / Embree | build ms, 1 core: ivray / Embree | ivray accel B/tri "
+        "| build RSS peak / kept B/tri: ivray | … Embree | Embree kept − its vertex+index copy B/tri "
+        "| embreex: mesh copy ms, floor ns/ray | ivray as rendered: placed triangles; 1 thread (per CPU s) / "
+        "all Mrays/s; build ms |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in results:
         scene = "–"
         if r["scene_ivray_1t_mrays"] == r["scene_ivray_1t_mrays"]:  # not NaN
             left = int(r["scene_analytic_left_out"])
-            scene = (f"{int(r['scene_triangles_placed'])}{f' + {left} analytic' if left else ''}: "
-                     f"{r['scene_ivray_1t_mrays']:.2f} / {r['scene_ivray_nt_mrays']:.2f}, "
-                     f"{r['scene_ivray_build_ms']:.1f}")
+            scene = (f"{int(r['scene_triangles_placed'])}{f' + {left} analytic' if left else ''}; "
+                     f"{r['scene_ivray_1t_mrays']:.2f} ({r['scene_ivray_1t_cpu_mrays']:.2f}) / "
+                     f"{r['scene_ivray_nt_mrays']:.2f}; {r['scene_ivray_build_ms']:.1f}")
         lines.append(
-            f"| {r['case']} | {r['ivray_accel_bytes_per_tri']:.1f} "
+            f"| {r['case']} | {r['ivray_build_ms']:.1f} / {r['embree_build_ms']:.1f} "
+            f"| {r['ivray_build_ms_1core']:.1f} / {r['embree_build_ms_1core']:.1f} "
+            f"| {r['ivray_accel_bytes_per_tri']:.1f} "
             f"| {r['ivray_build_peak_bytes_per_tri']:.0f} / {r['ivray_build_kept_bytes_per_tri']:.0f} "
             f"| {r['embree_build_peak_bytes_per_tri']:.0f} / {r['embree_build_kept_bytes_per_tri']:.0f} "
             f"| {r['embree_build_kept_bytes_per_tri'] - r['embree_buffers_bytes_per_tri']:.0f} "
-            f"| {r['embree_mesh_copy_ms']:.1f} | {r['embree_floor_ns_per_ray']:.0f} | {scene} |"
+            f"| {r['embree_mesh_copy_ms']:.1f}, {r['embreex_floor_ns_per_ray']:.0f} | {scene} |"
         )
     return "\n".join(lines)
 
@@ -394,6 +466,7 @@ def main():
     ap.add_argument("--reps", type=int, default=5, help="traces per round and side")
     ap.add_argument("--build-reps", type=int, default=5, help="builds per round and side")
     ap.add_argument("--no-build", action="store_true", help="do not run cargo build first")
+    ap.add_argument("--no-c", action="store_true", help="skip the C loop (bench/embree_direct.c)")
     ap.add_argument("--json", help="also write every figure to this JSON file")
     ap.add_argument("--embree-build-child", help=argparse.SUPPRESS)
     ap.add_argument("--embree-memory-child", help=argparse.SUPPRESS)
@@ -415,6 +488,9 @@ def main():
     if not TRACE_DUMP.exists():
         sys.exit(f"{TRACE_DUMP} missing: cargo build --release -p ivray --example trace_dump")
 
+    load0 = f"{os.getloadavg()[0]:.2f}"
+    if not args.no_c:
+        build_direct(args.work)
     scenes = args.scene or DEFAULT_SCENES
     results = []
     for s in scenes:
@@ -437,8 +513,14 @@ def main():
         if (d / "rays.f32").exists():
             results.append(measure("mesh1m (trace bench)", ["--raw", str(d), "--dump", str(d)], d, args))
 
-    print(f"Embree via embreex (single-ray rtcIntersect1), {os.cpu_count()} CPUs, image {args.size}, "
-          f"{args.rounds} rounds × {args.reps} reps, medians\n")
+    commit = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"], capture_output=True,
+                            text=True).stdout.strip()
+    if not commit:  # an exported snapshot (git archive) names its commit in SNAP_COMMIT
+        snap = ROOT / "SNAP_COMMIT"
+        commit = snap.read_text().strip() if snap.exists() else "?"
+    print(f"Embree 4 single-ray rtcIntersect1 (C loop: bench/embree_direct.c; and embreex), {os.cpu_count()} CPUs, image {args.size}, "
+          f"{args.rounds} rounds × {args.reps} reps, medians; ivray at {commit}; load average "
+          f"{load0} at start, {os.getloadavg()[0]:.2f} at end\n")
     print(table(results))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))

@@ -95,7 +95,7 @@ fn thread_cpu_s() -> Option<f64> {
     Some(ns * 1e-9)
 }
 
-/// A `/proc/self/status` field in bytes (VmRSS, VmHWM).
+/// A `/proc/self/status` field in bytes (VmRSS, VmHWM, RssAnon).
 fn status_kib(field: &str) -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with(field))?;
@@ -103,9 +103,20 @@ fn status_kib(field: &str) -> Option<u64> {
     Some(kib * 1024)
 }
 
-/// Resets the peak resident set (VmHWM) to the current one, so that the next VmHWM reading is
-/// the peak of what follows.
+/// Returns freed heap to the system (so that a later trim cannot make a build look smaller),
+/// then resets the peak resident set (VmHWM) to the current one, so that the next VmHWM
+/// reading is the peak of what follows.
 fn reset_peak() -> bool {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn malloc_trim(pad: usize) -> i32;
+        }
+        // SAFETY: glibc's malloc_trim only releases free heap pages; it takes no pointers.
+        unsafe {
+            malloc_trim(0);
+        }
+    }
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
@@ -353,12 +364,15 @@ fn run() -> Res<()> {
     // the acceleration structures and the builder's scratch count).
     let d = desc.clone();
     let have_peak = reset_peak();
-    let rss0 = status_kib("VmRSS:");
+    let (rss0, anon0) = (status_kib("VmRSS:"), status_kib("RssAnon:"));
     let scene = Scene::build(d)?;
-    let (hwm, rss1) = (status_kib("VmHWM:"), status_kib("VmRSS:"));
-    if let (true, Some(r0), Some(h), Some(r1)) = (have_peak, rss0, hwm, rss1) {
+    let (hwm, anon1) = (status_kib("VmHWM:"), status_kib("RssAnon:"));
+    if let (true, Some(r0), Some(h)) = (have_peak, rss0, hwm) {
         println!("build_peak_rss_bytes {}", h.saturating_sub(r0));
-        println!("build_kept_rss_bytes {}", r1.saturating_sub(r0));
+    }
+    if let (Some(a0), Some(a1)) = (anon0, anon1) {
+        // Anonymous memory only: file-backed pages (the binary's own code) come and go.
+        println!("build_kept_rss_bytes {}", a1 as i64 - a0 as i64);
     }
     let mut builds = Vec::new();
     for _ in 0..a.reps {

@@ -1,0 +1,269 @@
+/* Embree 4 without a Python wrapper: the same build and single-ray loop as embree_compare.py
+ * runs through embreex, in C, so that the wrapper's per-ray cost (numpy indexing, Python
+ * objects) is not charged to Embree. bench/embree_compare.py compiles it against the
+ * libembree4 that embreex ships (no Embree headers needed: the few entry points used are
+ * declared here from Embree 4's documented API) and runs it on each dump folder.
+ *
+ *   embree_direct DIR REPS [DEVICE_CONFIG]     e.g. DEVICE_CONFIG "threads=1"
+ *
+ * Reads DIR/vertices.f32, indices.u32, rays.f32 and hit_t.f32 (ivray's hits, to compare the
+ * masks); prints `key value` lines: median build (rtcCommitScene) time, median single-thread
+ * and all-thread trace times (rtcIntersect1 per ray, rays handed out in chunks of 1024 by an
+ * atomic counter), the resident-set growth of one build, hits and agreement with ivray.
+ */
+#define _GNU_SOURCE
+#include <malloc.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+typedef void *RTCDevice;
+typedef void *RTCScene;
+typedef void *RTCGeometry;
+
+/* Enumerators as Embree 4's rtcore_common.h / rtcore_buffer.h / rtcore_geometry.h define them. */
+enum { GEOMETRY_TYPE_TRIANGLE = 0 };
+enum { BUFFER_TYPE_INDEX = 0, BUFFER_TYPE_VERTEX = 1 };
+enum { FORMAT_UINT3 = 0x5003, FORMAT_FLOAT3 = 0x9003 };
+#define INVALID_ID 0xFFFFFFFFu
+
+/* RTCRayHit: RTCRay (48 bytes) then RTCHit; the hit part is padded past what any Embree 4
+ * release writes (instID and instPrimID arrays), so the exact minor version does not matter. */
+struct ray_hit {
+  float org_x, org_y, org_z, tnear;
+  float dir_x, dir_y, dir_z, time;
+  float tfar;
+  unsigned mask, id, flags;
+  float ng_x, ng_y, ng_z, u, v;
+  unsigned prim_id, geom_id;
+  unsigned inst[9];
+} __attribute__((aligned(16)));
+
+RTCDevice rtcNewDevice(const char *config);
+int rtcGetDeviceError(RTCDevice device);
+RTCScene rtcNewScene(RTCDevice device);
+void rtcReleaseScene(RTCScene scene);
+void rtcCommitScene(RTCScene scene);
+RTCGeometry rtcNewGeometry(RTCDevice device, int type);
+void *rtcSetNewGeometryBuffer(RTCGeometry geometry, int type, unsigned slot, int format,
+                              size_t byte_stride, size_t item_count);
+void rtcCommitGeometry(RTCGeometry geometry);
+unsigned rtcAttachGeometry(RTCScene scene, RTCGeometry geometry);
+void rtcReleaseGeometry(RTCGeometry geometry);
+void rtcIntersect1(RTCScene scene, struct ray_hit *ray_hit, void *args);
+
+static void *read_all(const char *dir, const char *name, size_t *bytes) {
+  char path[4096];
+  snprintf(path, sizeof path, "%s/%s", dir, name);
+  FILE *f = fopen(path, "rb");
+  if (!f) {
+    fprintf(stderr, "cannot open %s\n", path);
+    exit(1);
+  }
+  fseek(f, 0, SEEK_END);
+  long n = ftell(f);
+  fseek(f, 0, SEEK_SET);
+  void *p = malloc(n > 0 ? (size_t)n : 1);
+  if (!p || fread(p, 1, (size_t)n, f) != (size_t)n) {
+    fprintf(stderr, "cannot read %s\n", path);
+    exit(1);
+  }
+  fclose(f);
+  *bytes = (size_t)n;
+  return p;
+}
+
+static double now(clockid_t c) {
+  struct timespec t;
+  clock_gettime(c, &t);
+  return t.tv_sec + t.tv_nsec * 1e-9;
+}
+
+static int cmp(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+static double median(double *v, int n) {
+  qsort(v, n, sizeof *v, cmp);
+  return v[n / 2];
+}
+
+static long status_bytes(const char *field) {
+  FILE *f = fopen("/proc/self/status", "r");
+  char line[256];
+  long kib = -1;
+  size_t len = strlen(field);
+  while (f && fgets(line, sizeof line, f))
+    if (strncmp(line, field, len) == 0) kib = atol(line + len);
+  if (f) fclose(f);
+  return kib * 1024;
+}
+
+static int reset_peak(void) {
+  malloc_trim(0);
+  FILE *f = fopen("/proc/self/clear_refs", "w");
+  if (!f) return 0;
+  int ok = fputs("5", f) >= 0;
+  return fclose(f) == 0 && ok;
+}
+
+static const float *verts;
+static const unsigned *tris;
+static size_t nv, nt;
+
+static RTCScene build(RTCDevice dev, double *build_s) {
+  RTCScene scene = rtcNewScene(dev);
+  RTCGeometry g = rtcNewGeometry(dev, GEOMETRY_TYPE_TRIANGLE);
+  /* 16-byte vertex stride: Embree may read 16 bytes at the last vertex. */
+  float *vb = rtcSetNewGeometryBuffer(g, BUFFER_TYPE_VERTEX, 0, FORMAT_FLOAT3, 16, nv);
+  unsigned *ib = rtcSetNewGeometryBuffer(g, BUFFER_TYPE_INDEX, 0, FORMAT_UINT3, 12, nt);
+  if (!vb || !ib) {
+    fprintf(stderr, "Embree buffer allocation failed (error %d)\n", rtcGetDeviceError(dev));
+    exit(1);
+  }
+  for (size_t k = 0; k < nv; k++) {
+    memcpy(vb + 4 * k, verts + 3 * k, 12);
+    vb[4 * k + 3] = 0;
+  }
+  memcpy(ib, tris, 12 * nt);
+  rtcCommitGeometry(g);
+  rtcAttachGeometry(scene, g);
+  rtcReleaseGeometry(g);
+  double t0 = now(CLOCK_MONOTONIC);
+  rtcCommitScene(scene);
+  *build_s = now(CLOCK_MONOTONIC) - t0;
+  if (rtcGetDeviceError(dev) != 0) {
+    fprintf(stderr, "Embree build failed (error %d)\n", rtcGetDeviceError(dev));
+    exit(1);
+  }
+  return scene;
+}
+
+static const float *rays;
+static size_t nr;
+static float *out_t;
+static unsigned *out_prim;
+static RTCScene the_scene;
+static atomic_size_t next_chunk;
+
+static inline void trace_one(size_t k) {
+  const float *r = rays + 6 * k;
+  struct ray_hit rh;
+  rh.org_x = r[0], rh.org_y = r[1], rh.org_z = r[2], rh.tnear = 0;
+  rh.dir_x = r[3], rh.dir_y = r[4], rh.dir_z = r[5], rh.time = 0;
+  rh.tfar = INFINITY;
+  rh.mask = 0xFFFFFFFFu, rh.id = 0, rh.flags = 0;
+  rh.geom_id = INVALID_ID, rh.prim_id = INVALID_ID;
+  rtcIntersect1(the_scene, &rh, NULL);
+  out_t[k] = rh.geom_id == INVALID_ID ? INFINITY : rh.tfar;
+  out_prim[k] = rh.geom_id == INVALID_ID ? INVALID_ID : rh.prim_id;
+}
+
+static void *worker(void *arg) {
+  (void)arg;
+  for (;;) {
+    size_t a = atomic_fetch_add(&next_chunk, 1024);
+    if (a >= nr) break;
+    size_t b = a + 1024 < nr ? a + 1024 : nr;
+    for (size_t k = a; k < b; k++) trace_one(k);
+  }
+  return NULL;
+}
+
+int main(int argc, char **argv) {
+  if (argc < 3) {
+    fprintf(stderr, "usage: embree_direct DIR REPS [DEVICE_CONFIG]\n");
+    return 2;
+  }
+  const char *dir = argv[1];
+  int reps = atoi(argv[2]);
+  if (reps < 1) reps = 1;
+  size_t bv, bi, br, bt;
+  verts = read_all(dir, "vertices.f32", &bv);
+  tris = read_all(dir, "indices.u32", &bi);
+  rays = read_all(dir, "rays.f32", &br);
+  const float *iv_t = read_all(dir, "hit_t.f32", &bt);
+  nv = bv / 12, nt = bi / 12, nr = br / 24;
+  if (bt / 4 != nr) {
+    fprintf(stderr, "hit_t.f32 does not have one entry per ray\n");
+    return 1;
+  }
+  for (size_t k = 0; k < 3 * nt; k++)
+    if (tris[k] >= nv) {
+      fprintf(stderr, "index %zu out of range\n", k);
+      return 1;
+    }
+  out_t = malloc(4 * nr);
+  out_prim = malloc(4 * nr);
+  int threads = (int)sysconf(_SC_NPROCESSORS_ONLN);
+  cpu_set_t set;
+  if (sched_getaffinity(0, sizeof set, &set) == 0) threads = CPU_COUNT(&set);
+
+  RTCDevice dev = rtcNewDevice(argc > 3 ? argv[3] : NULL);
+  if (!dev) {
+    fprintf(stderr, "rtcNewDevice failed\n");
+    return 1;
+  }
+  double s;
+  { /* Warm up the device and its thread pool on one triangle. */
+    const float *v0 = verts;
+    const unsigned *t0 = tris;
+    size_t nv0 = nv, nt0 = nt;
+    static const float tv[9] = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+    static const unsigned ti[3] = {0, 1, 2};
+    verts = tv, tris = ti, nv = 3, nt = 1;
+    rtcReleaseScene(build(dev, &s));
+    verts = v0, tris = t0, nv = nv0, nt = nt0;
+  }
+  int have = reset_peak();
+  long rss0 = status_bytes("VmRSS:"), anon0 = status_bytes("RssAnon:");
+  the_scene = build(dev, &s);
+  long hwm = status_bytes("VmHWM:"), anon1 = status_bytes("RssAnon:");
+  if (have) printf("build_peak_rss_bytes %ld\n", hwm - rss0);
+  printf("build_kept_rss_bytes %ld\n", anon1 - anon0);
+  printf("buffer_bytes %zu\n", 16 * nv + 12 * nt);
+
+  double *v = malloc(sizeof(double) * reps), *c = malloc(sizeof(double) * reps);
+  for (int r = 0; r < reps; r++) {
+    RTCScene sc = build(dev, &v[r]);
+    rtcReleaseScene(sc);
+  }
+  printf("build_ms %.3f\n", median(v, reps) * 1e3);
+
+  for (int r = 0; r < reps; r++) {
+    double c0 = now(CLOCK_THREAD_CPUTIME_ID), t0 = now(CLOCK_MONOTONIC);
+    for (size_t k = 0; k < nr; k++) trace_one(k);
+    v[r] = now(CLOCK_MONOTONIC) - t0;
+    c[r] = now(CLOCK_THREAD_CPUTIME_ID) - c0;
+  }
+  printf("trace1_s %.6f\n", median(v, reps));
+  printf("trace1_cpu_s %.6f\n", median(c, reps));
+  size_t hits = 0, disagree = 0;
+  double sum_t = 0;
+  for (size_t k = 0; k < nr; k++) {
+    int h = isfinite(out_t[k]);
+    hits += h;
+    if (h) sum_t += out_t[k];
+    disagree += h != isfinite(iv_t[k]);
+  }
+  printf("hits %zu\nsum_t %.6f\nmask_disagree %zu\n", hits, sum_t, disagree);
+
+  pthread_t *th = malloc(sizeof(pthread_t) * threads);
+  for (int r = 0; r < reps; r++) {
+    atomic_store(&next_chunk, 0);
+    double t0 = now(CLOCK_MONOTONIC);
+    for (int k = 0; k < threads; k++) pthread_create(&th[k], NULL, worker, NULL);
+    for (int k = 0; k < threads; k++) pthread_join(th[k], NULL);
+    v[r] = now(CLOCK_MONOTONIC) - t0;
+  }
+  printf("traceN_s %.6f\nthreads %d\n", median(v, reps), threads);
+  printf("rays %zu\ntriangles %zu\n", nr, nt);
+  return 0;
+}
