@@ -5,6 +5,7 @@
 //! cargo bench -p render --bench trace                       # default: 1M triangles, 1024² rays
 //! cargo bench -p render --bench trace -- --dump /tmp/ivb    # also write mesh, rays and hits
 //! cargo bench -p render --bench trace -- --lat 250 --image 512   # smaller
+//! cargo bench -p render --bench trace -- --instances 1000 --lat 20  # many small instances
 //! ```
 //!
 //! Everything is seeded, so the mesh and the rays are the same on every run. `--dump DIR`
@@ -30,6 +31,7 @@ struct Args {
     dump: Option<PathBuf>,
     reps: u32,
     no_avx: bool,
+    instances: u32,
 }
 
 fn args() -> Args {
@@ -39,6 +41,7 @@ fn args() -> Args {
         dump: None,
         reps: 3,
         no_avx: false,
+        instances: 0,
     };
     let mut it = std::env::args().skip(1);
     while let Some(s) = it.next() {
@@ -52,6 +55,7 @@ fn args() -> Args {
             "--image" => a.image = num("--image").max(1),
             "--reps" => a.reps = num("--reps").max(1),
             "--no-avx" => a.no_avx = true,
+            "--instances" => a.instances = num("--instances"),
             "--dump" => a.dump = Some(PathBuf::from(it.next().expect("--dump needs a folder"))),
             // cargo bench passes --bench; ignore flags meant for the libtest harness.
             _ => {}
@@ -156,6 +160,54 @@ fn primary_rays(w: u32) -> Vec<Ray> {
     rays
 }
 
+/// The Inventor-like case: `n` placed shapes inside the unit ball the camera looks at, a
+/// quarter analytic (sphere, cube, cone, cylinder in turn) and the rest instances of the one
+/// mesh, each with a seeded random rotation, anisotropic scale and position.
+fn instanced_scene(mesh: Mesh, n: u32) -> SceneDesc {
+    let mut rng = Rng(0xC0FFEE);
+    let mut instances = Vec::with_capacity(n as usize);
+    let size = 0.9 / (n as f32).cbrt();
+    for i in 0..n {
+        let mut v = || Vec3::new(rng.f(), rng.f(), rng.f());
+        let pos = (v() * 2.0 - Vec3::ONE) * 0.9;
+        let axis = (v() - Vec3::splat(0.5)).normalize_or(Vec3::Y);
+        let scale = size * (Vec3::splat(0.5) + v());
+        let angle = 6.0 * v().x;
+        let shape = match i % 16 {
+            0 => Shape::Sphere { radius: 1.0 },
+            1 => Shape::Cuboid { half: Vec3::ONE },
+            2 => Shape::Cone(render::Cone {
+                bottom_radius: 1.0,
+                height: 2.0,
+                parts: 3,
+            }),
+            3 => Shape::Cylinder(render::Cylinder {
+                radius: 1.0,
+                height: 2.0,
+                parts: 7,
+            }),
+            _ => Shape::Mesh(MeshId(0)),
+        };
+        instances.push(Instance {
+            shape,
+            world_from_object: Affine3A::from_scale_rotation_translation(
+                scale,
+                glam::Quat::from_axis_angle(axis, angle),
+                pos,
+            ),
+            material: MaterialId(0),
+            lights: LightSetId(0),
+            sidedness: Sidedness::AsIs,
+        });
+    }
+    SceneDesc {
+        meshes: vec![mesh],
+        materials: vec![Material::default()],
+        instances,
+        ..SceneDesc::default()
+    }
+}
+
 fn best_of<F: FnMut() -> f64>(reps: u32, mut f: F) -> f64 {
     (0..reps).map(|_| f()).fold(f64::INFINITY, f64::min)
 }
@@ -191,17 +243,21 @@ fn main() {
     let tris = mesh.triangles.len();
     let rays = primary_rays(a.image);
 
-    let desc = SceneDesc {
-        meshes: vec![mesh],
-        materials: vec![Material::default()],
-        instances: vec![Instance {
-            shape: Shape::Mesh(MeshId(0)),
-            world_from_object: Affine3A::IDENTITY,
-            material: MaterialId(0),
-            lights: LightSetId(0),
-            sidedness: Sidedness::AsIs,
-        }],
-        ..SceneDesc::default()
+    let desc = if a.instances > 0 {
+        instanced_scene(mesh, a.instances)
+    } else {
+        SceneDesc {
+            meshes: vec![mesh],
+            materials: vec![Material::default()],
+            instances: vec![Instance {
+                shape: Shape::Mesh(MeshId(0)),
+                world_from_object: Affine3A::IDENTITY,
+                material: MaterialId(0),
+                lights: LightSetId(0),
+                sidedness: Sidedness::AsIs,
+            }],
+            ..SceneDesc::default()
+        }
     };
     let mut build_s = f64::INFINITY;
     let mut build_cpu = f64::INFINITY;
@@ -268,8 +324,12 @@ fn main() {
 
     let mr = |s: f64| rays.len() as f64 / s / 1e6;
     println!(
-        "render core trace bench (displaced sphere, --lat {}, --image {})",
-        a.lat, a.image
+        "render core trace bench (displaced sphere, --lat {}, --image {}, --instances {})",
+        a.lat, a.image, a.instances
+    );
+    println!(
+        "  instances        {} ({} analytic)",
+        st.instances, st.analytic_instances
     );
     println!(
         "  triangles        {tris} ({} kept, {} degenerate)",

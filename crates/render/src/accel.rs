@@ -190,6 +190,8 @@ pub struct Scene {
     meshes: Vec<MeshAccel>,
     skipped: Vec<SkippedInstance>,
     stats: SceneStats,
+    /// Union of the instances' object boxes' transformed corners.
+    bounds: Aabb,
     /// The CPU has AVX: mesh traversal uses the 256-bit node test.
     #[cfg(target_arch = "x86_64")]
     avx: bool,
@@ -304,6 +306,73 @@ fn check_mesh(id: usize, mesh: &Mesh) -> Result<(), SceneError> {
     Ok(())
 }
 
+/// Grows a world box by a few ulps of its coordinates, so that the rounding of the f32
+/// formulas that made it never leaves part of the shape outside.
+fn pad(b: Aabb) -> Aabb {
+    let e = (b.min.abs().max(b.max.abs())) * (8.0 * f32::EPSILON) + Vec3::splat(f32::MIN_POSITIVE);
+    Aabb::new(b.min - e, b.max + e)
+}
+
+/// The tight world box of an analytic shape, far smaller than the box around its object
+/// box's corners once rotated (a rotated sphere's corner box grows by up to √3). With M the
+/// linear part and row i of M written mᵢ: a sphere of radius r spans r·|mᵢ| around its
+/// centre; a disk of radius R in the object xz plane spans R·√(mᵢₓ² + mᵢ𝓏²) around its
+/// centre; a cylinder is the sweep of its cap disk along the axis, a cone the hull of its base
+/// disk and apex; a cuboid's corner box is already exact.
+fn analytic_world_box(a: &Analytic, m: &Affine3A) -> Aabb {
+    let l = m.matrix3.transpose(); // rows of M as columns
+    let rows = [
+        Vec3::from(l.x_axis),
+        Vec3::from(l.y_axis),
+        Vec3::from(l.z_axis),
+    ];
+    let t = Vec3::from(m.translation);
+    let disk = |r: f32| {
+        Vec3::from_array(std::array::from_fn(|i| {
+            r * (rows[i].x * rows[i].x + rows[i].z * rows[i].z).sqrt()
+        }))
+    };
+    let b = match *a {
+        Analytic::Sphere { radius } => {
+            let e = Vec3::from_array(std::array::from_fn(|i| radius * rows[i].length()));
+            Aabb::new(t - e, t + e)
+        }
+        Analytic::Cuboid { .. } => a.bounds().transformed(m),
+        Analytic::Cylinder(c) => {
+            let axis = Vec3::from(m.matrix3.y_axis) * (0.5 * c.height);
+            let e = axis.abs() + disk(c.radius);
+            Aabb::new(t - e, t + e)
+        }
+        Analytic::Cone(c) => {
+            let axis = Vec3::from(m.matrix3.y_axis) * (0.5 * c.height);
+            let (apex, base) = (t + axis, t - axis);
+            let e = disk(c.bottom_radius);
+            Aabb::new(base - e, base + e).union(&Aabb::new(apex, apex))
+        }
+    };
+    pad(b)
+}
+
+/// A mesh instance's world box: the union of the transformed corner boxes of the mesh BVH
+/// root's children, tighter than the transformed root box when the instance is rotated.
+fn mesh_world_box(bvh: &Bvh8, m: &Affine3A) -> Aabb {
+    let Some(root) = bvh.nodes.first() else {
+        return bvh.bounds.transformed(m);
+    };
+    let mut b = Aabb::EMPTY;
+    for lane in 0..8 {
+        let (q, l) = (lane / 4, lane % 4);
+        let child = Aabb::new(
+            Vec3::new(root.b[0][q][l], root.b[2][q][l], root.b[4][q][l]),
+            Vec3::new(root.b[1][q][l], root.b[3][q][l], root.b[5][q][l]),
+        );
+        if !child.is_empty() {
+            b = b.union(&child.transformed(m));
+        }
+    }
+    pad(b)
+}
+
 /// Builds a mesh's BVH, dropping triangles with an index out of range, a non-finite vertex,
 /// or zero area (their cross product is exactly zero: they can never be hit).
 fn build_mesh(mesh: &Mesh) -> MeshAccel {
@@ -397,6 +466,7 @@ impl Scene {
         let mut skipped = Vec::new();
         let mut placed = Vec::with_capacity(desc.instances.len());
         let mut boxes = Vec::with_capacity(desc.instances.len());
+        let mut bounds = Aabb::EMPTY;
         let mut world_normal_from_object = Vec::with_capacity(desc.instances.len());
         for (i, inst) in desc.instances.iter().enumerate() {
             let skip = |reason| SkippedInstance {
@@ -438,11 +508,16 @@ impl Scene {
                     }
                 },
             };
-            let world_box = object_box.transformed(&inst.world_from_object);
+            let world_box = match kind {
+                Kind::Analytic(a) => analytic_world_box(&a, &inst.world_from_object),
+                Kind::Mesh(m) => mesh_world_box(&meshes[m as usize].bvh, &inst.world_from_object),
+            };
             if world_box.is_empty() || !world_box.min.is_finite() || !world_box.max.is_finite() {
                 skipped.push(skip(SkipReason::NonFiniteTransform));
                 continue;
             }
+            // Inventor's rule for the scene box (viewAll): the object box's corners.
+            bounds = bounds.union(&object_box.transformed(&inst.world_from_object));
             boxes.push(world_box);
             placed.push(Placed {
                 object_from_world,
@@ -490,6 +565,7 @@ impl Scene {
             meshes,
             skipped,
             stats,
+            bounds,
             #[cfg(target_arch = "x86_64")]
             avx: std::is_x86_feature_detected!("avx"),
         })
@@ -522,9 +598,10 @@ impl Scene {
         &self.stats
     }
 
-    /// World box of all instances (their object boxes' transformed corners).
+    /// World box of all instances: the union of their object boxes' transformed corners,
+    /// Inventor's rule for viewAll (spec §4.6). The BVH itself uses tighter boxes.
     pub fn bounds(&self) -> Aabb {
-        self.top.bounds
+        self.bounds
     }
 
     /// The closest hit with `t_min < t < t_max`, or `None`. `ray.dir` need not be unit: `t`

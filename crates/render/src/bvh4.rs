@@ -271,7 +271,8 @@ impl BoxRay4 {
     /// Prepares `origin + t·dir` (any length; zero components allowed).
     #[inline]
     pub fn new(origin: Vec3, dir: Vec3) -> BoxRay4 {
-        let inv = Vec3::ONE / dir;
+        // One 4-wide division for the three reciprocals.
+        let inv = Vec3::from(glam::Vec3A::ONE / glam::Vec3A::from(dir));
         let inv_far = inv * crate::bvh::FAR_SCALE;
         BoxRay4 {
             org: origin.to_array(),

@@ -38,8 +38,10 @@ impl TriRay {
         } else {
             2
         };
-        let mut kx = (kz + 1) % 3;
-        let mut ky = (kx + 1) % 3;
+        // The next axis, cyclically (a table rather than `% 3`, which is a division).
+        const NEXT: [usize; 3] = [1, 2, 0];
+        let mut kx = NEXT[kz];
+        let mut ky = NEXT[kx];
         // Swapping kx and ky when dir[kz] < 0 keeps the winding, so the sign of the
         // determinant still tells the facing.
         if dir[kz] < 0.0 {
