@@ -536,6 +536,84 @@ fn bvh_equals_brute_force_on_random_scenes() {
     }
 }
 
+/// A point on the surface of an analytic shape (object space), from three uniforms.
+fn surface_point(shape: &Shape, a: f32, b: f32, c: f32) -> Vec3 {
+    let phi = std::f32::consts::TAU * a;
+    let ring = Vec3::new(phi.cos(), 0.0, phi.sin());
+    match *shape {
+        Shape::Sphere { radius } => {
+            let y = 2.0 * b - 1.0;
+            (ring * (1.0 - y * y).sqrt() + Vec3::Y * y) * radius
+        }
+        Shape::Cuboid { half } => {
+            let axis = (c * 6.0) as usize % 3;
+            let mut p = Vec3::new(2.0 * a - 1.0, 2.0 * b - 1.0, 2.0 * c - 1.0) * half;
+            p[axis] = if c < 0.5 { half[axis] } else { -half[axis] };
+            p
+        }
+        Shape::Cylinder(cy) => {
+            let y = (b - 0.5) * cy.height;
+            if c < 0.5 {
+                ring * cy.radius + Vec3::Y * y
+            } else {
+                ring * cy.radius * b + Vec3::Y * (cy.height / 2.0).copysign(c - 0.75)
+            }
+        }
+        Shape::Cone(co) => {
+            if c < 0.5 {
+                let y = (b - 0.5) * co.height;
+                ring * (co.bottom_radius * (co.height / 2.0 - y) / co.height) + Vec3::Y * y
+            } else {
+                ring * co.bottom_radius * b - Vec3::Y * (co.height / 2.0)
+            }
+        }
+        Shape::Mesh(_) => unreachable!(),
+    }
+}
+
+#[test]
+fn instance_boxes_contain_the_surface() {
+    // Rays from far outside aimed at points just inside the surface of randomly transformed
+    // shapes (all parts enabled) must hit before reaching the point: if a world box used by
+    // the BVH were too tight, the ray would miss. Extreme points (the ones a wrong box formula cuts
+    // off) are sampled as densely as any other.
+    let mut rng = Rng(4242);
+    let shapes = [
+        Shape::Sphere { radius: 1.3 },
+        Shape::Cuboid {
+            half: Vec3::new(0.5, 1.0, 2.0),
+        },
+        Shape::Cone(Cone {
+            bottom_radius: 1.0,
+            height: 2.5,
+            parts: 3,
+        }),
+        Shape::Cylinder(Cylinder {
+            radius: 0.7,
+            height: 1.5,
+            parts: 7,
+        }),
+    ];
+    for shape in shapes {
+        for _ in 0..20 {
+            let m = rng.affine();
+            let s = one(shape, m);
+            for _ in 0..200 {
+                let p_obj =
+                    surface_point(&shape, rng.f(0.0, 1.0), rng.f(0.0, 1.0), rng.f(0.0, 1.0));
+                // Just inside (the shapes are star-shaped around the origin), so that no ray
+                // is tangent: a tangent ray may miss by rounding, box or no box.
+                let p = m.transform_point3(p_obj * 0.999);
+                let dir = rng.v(-1.0, 1.0).normalize_or(Vec3::X);
+                let o = p - dir * 50.0;
+                let h = s.intersect(&Ray::new(o, dir), 0.0, INF);
+                let t = h.map_or(INF, |h| h.t);
+                assert!(t <= 50.0, "{shape:?} {m:?} point {p} from {o}: t {t}");
+            }
+        }
+    }
+}
+
 // ---------------------------------------------------------------- watertightness
 
 /// Icosphere: the icosahedron subdivided `levels` times, vertices on the unit sphere, CCW
