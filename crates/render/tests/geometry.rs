@@ -1010,6 +1010,12 @@ fn build_errors_say_what_is_wrong() {
 }
 
 #[test]
+fn scene_is_shared_between_threads() {
+    fn send_sync<T: Send + Sync>() {}
+    send_sync::<Scene>();
+}
+
+#[test]
 fn degenerate_rays_hit_nothing() {
     let s = one(SPHERE1, Affine3A::IDENTITY);
     for r in [
