@@ -236,12 +236,21 @@ pub(crate) fn intersect4(r: &TriRay4, p: &Tri4, t_min: f32, t_max: f32, cull_bac
     if cull_back {
         ok = ok.and_not(det.lt(zero));
     }
+    let edge_bits = on_edge.bits();
+    // Most packets miss in all four lanes: skip the distance and its division.
+    if ok.bits() == 0 && edge_bits == 0 {
+        return Hit4 {
+            mask: 0,
+            t: [0.0; 4],
+            u: [0.0; 4],
+            v: [0.0; 4],
+        };
+    }
     let sz = r.s[2];
     let t_scaled = u * (sz * az) + v * (sz * bz) + w * (sz * cz);
     let inv_det = F4::splat(1.0) / det;
     let t = t_scaled * inv_det;
     let ok = ok & t.gt(F4::splat(t_min)) & t.le(F4::splat(t_max));
-    let edge_bits = on_edge.bits();
     let mut out = Hit4 {
         mask: ok.bits() & !edge_bits,
         t: t.to_array(),
