@@ -1,8 +1,10 @@
 //! The immutable, queryable scene: a two-level BVH over a [`SceneDesc`].
 //!
-//! Bottom level: one BVH per mesh, over its triangles in object space, shared by every
-//! instance of the mesh (a mesh `USE`d twice is stored once). Top level: a BVH over the world
-//! boxes of the instances; analytic shapes are leaves of the top level. A query transforms the
+//! Bottom level: one 8-wide BVH per mesh, over its triangles in object space (4-triangle
+//! packets in the leaves), shared by every instance of the mesh (a mesh `USE`d twice is stored
+//! once). Top level: a 4-wide BVH over the world boxes of the instances (tight boxes: exact
+//! for transformed analytic shapes, the mesh root's children's corners for meshes); analytic
+//! shapes are leaves of the top level. A query transforms the
 //! ray into each candidate instance's object space (direction not renormalised, so `t` is
 //! comparable across instances) and keeps the closest hit; ties on exactly equal `t` go to
 //! the lower instance index, then the lower primitive index (Coin's picking rule).

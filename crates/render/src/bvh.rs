@@ -1,7 +1,7 @@
-//! Bounding volume hierarchies: axis-aligned boxes, a binned-SAH builder that knows only boxes,
-//! a flat array of 32-byte nodes with adjacent children, and a stackful traversal that calls a
-//! closure per leaf. Both levels of the scene's two-level BVH (triangles of one mesh, instances
-//! of the scene) use this one module.
+//! Bounding volume hierarchies, build side: axis-aligned boxes and a binned-SAH builder that
+//! knows only boxes, producing a flat binary tree of 32-byte nodes with adjacent children.
+//! Both levels of the scene's two-level BVH (triangles of one mesh, instances of the scene)
+//! are built here and then collapsed into wide trees for traversal (`crate::bvh4`).
 
 use std::mem::MaybeUninit;
 
