@@ -495,15 +495,10 @@ impl Scene {
                         skipped.push(skip(SkipReason::EmptyMesh));
                         continue;
                     }
-                    stats.mesh_instances += 1;
-                    stats.triangles_instanced += mesh.triangles;
                     (Kind::Mesh(slot), mesh.bvh.bounds)
                 }
                 ref shape => match analytic(shape) {
-                    Some(a) => {
-                        stats.analytic_instances += 1;
-                        (Kind::Analytic(a), a.bounds())
-                    }
+                    Some(a) => (Kind::Analytic(a), a.bounds()),
                     None => {
                         skipped.push(skip(SkipReason::DegenerateShape));
                         continue;
@@ -520,6 +515,13 @@ impl Scene {
             }
             // Inventor's rule for the scene box (viewAll): the object box's corners.
             bounds = bounds.union(&object_box.transformed(&inst.world_from_object));
+            match kind {
+                Kind::Analytic(_) => stats.analytic_instances += 1,
+                Kind::Mesh(m) => {
+                    stats.mesh_instances += 1;
+                    stats.triangles_instanced += meshes[m as usize].triangles;
+                }
+            }
             boxes.push(world_box);
             placed.push(Placed {
                 object_from_world,
