@@ -19,6 +19,12 @@
 // - PickStyle nodes of the scene itself are neutralised (they have no rendering effect).
 // - Cameras in the scene are removed: the camera given on the command line is placed first.
 // - With --no-nurbs, NurbsSurface and IndexedNurbsSurface are removed too.
+// - A scene with NURBS surfaces is picked under Complexity { value 1 } (--nurbs-complexity):
+//   Coin picks GLU's tessellation, whose density follows the complexity; at the default 0.5
+//   the teapot's silhouette and depths are visibly coarse (31 silhouette pixels and depth
+//   errors over 2e-2 at 128x128), at 1 it is close to the exact surface. Complexity nodes in
+//   the scene still override it, and nothing else Coin picks depends on complexity
+//   (Sphere, Cone, Cylinder and Cube are picked analytically).
 // - A File node whose include is missing gets the spec's path fallback (section 4.2.6): the
 //   trailing components of its name are tried relative to the including file's directory and
 //   its ancestors. Coin alone would leave it empty (scenes/chesschairs.iv names an IRIX path).
@@ -52,6 +58,7 @@
 #include <Inventor/nodekits/SoBaseKit.h>
 #include <Inventor/nodes/SoAsciiText.h>
 #include <Inventor/nodes/SoCamera.h>
+#include <Inventor/nodes/SoComplexity.h>
 #include <Inventor/nodes/SoCone.h>
 #include <Inventor/nodes/SoCube.h>
 #include <Inventor/nodes/SoCylinder.h>
@@ -131,6 +138,7 @@ struct Options {
   std::vector<std::pair<int, int>> probes;
   bool no_nurbs = false;
   bool sgi = false;
+  double nurbs_complexity = 1.0;
   bool quiet_coin = true;
 };
 
@@ -148,6 +156,8 @@ void usage() {
       "    (AZ, EL, FOV in degrees; default size 128x128, FOV 45)\n"
       "  --probe X,Y           print the pick path of pixel (X, Y) of every view\n"
       "  --no-nurbs            remove NURBS surfaces before picking\n"
+      "  --nurbs-complexity V  Complexity value above a scene with NURBS surfaces (default 1:\n"
+      "                        finest GLU tessellation; 0 leaves Coin's default of 0.5)\n"
       "  --sgi                 undo two Coin departures from SGI Inventor (see the top of\n"
       "                        coinpick.cpp): QuadMesh diagonals, IndexedFaceSet empty faces\n"
       "  --dump-scene FILE     write the scene as picked (after the edits) to FILE\n"
@@ -269,6 +279,11 @@ bool parse_args(int argc, char **argv, Options &o) {
       o.no_nurbs = true;
     } else if (a == "--sgi") {
       o.sgi = true;
+    } else if (a == "--nurbs-complexity") {
+      char *end = nullptr;
+      if (!next(val)) return false;
+      o.nurbs_complexity = std::strtod(val.c_str(), &end);
+      if (*end || !(o.nurbs_complexity >= 0 && o.nurbs_complexity <= 1)) return false;
     } else if (a == "--coin-warnings") {
       o.quiet_coin = false;
     } else if (a == "-h" || a == "--help") {
@@ -733,6 +748,16 @@ int main(int argc, char **argv) {
   root->ref();
   SoPerspectiveCamera *cam = new SoPerspectiveCamera;
   root->addChild(cam);  // the camera must be traversed before the geometry
+  if (opt.nurbs_complexity > 0) {
+    SoPathList nurbs, inurbs;
+    collect_paths(scene, SoNurbsSurface::getClassTypeId(), nurbs);
+    collect_paths(scene, SoIndexedNurbsSurface::getClassTypeId(), inurbs);
+    if (nurbs.getLength() + inurbs.getLength() > 0) {
+      SoComplexity *cx = new SoComplexity;
+      cx->value = float(opt.nurbs_complexity);
+      root->addChild(cx);
+    }
+  }
   root->addChild(scene);
 
   if (!opt.dump_scene.empty()) {
