@@ -617,6 +617,12 @@ impl Scene {
             return None;
         }
         let mut best = Best::new(t_max);
+        if let [only] = self.placed.as_slice() {
+            // One instance (a single-mesh file): its own BVH culls; the top level would only
+            // repeat its root box.
+            self.intersect_placed(only, ray, t_min, &mut best);
+            return best.found.then(|| self.finish(ray, &best));
+        }
         let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
         self.top
@@ -656,6 +662,9 @@ impl Scene {
     pub fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         if !valid(ray) {
             return false;
+        }
+        if let [only] = self.placed.as_slice() {
+            return self.occluded_placed(only, ray, t_min, t_max);
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
@@ -717,14 +726,13 @@ impl Scene {
             }
             Kind::Mesh(m) => {
                 let mesh = &self.meshes[m as usize];
-                let tr = TriRay4::new(o, d);
                 #[cfg(target_arch = "x86_64")]
                 if self.avx {
                     // SAFETY: `avx` was set from `is_x86_feature_detected!("avx")`.
-                    unsafe { mesh_closest_avx(mesh, &tr, t_min, p, best) };
+                    unsafe { mesh_closest_avx(mesh, o, d, t_min, p, best) };
                     return;
                 }
-                mesh_closest::<false>(mesh, &tr, t_min, p, best);
+                mesh_closest::<false>(mesh, o, d, t_min, p, best);
             }
         }
     }
@@ -739,13 +747,12 @@ impl Scene {
             }
             Kind::Mesh(m) => {
                 let mesh = &self.meshes[m as usize];
-                let tr = TriRay4::new(o, d);
                 #[cfg(target_arch = "x86_64")]
                 if self.avx {
                     // SAFETY: `avx` was set from `is_x86_feature_detected!("avx")`.
-                    return unsafe { mesh_any_avx(mesh, &tr, t_min, t_max, p.cull_back) };
+                    return unsafe { mesh_any_avx(mesh, o, d, t_min, t_max, p.cull_back) };
                 }
-                mesh_any::<false>(mesh, &tr, t_min, t_max, p.cull_back)
+                mesh_any::<false>(mesh, o, d, t_min, t_max, p.cull_back)
             }
         }
     }
@@ -861,15 +868,19 @@ impl Scene {
     }
 }
 
-/// Closest hit in one mesh instance, offered to `best`.
+/// Closest hit in one mesh instance (object-space ray `o + t·d`), offered to `best`. The ray
+/// is prepared here, inside the (possibly AVX-compiled) caller, so that parts the chosen node
+/// test does not use are never computed.
 #[inline(always)]
 fn mesh_closest<const AVX: bool>(
     mesh: &MeshAccel,
-    tr: &TriRay4,
+    o: Vec3,
+    d: Vec3,
     t_min: f32,
     p: &Placed,
     best: &mut Best,
 ) {
+    let tr = &TriRay4::new(o, d);
     let mut tm = best.t;
     mesh.bvh
         .traverse::<_, AVX>(&tr.boxes, t_min, &mut tm, |first, count, tm| {
@@ -885,11 +896,13 @@ fn mesh_closest<const AVX: bool>(
 #[inline(always)]
 fn mesh_any<const AVX: bool>(
     mesh: &MeshAccel,
-    tr: &TriRay4,
+    o: Vec3,
+    d: Vec3,
     t_min: f32,
     t_max: f32,
     cull_back: bool,
 ) -> bool {
+    let tr = &TriRay4::new(o, d);
     let mut tm = t_max;
     let mut hit = false;
     mesh.bvh
@@ -918,12 +931,13 @@ fn mesh_any<const AVX: bool>(
 #[target_feature(enable = "avx")]
 unsafe fn mesh_closest_avx(
     mesh: &MeshAccel,
-    tr: &TriRay4,
+    o: Vec3,
+    d: Vec3,
     t_min: f32,
     p: &Placed,
     best: &mut Best,
 ) {
-    mesh_closest::<true>(mesh, tr, t_min, p, best)
+    mesh_closest::<true>(mesh, o, d, t_min, p, best)
 }
 
 /// [`mesh_any`] compiled with AVX.
@@ -934,12 +948,13 @@ unsafe fn mesh_closest_avx(
 #[target_feature(enable = "avx")]
 unsafe fn mesh_any_avx(
     mesh: &MeshAccel,
-    tr: &TriRay4,
+    o: Vec3,
+    d: Vec3,
     t_min: f32,
     t_max: f32,
     cull_back: bool,
 ) -> bool {
-    mesh_any::<true>(mesh, tr, t_min, t_max, cull_back)
+    mesh_any::<true>(mesh, o, d, t_min, t_max, cull_back)
 }
 
 /// Tests a packet and offers its hits (lower triangle index first on exact ties, which

@@ -199,7 +199,8 @@ impl<const Q: usize> WideBvh<Q> {
                     mask |= near.le(far).bits() << (4 * q);
                     d[4 * q..4 * q + 4].copy_from_slice(&near.to_array());
                 }
-                let child = |lane: usize| node.child[lane / 4][lane % 4];
+                let children = node.child.as_flattened();
+                let child = |lane: usize| children[lane];
                 if mask != 0 {
                     let l0 = mask.trailing_zeros() as usize;
                     mask &= mask - 1;
