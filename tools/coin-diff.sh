@@ -24,19 +24,16 @@ fi
 IVRAY_COINPICK="$(tools/coinpick/build.sh)"
 export IVRAY_COINPICK
 
-run_tests() {
-  cargo test -p ivray-cli --test coin_diff -- --ignored --nocapture --test-threads 1
-}
+test_cmd=(cargo test -p ivray-cli --test coin_diff -- --ignored --nocapture --test-threads 1)
 
 # Coin tessellates NURBS surfaces through GLU, which needs a GL context: without an X display
 # it crashes on household/teapot.iv and scenes/glider.iv.
 if [ -n "${DISPLAY:-}" ]; then
-  run_tests
+  "${test_cmd[@]}"
 else
   if ! command -v xvfb-run >/dev/null; then
     echo "coin-diff: no DISPLAY and no xvfb-run: apt-get install -y xvfb xauth" >&2
     exit 1
   fi
-  export -f run_tests
-  xvfb-run -a -s "-screen 0 640x480x24 +iglx" bash -c run_tests
+  xvfb-run -a -s "-screen 0 640x480x24 +iglx" "${test_cmd[@]}"
 fi
