@@ -2,7 +2,7 @@
 //!
 //! Bottom level: one 8-wide BVH per mesh, over its triangles in object space (4-triangle
 //! packets in the leaves), shared by every instance of the mesh (a mesh `USE`d twice is stored
-//! once). Top level: a 4-wide BVH over the world boxes of the instances (tight boxes: exact
+//! once). Top level: an 8-wide BVH over the world boxes of the instances (tight boxes: exact
 //! for transformed analytic shapes, the mesh root's children's corners for meshes); analytic
 //! shapes are leaves of the top level. A query transforms the
 //! ray into each candidate instance's object space (direction not renormalised, so `t` is
@@ -15,7 +15,7 @@ use glam::{Affine3A, Mat3A, Vec3};
 use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
-use crate::bvh4::{BoxRay4, Bvh4, Bvh8, Node4, WideNode};
+use crate::bvh4::{BoxRay4, Bvh8, WideNode};
 use crate::ray::{Hit, Interaction, Ray};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
@@ -137,7 +137,7 @@ pub struct SceneStats {
     /// Triangles dropped while building (zero area, NaN or ±∞ vertices, indices out of
     /// range), each mesh counted once.
     pub degenerate_triangles: usize,
-    /// Nodes of the top-level BVH (4-wide, 128 bytes each).
+    /// Nodes of the top-level BVH (8-wide, 256 bytes each).
     pub top_nodes: usize,
     /// Nodes of all mesh BVHs together (8-wide, 256 bytes each).
     pub mesh_nodes: usize,
@@ -180,7 +180,7 @@ struct MeshAccel {
 #[derive(Debug)]
 pub struct Scene {
     desc: SceneDesc,
-    top: Bvh4,
+    top: Bvh8,
     /// Instances in top-level leaf order.
     placed: Vec<Placed>,
     /// For each description instance, its position in `placed`, or `u32::MAX` if skipped.
@@ -540,7 +540,7 @@ impl Scene {
         let top_bin = Bvh::build(&boxes, BuildParams::INSTANCES);
         let placed: Vec<Placed> = top_bin.order.iter().map(|&i| placed[i as usize]).collect();
         // Leaves hold up to max_leaf = 2 instances, referenced in place.
-        let top = Bvh4::from_binary(&top_bin, |first, count| (first, count));
+        let top = Bvh8::from_binary(&top_bin, |first, count| (first, count));
         let mut slot = vec![u32::MAX; desc.instances.len()];
         for (k, p) in placed.iter().enumerate() {
             slot[p.index as usize] = k as u32;
@@ -554,8 +554,8 @@ impl Scene {
         stats.top_nodes = top.nodes.len();
         stats.mesh_nodes = meshes.iter().map(|m| m.bvh.nodes.len()).sum();
         stats.max_depth = meshes.iter().map(|m| m.depth).fold(top_bin.depth, u32::max);
-        stats.accel_bytes = stats.top_nodes * std::mem::size_of::<Node4>()
-            + stats.mesh_nodes * std::mem::size_of::<WideNode<2>>()
+        stats.accel_bytes = (stats.top_nodes + stats.mesh_nodes)
+            * std::mem::size_of::<WideNode<2>>()
             + meshes.iter().map(|m| m.packets.len()).sum::<usize>() * std::mem::size_of::<Tri4>()
             + placed.len() * (std::mem::size_of::<Placed>() + 4)
             + world_normal_from_object.len() * std::mem::size_of::<Mat3A>();
@@ -616,23 +616,49 @@ impl Scene {
         if !valid(ray) {
             return None;
         }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx {
+            // SAFETY: `avx` is only set when `is_x86_feature_detected!("avx")` said so.
+            return unsafe { self.intersect_avx(ray, t_min, t_max) };
+        }
+        self.intersect_with::<false>(ray, t_min, t_max)
+    }
+
+    /// [`Scene::intersect`] compiled with AVX, so that the 8-wide node tests of both levels
+    /// use 256-bit registers and the whole query inlines into one function.
+    ///
+    /// # Safety
+    /// The CPU must support AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn intersect_avx(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+        self.intersect_with::<true>(ray, t_min, t_max)
+    }
+
+    #[inline(always)]
+    fn intersect_with<const AVX: bool>(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
         let mut best = Best::new(t_max);
         if let [only] = self.placed.as_slice() {
             // One instance (a single-mesh file): its own BVH culls; the top level would only
             // repeat its root box.
-            self.intersect_placed(only, ray, t_min, &mut best);
+            self.intersect_placed::<AVX>(only, ray, t_min, &mut best);
             return best.found.then(|| self.finish(ray, &best));
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
-        self.top
-            .traverse::<_, false>(&rb, t_min, &mut tm, |first, count, tm| {
+        self.top.traverse::<_, AVX>(
+            &rb,
+            t_min,
+            &mut tm,
+            #[inline(always)]
+            |first, count, tm| {
                 for p in self.placed.get(first..first + count).unwrap_or_default() {
-                    self.intersect_placed(p, ray, t_min, &mut best);
+                    self.intersect_placed::<AVX>(p, ray, t_min, &mut best);
                 }
                 *tm = best.t;
                 false
-            });
+            },
+        );
         best.found.then(|| self.finish(ray, &best))
     }
 
@@ -663,22 +689,47 @@ impl Scene {
         if !valid(ray) {
             return false;
         }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx {
+            // SAFETY: as in `intersect`.
+            return unsafe { self.occluded_avx(ray, t_min, t_max) };
+        }
+        self.occluded_with::<false>(ray, t_min, t_max)
+    }
+
+    /// [`Scene::occluded`] compiled with AVX.
+    ///
+    /// # Safety
+    /// The CPU must support AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn occluded_avx(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+        self.occluded_with::<true>(ray, t_min, t_max)
+    }
+
+    #[inline(always)]
+    fn occluded_with<const AVX: bool>(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         if let [only] = self.placed.as_slice() {
-            return self.occluded_placed(only, ray, t_min, t_max);
+            return self.occluded_placed::<AVX>(only, ray, t_min, t_max);
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
         let mut hit = false;
-        self.top
-            .traverse::<_, false>(&rb, t_min, &mut tm, |first, count, _| {
+        self.top.traverse::<_, AVX>(
+            &rb,
+            t_min,
+            &mut tm,
+            #[inline(always)]
+            |first, count, _| {
                 for p in self.placed.get(first..first + count).unwrap_or_default() {
-                    if self.occluded_placed(p, ray, t_min, t_max) {
+                    if self.occluded_placed::<AVX>(p, ray, t_min, t_max) {
                         hit = true;
                         return true;
                     }
                 }
                 false
-            });
+            },
+        );
         hit
     }
 
@@ -715,7 +766,13 @@ impl Scene {
     }
 
     #[inline(always)]
-    fn intersect_placed(&self, p: &Placed, ray: &Ray, t_min: f32, best: &mut Best) {
+    fn intersect_placed<const AVX: bool>(
+        &self,
+        p: &Placed,
+        ray: &Ray,
+        t_min: f32,
+        best: &mut Best,
+    ) {
         let o = p.object_from_world.transform_point3(ray.origin);
         let d = p.object_from_world.transform_vector3(ray.dir);
         match p.kind {
@@ -725,20 +782,19 @@ impl Scene {
                 }
             }
             Kind::Mesh(m) => {
-                let mesh = &self.meshes[m as usize];
-                #[cfg(target_arch = "x86_64")]
-                if self.avx {
-                    // SAFETY: `avx` was set from `is_x86_feature_detected!("avx")`.
-                    unsafe { mesh_closest_avx(mesh, o, d, t_min, p, best) };
-                    return;
-                }
-                mesh_closest::<false>(mesh, o, d, t_min, p, best);
+                mesh_closest::<AVX>(&self.meshes[m as usize], o, d, t_min, p, best);
             }
         }
     }
 
     #[inline(always)]
-    fn occluded_placed(&self, p: &Placed, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+    fn occluded_placed<const AVX: bool>(
+        &self,
+        p: &Placed,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+    ) -> bool {
         let o = p.object_from_world.transform_point3(ray.origin);
         let d = p.object_from_world.transform_vector3(ray.dir);
         match p.kind {
@@ -746,13 +802,7 @@ impl Scene {
                 matches!(a.intersect(o, d, t_min, t_max, p.cull_back), Some((t, _)) if t < t_max)
             }
             Kind::Mesh(m) => {
-                let mesh = &self.meshes[m as usize];
-                #[cfg(target_arch = "x86_64")]
-                if self.avx {
-                    // SAFETY: `avx` was set from `is_x86_feature_detected!("avx")`.
-                    return unsafe { mesh_any_avx(mesh, o, d, t_min, t_max, p.cull_back) };
-                }
-                mesh_any::<false>(mesh, o, d, t_min, t_max, p.cull_back)
+                mesh_any::<AVX>(&self.meshes[m as usize], o, d, t_min, t_max, p.cull_back)
             }
         }
     }
@@ -882,14 +932,19 @@ fn mesh_closest<const AVX: bool>(
 ) {
     let tr = &TriRay4::new(o, d);
     let mut tm = best.t;
-    mesh.bvh
-        .traverse::<_, AVX>(&tr.boxes, t_min, &mut tm, |first, count, tm| {
+    mesh.bvh.traverse::<_, AVX>(
+        &tr.boxes,
+        t_min,
+        &mut tm,
+        #[inline(always)]
+        |first, count, tm| {
             for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
                 offer_packet(tr, pk, t_min, p, best);
             }
             *tm = best.t;
             false
-        });
+        },
+    );
 }
 
 /// Any hit with `t_min < t < t_max` in one mesh instance.
@@ -905,8 +960,12 @@ fn mesh_any<const AVX: bool>(
     let tr = &TriRay4::new(o, d);
     let mut tm = t_max;
     let mut hit = false;
-    mesh.bvh
-        .traverse::<_, AVX>(&tr.boxes, t_min, &mut tm, |first, count, _| {
+    mesh.bvh.traverse::<_, AVX>(
+        &tr.boxes,
+        t_min,
+        &mut tm,
+        #[inline(always)]
+        |first, count, _| {
             for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
                 let h = triangle::intersect4(tr, pk, t_min, t_max, cull_back);
                 // t ≤ t_max from the test; the any-hit range is open at t_max.
@@ -919,42 +978,9 @@ fn mesh_any<const AVX: bool>(
                 }
             }
             false
-        });
+        },
+    );
     hit
-}
-
-/// [`mesh_closest`] compiled with AVX, for the 8-wide node test in 256-bit registers.
-///
-/// # Safety
-/// The CPU must support AVX.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-unsafe fn mesh_closest_avx(
-    mesh: &MeshAccel,
-    o: Vec3,
-    d: Vec3,
-    t_min: f32,
-    p: &Placed,
-    best: &mut Best,
-) {
-    mesh_closest::<true>(mesh, o, d, t_min, p, best)
-}
-
-/// [`mesh_any`] compiled with AVX.
-///
-/// # Safety
-/// The CPU must support AVX.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-unsafe fn mesh_any_avx(
-    mesh: &MeshAccel,
-    o: Vec3,
-    d: Vec3,
-    t_min: f32,
-    t_max: f32,
-    cull_back: bool,
-) -> bool {
-    mesh_any::<true>(mesh, o, d, t_min, t_max, cull_back)
 }
 
 /// Tests a packet and offers its hits (lower triangle index first on exact ties, which

@@ -34,7 +34,8 @@ impl<const Q: usize> WideNode<Q> {
     };
 }
 
-/// The 4-wide node.
+/// The 4-wide node (the tests' small trees).
+#[cfg(test)]
 pub(crate) type Node4 = WideNode<1>;
 
 /// Leaf references have the top bit set, the first item in bits 3..31 and the item count
@@ -53,6 +54,7 @@ pub(crate) struct WideBvh<const Q: usize> {
 }
 
 /// The 4-wide BVH.
+#[cfg(test)]
 pub(crate) type Bvh4 = WideBvh<1>;
 /// The 8-wide BVH.
 pub(crate) type Bvh8 = WideBvh<2>;
