@@ -14,7 +14,7 @@
 //!   decoded size of the file and its includes; SGI's peak RSS from `/usr/bin/time`
 //!   against its tiny-file baseline, where that tool exists.
 
-use inventor::{Document, ReadOptions, Value};
+use inventor::{Document, Name, ReadOptions, Value};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -77,12 +77,13 @@ fn proc_status_kib(key: &str) -> Option<u64> {
 /// Heap bytes owned by a value, beyond its own size.
 fn value_heap(v: &Value) -> usize {
     use std::mem::size_of;
-    fn strings<S: AsRef<[u8]>>(cap: usize, elem: usize, items: &[S]) -> usize {
-        cap * elem + items.iter().map(|s| s.as_ref().len()).sum::<usize>()
+    // Names borrowed from the class table own nothing.
+    fn names(v: &Vec<Name>) -> usize {
+        v.capacity() * size_of::<Name>() + v.iter().map(Name::heap_size).sum::<usize>()
     }
     match v {
-        Value::Enum(s) => s.capacity(),
-        Value::BitMask(v) => strings(v.capacity(), size_of::<String>(), v),
+        Value::Enum(s) => s.heap_size(),
+        Value::BitMask(v) => names(v),
         Value::String(s) | Value::Name(s) => s.0.capacity(),
         Value::Image(i) => i.pixels.capacity(),
         Value::MBool(v) => v.capacity(),
@@ -94,12 +95,9 @@ fn value_heap(v: &Value) -> usize {
         Value::MVec3(v) | Value::MColor(v) => v.capacity() * 12,
         Value::MVec4(v) | Value::MRotation(v) | Value::MPlane(v) => v.capacity() * 16,
         Value::MMatrix(v) => v.capacity() * 64,
-        Value::MEnum(v) => strings(v.capacity(), size_of::<String>(), v),
+        Value::MEnum(v) => names(v),
         Value::MBitMask(v) => {
-            v.capacity() * size_of::<Vec<String>>()
-                + v.iter()
-                    .map(|m| strings(m.capacity(), size_of::<String>(), m))
-                    .sum::<usize>()
+            v.capacity() * size_of::<Vec<Name>>() + v.iter().map(names).sum::<usize>()
         }
         Value::MString(v) | Value::MName(v) => {
             v.capacity() * size_of::<inventor::IvString>()
@@ -118,18 +116,21 @@ fn document_heap(doc: &Document) -> usize {
         + doc.sources.capacity() * size_of::<inventor::Source>()
         + doc.warnings.capacity() * size_of::<inventor::Warning>();
     for n in &doc.nodes {
-        total += n.class.capacity()
+        total += n.class.heap_size()
             + n.def_name.as_ref().map_or(0, String::capacity)
             + n.fields.capacity() * size_of::<inventor::Field>()
             + n.children.capacity() * size_of::<inventor::NodeId>();
         for f in &n.fields {
-            total += f.name.capacity()
+            total += f.name.heap_size()
                 + value_heap(&f.value)
-                + f.connection.as_ref().map_or(0, |c| c.output.capacity());
+                + f.connection.as_ref().map_or(0, |c| {
+                    size_of::<inventor::Connection>() + c.output.capacity()
+                });
         }
         if let Some(e) = &n.extension {
-            total += (e.declarations.capacity() + e.outputs.capacity())
-                * size_of::<(inventor::FieldType, String)>();
+            total += size_of::<inventor::Extension>()
+                + (e.declarations.capacity() + e.outputs.capacity())
+                    * size_of::<(inventor::FieldType, String)>();
         }
     }
     for s in &doc.sources {

@@ -30,6 +30,7 @@
 
 use crate::document::{Connection, Document, Extension, Field, Node, NodeId, Span, Warning};
 use crate::error::{ErrorKind, ParseError};
+use crate::name::Name;
 use crate::read::{Context, SourceInfo};
 use crate::schema::{self, FieldSpec, NodeClass};
 use crate::value::{FieldType, Image, IvString, Value};
@@ -453,31 +454,34 @@ impl<'a> Lexer<'a> {
 
     /// An enum or bitmask value name, checked against the field's names (an empty table, as
     /// extension fields have, accepts any identifier, as SGI does).
-    fn enum_name(&mut self, field: &str, enums: &[(String, i32)]) -> R<String> {
+    fn enum_name(&mut self, field: &str, enums: Enums) -> R<Name> {
         self.skip_ws();
         let at = self.pos;
         let Some(id) = self.ident() else {
-            let names: Vec<&str> = enums.iter().map(|(n, _)| n.as_str()).collect();
+            let names: Vec<&str> = enums.list().iter().map(|(n, _)| n.as_str()).collect();
             return Err(self.expected_at(
                 at,
                 format!("a value name for field `{field}` ({})", names.join(", ")),
             ));
         };
-        if !enums.is_empty() && !enums.iter().any(|(n, _)| n == id) {
+        if let Some(name) = enums.find(id) {
+            return Ok(name);
+        }
+        if !enums.list().is_empty() {
             return Err(failure(
                 at,
                 ErrorKind::UnknownEnum {
                     field: field.to_string(),
                     value: id.to_string(),
-                    expected: enums.iter().map(|(n, _)| n.clone()).collect(),
+                    expected: enums.list().iter().map(|(n, _)| n.clone()).collect(),
                 },
             ));
         }
-        Ok(id.to_string())
+        Ok(Name::from(id))
     }
 
     /// `NAME` or `( A | B | ... )`.
-    fn bitmask(&mut self, field: &str, enums: &[(String, i32)]) -> R<Vec<String>> {
+    fn bitmask(&mut self, field: &str, enums: Enums) -> R<Vec<Name>> {
         if !self.eat(b'(') {
             return Ok(vec![self.enum_name(field, enums)?]);
         }
@@ -655,7 +659,7 @@ impl<'a> Lexer<'a> {
 
     /// A value of any type but the node types (those need the document; see
     /// [`Reader::value`]).
-    fn plain_value(&mut self, ty: FieldType, field: &str, enums: &[(String, i32)]) -> R<Value> {
+    fn plain_value(&mut self, ty: FieldType, field: &str, enums: Enums) -> R<Value> {
         use FieldType::*;
         Ok(match ty {
             SFBool => Value::Bool(self.bool()?),
@@ -735,7 +739,7 @@ pub fn parse_value_text(
                     return Err(lx.expected("`NULL` or `[ ]` (node values need a file)"));
                 }
             }
-            _ => lx.plain_value(ty, "value", enums)?,
+            _ => lx.plain_value(ty, "value", Enums::Borrowed(enums))?,
         };
         if lx.peek().is_some() {
             return Err(lx.expected("the end of the value"));
@@ -743,6 +747,73 @@ pub fn parse_value_text(
         Ok(v)
     })();
     result.map_err(|f| into_parse_error(*f, bytes))
+}
+
+/// The enum or bitmask names a field accepts (empty: any identifier).
+#[derive(Clone, Copy)]
+enum Enums<'e> {
+    /// A table that lives for the whole program (the class table's): values borrow its text.
+    Static(&'static [(String, i32)]),
+    /// Any other table: values copy their text.
+    Borrowed(&'e [(String, i32)]),
+}
+
+impl Enums<'_> {
+    const NONE: Enums<'static> = Enums::Static(&[]);
+
+    fn list(&self) -> &[(String, i32)] {
+        match *self {
+            Enums::Static(l) => l,
+            Enums::Borrowed(l) => l,
+        }
+    }
+
+    /// The value called `id`, if the table has it.
+    fn find(&self, id: &str) -> Option<Name> {
+        match *self {
+            Enums::Static(l) => l
+                .iter()
+                .find(|(n, _)| n == id)
+                .map(|(n, _)| Name::from_static(n)),
+            Enums::Borrowed(l) => l
+                .iter()
+                .find(|(n, _)| n == id)
+                .map(|(n, _)| Name::from(&**n)),
+        }
+    }
+}
+
+/// LightModel `model`'s names in a V1.0 file: 2.1's plus `DEPTH` (upgraded to a fog).
+fn v1_light_models() -> &'static [(String, i32)] {
+    static TABLE: std::sync::OnceLock<Vec<(String, i32)>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut enums = schema::class("LightModel")
+            .and_then(|c| c.field("model"))
+            .map(|f| f.enums.clone())
+            .unwrap_or_default();
+        enums.push(("DEPTH".to_string(), 2));
+        enums
+    })
+}
+
+/// ShapeHints `hints`' names in a V1.0 file.
+fn v1_shape_hints() -> &'static [(String, i32)] {
+    static TABLE: std::sync::OnceLock<Vec<(String, i32)>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let names = [
+            "SOLID",
+            "ORDERED",
+            "CONVEX",
+            "SURFACE",
+            "UNORDERED",
+            "CONCAVE",
+        ];
+        names
+            .iter()
+            .zip(0..)
+            .map(|(n, i)| (n.to_string(), 1 << i))
+            .collect()
+    })
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1053,12 +1124,12 @@ impl Reader<'_, '_, '_> {
         &mut self,
         start: usize,
         def: Option<Vec<u8>>,
-        class: &str,
-        ext: Option<Extension>,
+        class: Name,
+        ext: Option<Box<Extension>>,
     ) -> NodeId {
         let def_name = def.as_deref().and_then(|n| self.def_name(n));
         let id = self.push(Node {
-            class: class.to_string(),
+            class,
             def_name,
             fields: Vec::new(),
             children: Vec::new(),
@@ -1072,7 +1143,7 @@ impl Reader<'_, '_, '_> {
     }
 
     /// Stores what was read into the placeholder and closes it.
-    fn finish_node(&mut self, id: NodeId, start: usize, body: Body, ext: Option<Extension>) {
+    fn finish_node(&mut self, id: NodeId, start: usize, body: Body, ext: Option<Box<Extension>>) {
         let span = self.span(start);
         if let Some(node) = self.doc.nodes.get_mut(id.index()) {
             node.fields = body.fields;
@@ -1088,7 +1159,7 @@ impl Reader<'_, '_, '_> {
     }
 
     fn builtin(&mut self, start: usize, def: Option<Vec<u8>>, cls: &'static NodeClass) -> R<Got> {
-        let id = self.start_node(start, def, &cls.name, None);
+        let id = self.start_node(start, def, Name::from_static(&cls.name), None);
         // Built-in nodes may describe their fields too: checked, then ignored. A declared
         // field the class lacks is read by its declared type and dropped with a warning.
         let mut extra = Vec::new();
@@ -1131,7 +1202,7 @@ impl Reader<'_, '_, '_> {
             is_engine: false,
             outputs: Vec::new(),
         };
-        let id = self.start_node(start, def, class, Some(ext.clone()));
+        let id = self.start_node(start, def, Name::from(class), Some(Box::new(ext.clone())));
         while let Some(kw) = self.decl_keyword() {
             let decls = self.declarations()?;
             match kw {
@@ -1154,7 +1225,7 @@ impl Reader<'_, '_, '_> {
             &[],
             &mut body,
         )?;
-        self.finish_node(id, start, body, Some(ext));
+        self.finish_node(id, start, body, Some(Box::new(ext)));
         Ok(Got::Node(id))
     }
 
@@ -1205,19 +1276,22 @@ impl Reader<'_, '_, '_> {
                 if let Some((ty, spec)) = found {
                     self.lx.ident();
                     let enums = self.enums_for(class, name, spec);
-                    let field = self.field(at, name, ty, &enums, spec)?;
+                    // Built-in fields borrow their name from the class table.
+                    let field_name = spec
+                        .map_or_else(|| Name::from(name), |s| Name::from_static(s.name.as_str()));
+                    let field = self.field(at, field_name, ty, enums, spec)?;
                     put(&mut body.fields, field);
                     continue;
                 }
                 if let Some((ty, enums)) = self.v1_field(class, name) {
                     self.lx.ident();
-                    let field = self.field(at, name, ty, &enums, None)?;
+                    let field = self.field(at, Name::from(name), ty, enums, None)?;
                     put(&mut body.fields, field);
                     continue;
                 }
                 if let Some(&(ty, _)) = extra.iter().find(|(_, n)| n == name) {
                     self.lx.ident();
-                    self.field(at, name, ty, &[], None)?;
+                    self.field(at, Name::from(name), ty, Enums::NONE, None)?;
                     continue;
                 }
                 if self.v1 && !(has_children && self.starts_child()) {
@@ -1251,33 +1325,28 @@ impl Reader<'_, '_, '_> {
     }
 
     /// The enum names a field accepts: the schema's, plus V1.0's `DEPTH` lighting model.
-    fn enums_for(&self, class: &str, field: &str, spec: Option<&FieldSpec>) -> Vec<(String, i32)> {
-        let mut enums = spec.map(|s| s.enums.clone()).unwrap_or_default();
+    fn enums_for(
+        &self,
+        class: &str,
+        field: &str,
+        spec: Option<&'static FieldSpec>,
+    ) -> Enums<'static> {
         if self.v1 && class == "LightModel" && field == "model" {
-            enums.push(("DEPTH".to_string(), 2));
+            return Enums::Static(v1_light_models());
         }
-        enums
+        spec.map_or(Enums::NONE, |s| Enums::Static(&s.enums))
     }
 
     /// V1.0 fields that [`Self::upgrade_v1`] turns into 2.1 fields: their type and names.
-    fn v1_field(&self, class: &str, field: &str) -> Option<(FieldType, Vec<(String, i32)>)> {
+    fn v1_field(&self, class: &str, field: &str) -> Option<(FieldType, Enums<'static>)> {
         if !self.v1 {
             return None;
         }
         match (class, field) {
             ("ShapeHints", "hints") => {
-                let names = [
-                    "SOLID",
-                    "ORDERED",
-                    "CONVEX",
-                    "SURFACE",
-                    "UNORDERED",
-                    "CONCAVE",
-                ];
-                let enums = names.iter().zip(0..).map(|(n, i)| (n.to_string(), 1 << i));
-                Some((FieldType::SFBitMask, enums.collect()))
+                Some((FieldType::SFBitMask, Enums::Static(v1_shape_hints())))
             }
-            ("PackedColor", "rgba") => Some((FieldType::MFUInt32, Vec::new())),
+            ("PackedColor", "rgba") => Some((FieldType::MFUInt32, Enums::NONE)),
             _ => None,
         }
     }
@@ -1349,9 +1418,9 @@ impl Reader<'_, '_, '_> {
     fn field(
         &mut self,
         at: usize,
-        name: &str,
+        name: Name,
         ty: FieldType,
-        enums: &[(String, i32)],
+        enums: Enums,
         spec: Option<&FieldSpec>,
     ) -> R<Field> {
         let mut end = self.lx.pos;
@@ -1361,7 +1430,7 @@ impl Reader<'_, '_, '_> {
                 (default, true)
             }
             _ => {
-                let v = self.value(ty, name, enums)?;
+                let v = self.value(ty, &name, enums)?;
                 end = self.lx.pos;
                 (v, false)
             }
@@ -1371,14 +1440,14 @@ impl Reader<'_, '_, '_> {
             end = self.lx.pos;
         }
         let connection = if self.lx.eat(b'=') {
-            let c = self.connection(name)?;
+            let c = self.connection(&name)?;
             end = self.lx.pos;
             c
         } else {
             None
         };
         Ok(Field {
-            name: name.to_string(),
+            name,
             ty,
             value,
             ignored,
@@ -1388,7 +1457,7 @@ impl Reader<'_, '_, '_> {
         })
     }
 
-    fn value(&mut self, ty: FieldType, name: &str, enums: &[(String, i32)]) -> R<Value> {
+    fn value(&mut self, ty: FieldType, name: &str, enums: Enums) -> R<Value> {
         use FieldType::*;
         match ty {
             SFNode | SFPath | SFEngine => Ok(Value::Node(match self.node(Mode::Value)? {
@@ -1436,7 +1505,7 @@ impl Reader<'_, '_, '_> {
 
     /// Reads `source . output` after a field's `=` (spec §2.8). The connection is recorded,
     /// with a warning, and never evaluated; one whose source was skipped is dropped.
-    fn connection(&mut self, field: &str) -> R<Option<Connection>> {
+    fn connection(&mut self, field: &str) -> R<Option<Box<Connection>>> {
         self.lx.skip_ws();
         let at = self.lx.pos;
         let got = self.node(Mode::Connection)?;
@@ -1456,10 +1525,10 @@ impl Reader<'_, '_, '_> {
             ),
         );
         Ok(match got {
-            Got::Node(source) => Some(Connection {
+            Got::Node(source) => Some(Box::new(Connection {
                 source,
                 output: output.to_string(),
-            }),
+            })),
             Got::Null | Got::Skipped => {
                 self.warn(
                     at,
@@ -1538,9 +1607,9 @@ impl Reader<'_, '_, '_> {
                 ];
                 for (k, (name, value)) in new.into_iter().enumerate() {
                     let f = Field {
-                        name: name.to_string(),
+                        name: Name::from_static(name),
                         ty: FieldType::SFEnum,
-                        value: Value::Enum(value.to_string()),
+                        value: Value::Enum(Name::from_static(value)),
                         ignored: false,
                         is_default: false,
                         connection: None,
@@ -1563,7 +1632,7 @@ impl Reader<'_, '_, '_> {
                         *x = x.swap_bytes();
                     }
                 }
-                f.name = "orderedRGBA".to_string();
+                f.name = Name::from_static("orderedRGBA");
                 f.connection = None;
                 if let Some(old) = fields.iter_mut().find(|o| o.name == "orderedRGBA") {
                     *old = f;
@@ -1579,8 +1648,8 @@ impl Reader<'_, '_, '_> {
                     return;
                 }
                 let span = model.span;
-                let field = |name: &str, ty, value| Field {
-                    name: name.to_string(),
+                let field = |name: &'static str, ty, value| Field {
+                    name: Name::from_static(name),
                     ty,
                     value,
                     ignored: false,
@@ -1589,11 +1658,15 @@ impl Reader<'_, '_, '_> {
                     span,
                 };
                 *fields = vec![
-                    field("fogType", FieldType::SFEnum, Value::Enum("HAZE".into())),
+                    field(
+                        "fogType",
+                        FieldType::SFEnum,
+                        Value::Enum(Name::from_static("HAZE")),
+                    ),
                     field("fogColor", FieldType::SFColor, Value::Color([0.0; 3])),
                 ];
                 if let Some(node) = self.doc.nodes.get_mut(id.index()) {
-                    node.class = "Environment".to_string();
+                    node.class = Name::from_static("Environment");
                 }
             }
             _ => {}

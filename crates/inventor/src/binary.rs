@@ -12,6 +12,7 @@
 
 use crate::document::{Connection, Document, Extension, Field, Node, NodeId, Span, Warning};
 use crate::error::{ErrorKind, ParseError};
+use crate::name::Name;
 use crate::read::{Context, SourceInfo};
 use crate::schema::{self, FieldSpec, NodeClass};
 use crate::value::{FieldType, Image, IvString, Value};
@@ -365,8 +366,12 @@ impl<'r> Reader<'r, '_> {
         } else {
             (None, start, name)
         };
-        let class = match std::str::from_utf8(class_bytes) {
-            Ok(t) if is_ident(class_bytes) => t,
+        // Built-in classes (abstract ones too) are looked up by their bytes: their names are
+        // identifiers, so the check and the copy are needed only for names the table lacks.
+        let table_class = schema::class_bytes(class_bytes);
+        let class: &'r str = match (table_class, std::str::from_utf8(class_bytes)) {
+            (Some(c), _) => c.name.as_str(),
+            (None, Ok(t)) if is_ident(class_bytes) => t,
             _ => {
                 return Err(self.expected(
                     class_at,
@@ -380,7 +385,7 @@ impl<'r> Reader<'r, '_> {
             }
         };
         self.ctx.enter().map_err(|kind| fail(start, kind))?;
-        let result = self.node_body(start, def, class_at, class);
+        let result = self.node_body(start, def, class_at, class, table_class);
         self.ctx.leave();
         result.map(Some)
     }
@@ -411,6 +416,7 @@ impl<'r> Reader<'r, '_> {
         def: Option<&'r [u8]>,
         class_at: usize,
         class: &'r str,
+        table_class: Option<&'static NodeClass>,
     ) -> Res<NodeId> {
         let io_at = self.pos;
         let io_flags = if self.v21 {
@@ -428,7 +434,7 @@ impl<'r> Reader<'r, '_> {
             ));
         }
         // Abstract classes cannot be instantiated; SGI reads them as unknown nodes.
-        let builtin = schema::class(class).filter(|c| !c.is_abstract);
+        let builtin = table_class.filter(|c| !c.is_abstract);
 
         if !self.v21 && builtin.is_none() {
             // V2.0 extension: the keyword "fields" (or "inputs" for an engine) first.
@@ -458,7 +464,10 @@ impl<'r> Reader<'r, '_> {
         // Pre-order: the node gets its id before anything inside it (spec task: ids follow
         // file order, as in the ASCII reader).
         let id = self.doc.push(Node {
-            class: class.to_string(),
+            class: match table_class {
+                Some(c) => Name::from_static(c.name.as_str()),
+                None => Name::from(class),
+            },
             def_name: def.map(|d| String::from_utf8_lossy(d).into_owned()),
             fields: Vec::new(),
             children: Vec::new(),
@@ -584,10 +593,12 @@ impl<'r> Reader<'r, '_> {
             }
         }
 
-        let extension = builtin.is_none().then(|| Extension {
-            declarations,
-            is_engine: false,
-            outputs: Vec::new(),
+        let extension = builtin.is_none().then(|| {
+            Box::new(Extension {
+                declarations,
+                is_engine: false,
+                outputs: Vec::new(),
+            })
         });
         let end = self.pos;
         if let Some(node) = self.doc.nodes.get_mut(id.index()) {
@@ -631,24 +642,26 @@ impl<'r> Reader<'r, '_> {
     #[inline(never)]
     fn field(&mut self, class: &str, table: Class) -> Res<Option<(usize, Field)>> {
         let at = self.pos;
-        let name = self.ident(|| format!("a field name of `{class}`"))?;
-        let (index, ty, spec) = match table {
-            Class::Builtin(c) => match c.fields.iter().position(|f| f.name == name) {
-                Some(i) => (i, c.fields[i].ty, c.fields.get(i)),
-                None => {
-                    let names: Vec<&str> = c.fields.iter().map(|f| f.name.as_str()).collect();
-                    return Err(self.unknown_field(at, class, &names, name));
-                }
-            },
-            Class::Extension(decls) => match decls.iter().position(|(_, n)| n == name) {
-                Some(i) => (i, decls[i].0, None),
-                None => {
-                    let names: Vec<&str> = decls.iter().map(|(_, n)| n.as_str()).collect();
-                    return Err(self.unknown_field(at, class, &names, name));
-                }
-            },
+        let bytes = self.string()?;
+        // Looked up by bytes: a name found in the table or the declarations is an identifier
+        // already, and a built-in one is borrowed from the table rather than copied.
+        let found = match table {
+            Class::Builtin(c) => c
+                .fields
+                .iter()
+                .enumerate()
+                .find(|(_, f)| f.name.as_bytes() == bytes)
+                .map(|(i, f)| (i, f.ty, Some(f), Name::from_static(f.name.as_str()))),
+            Class::Extension(decls) => decls
+                .iter()
+                .enumerate()
+                .find(|(_, (_, n))| n.as_bytes() == bytes)
+                .map(|(i, (ty, n))| (i, *ty, None, Name::from(n.as_str()))),
         };
-        let value = self.value(ty, spec, name)?;
+        let Some((index, ty, spec, name)) = found else {
+            return Err(self.unknown_field_bytes(at, class, table, bytes));
+        };
+        let value = self.value(ty, spec, &name)?;
         let flags_at = self.pos;
         let flags = self.u32()?;
         if flags & !(FIELD_IGNORED | FIELD_CONNECTED | FIELD_DEFAULT) != 0 {
@@ -670,10 +683,10 @@ impl<'r> Reader<'r, '_> {
                 ),
                 location: self.location(at),
             });
-            Some(Connection {
+            Some(Box::new(Connection {
                 source,
                 output: output.to_string(),
-            })
+            }))
         } else {
             None
         };
@@ -685,7 +698,7 @@ impl<'r> Reader<'r, '_> {
         Ok(Some((
             index,
             Field {
-                name: name.to_string(),
+                name,
                 ty,
                 value,
                 ignored,
@@ -694,6 +707,27 @@ impl<'r> Reader<'r, '_> {
                 span: Span::new(self.src.id, at, self.pos),
             },
         )))
+    }
+
+    /// The error for a field name that `table` lacks: not an identifier, or not a field.
+    #[cold]
+    #[inline(never)]
+    fn unknown_field_bytes(
+        &self,
+        at: usize,
+        class: &str,
+        table: Class,
+        found: &[u8],
+    ) -> Box<ParseError> {
+        let found = match std::str::from_utf8(found) {
+            Ok(t) if is_ident(found) => t,
+            _ => return self.expected(at, format!("a field name of `{class}`"), show(found)),
+        };
+        let names: Vec<&str> = match table {
+            Class::Builtin(c) => c.fields.iter().map(|f| f.name.as_str()).collect(),
+            Class::Extension(decls) => decls.iter().map(|(_, n)| n.as_str()).collect(),
+        };
+        self.unknown_field(at, class, &names, found)
     }
 
     #[inline(never)]
@@ -720,7 +754,12 @@ impl<'r> Reader<'r, '_> {
 
     /// One value of type `ty` (spec §3.6). `spec` gives the enum names of built-in fields.
     #[inline(never)]
-    fn value(&mut self, ty: FieldType, spec: Option<&FieldSpec>, field: &str) -> Res<Value> {
+    fn value(
+        &mut self,
+        ty: FieldType,
+        spec: Option<&'static FieldSpec>,
+        field: &str,
+    ) -> Res<Value> {
         use FieldType::*;
         let what = || format!("number of values of {} field `{field}`", ty.name());
         Ok(match ty {
@@ -739,7 +778,7 @@ impl<'r> Reader<'r, '_> {
             SFUInt32 | SFULong => Value::UInt32(self.u32()?),
             SFBool => Value::Bool(self.bool(field)?),
             SFTime => Value::Time(self.f64()?),
-            SFEnum => Value::Enum(self.enum_name(spec, field)?.to_string()),
+            SFEnum => Value::Enum(self.enum_name(spec, field)?),
             SFBitMask => Value::BitMask(self.bitmask(spec, field)?),
             SFString => Value::String(IvString(self.string()?.to_vec())),
             SFName => Value::Name(IvString(self.string()?.to_vec())),
@@ -787,7 +826,7 @@ impl<'r> Reader<'r, '_> {
                 let n = self.count(MIN_STRING, what)?;
                 let mut v = Vec::with_capacity(n.min(MAX_PREALLOC));
                 for _ in 0..n {
-                    v.push(self.enum_name(spec, field)?.to_string());
+                    v.push(self.enum_name(spec, field)?);
                 }
                 Value::MEnum(v)
             }
@@ -860,30 +899,47 @@ impl<'r> Reader<'r, '_> {
     }
 
     /// An enum value: its name as a string, checked against the field's names when known.
-    fn enum_name(&mut self, spec: Option<&FieldSpec>, field: &str) -> Res<&'r str> {
+    fn enum_name(&mut self, spec: Option<&'static FieldSpec>, field: &str) -> Res<Name> {
         let at = self.pos;
-        let name = self.ident(|| format!("an enum value name for field `{field}`"))?;
-        self.check_enum(at, spec, field, name)?;
-        Ok(name)
+        let s = self.string()?;
+        self.enum_text(at, spec, field, s, || {
+            format!("an enum value name for field `{field}`")
+        })
     }
 
-    fn check_enum(&self, at: usize, spec: Option<&FieldSpec>, field: &str, name: &str) -> Res<()> {
+    /// The name of an enum or bitmask value `s`: the table's text when the field has enum
+    /// names (an error when `s` is not one of them), else `s` itself if it is an identifier.
+    fn enum_text(
+        &self,
+        at: usize,
+        spec: Option<&'static FieldSpec>,
+        field: &str,
+        s: &[u8],
+        what: impl FnOnce() -> String,
+    ) -> Res<Name> {
+        if let Some(t) = spec.and_then(|sp| sp.enum_text(s)) {
+            return Ok(Name::from_static(t));
+        }
+        let name = match std::str::from_utf8(s) {
+            Ok(t) if is_ident(s) => t,
+            _ => return Err(self.expected(at, what(), show(s))),
+        };
         match spec {
-            Some(s) if !s.enums.is_empty() && s.enum_value(name).is_none() => Err(fail(
+            Some(sp) if !sp.enums.is_empty() => Err(fail(
                 at,
                 ErrorKind::UnknownEnum {
                     field: field.into(),
                     value: name.into(),
-                    expected: s.enums.iter().map(|(n, _)| n.clone()).collect(),
+                    expected: sp.enums.iter().map(|(n, _)| n.clone()).collect(),
                 },
             )),
-            _ => Ok(()),
+            _ => Ok(Name::from(name)),
         }
     }
 
     /// A bitmask: names until an empty string (spec §3.6).
     #[inline(never)]
-    fn bitmask(&mut self, spec: Option<&FieldSpec>, field: &str) -> Res<Vec<String>> {
+    fn bitmask(&mut self, spec: Option<&'static FieldSpec>, field: &str) -> Res<Vec<Name>> {
         let mut names = Vec::new();
         loop {
             // Each round consumes at least one word, so this ends at the end of the data.
@@ -892,20 +948,9 @@ impl<'r> Reader<'r, '_> {
             if s.is_empty() {
                 return Ok(names);
             }
-            let name = match std::str::from_utf8(s) {
-                Ok(t) if is_ident(s) => t,
-                _ => {
-                    return Err(self.expected(
-                        at,
-                        format!(
-                        "a bitmask value name for field `{field}` (or an empty string to end it)"
-                    ),
-                        show(s),
-                    ))
-                }
-            };
-            self.check_enum(at, spec, field, name)?;
-            names.push(name.to_string());
+            names.push(self.enum_text(at, spec, field, s, || {
+                format!("a bitmask value name for field `{field}` (or an empty string to end it)")
+            })?);
         }
     }
 

@@ -4,6 +4,7 @@
 //! appears twice among its parents' children (the graph is a DAG). Only fields that were written
 //! in the file are stored, in the order written; [`crate::schema`] gives the defaults of the rest.
 
+use crate::name::Name;
 use crate::value::{FieldType, Value};
 
 /// Index of a node in [`Document::nodes`].
@@ -100,7 +101,8 @@ pub struct Connection {
 /// A field as written in the file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Field {
-    pub name: String,
+    /// The field name; built-in fields borrow it from the class table.
+    pub name: Name,
     pub ty: FieldType,
     /// The value. For an ASCII `field ~` without a value this is the field's default (and
     /// [`Field::is_default`] is set), exactly as the binary format stores it.
@@ -109,7 +111,8 @@ pub struct Field {
     pub ignored: bool,
     /// The binary DEFAULT flag (0x4), or an ASCII `~` with no value: the value equals the default.
     pub is_default: bool,
-    pub connection: Option<Connection>,
+    /// Boxed: connections are rare, and a smaller `Field` is cheaper to build and move.
+    pub connection: Option<Box<Connection>>,
     pub span: Span,
 }
 
@@ -127,8 +130,9 @@ pub struct Extension {
 /// A node: class, optional DEF name, written fields and children.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Node {
-    /// Class name without the `So` prefix (`"Separator"`), after any V1.0 upgrade.
-    pub class: String,
+    /// Class name without the `So` prefix (`"Separator"`), after any V1.0 upgrade; built-in
+    /// classes borrow it from the class table.
+    pub class: Name,
     /// The DEF name as written (the full string, `A+0` included).
     pub def_name: Option<String>,
     /// Fields in the order written. A field written twice is kept once, with the last value.
@@ -136,8 +140,9 @@ pub struct Node {
     /// Children of group nodes, the hidden children of extension nodes, and for a `File` node
     /// the top-level nodes of the included file.
     pub children: Vec<NodeId>,
-    /// Set for classes that are not built in.
-    pub extension: Option<Extension>,
+    /// Set for classes that are not built in. Boxed: few nodes have one, and a smaller `Node`
+    /// is cheaper to build and move.
+    pub extension: Option<Box<Extension>>,
     pub span: Span,
 }
 

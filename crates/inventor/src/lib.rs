@@ -18,6 +18,7 @@ pub mod ascii;
 pub mod binary;
 mod document;
 mod error;
+mod name;
 mod read;
 pub mod schema;
 mod value;
@@ -28,6 +29,7 @@ pub use document::{
     SourceId, Span, Warning,
 };
 pub use error::{ErrorKind, Location, ParseError};
+pub use name::Name;
 pub use read::{parse, parse_named, read_file, ReadOptions};
 pub use value::{FieldType, Image, IvString, Value, IDENTITY};
 pub use write::write_ascii;

@@ -7,6 +7,7 @@
 
 use crate::value::{FieldType, Value};
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
 use std::sync::OnceLock;
 
 /// One field of a built-in class.
@@ -40,6 +41,14 @@ impl FieldSpec {
     /// The number of an enum or bitmask value name.
     pub fn enum_value(&self, name: &str) -> Option<i32> {
         self.enums.iter().find(|(n, _)| n == name).map(|&(_, v)| v)
+    }
+
+    /// The table's own text of the enum or bitmask value name spelled `name`, if it is one.
+    pub(crate) fn enum_text(&self, name: &[u8]) -> Option<&str> {
+        self.enums
+            .iter()
+            .find(|(n, _)| n.as_bytes() == name)
+            .map(|(n, _)| n.as_str())
     }
 }
 
@@ -75,7 +84,45 @@ impl NodeClass {
 
 struct Schema {
     classes: Vec<NodeClass>,
-    by_name: HashMap<String, usize>,
+    /// Keyed by the name's bytes, so that the binary reader can look a class up before it
+    /// has checked that the bytes are text.
+    by_name: HashMap<Box<[u8]>, usize, BuildHasherDefault<NameHasher>>,
+}
+
+/// A hasher for short names (FxHash's word-at-a-time multiply-rotate): readers look up a
+/// class for every node, and SipHash's flood resistance buys nothing for a fixed key set.
+#[derive(Default)]
+struct NameHasher(u64);
+
+impl Hasher for NameHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        let mut chunks = bytes.chunks_exact(8);
+        for c in &mut chunks {
+            let mut w = [0u8; 8];
+            w.copy_from_slice(c);
+            self.add(u64::from_le_bytes(w));
+        }
+        let rest = chunks.remainder();
+        if !rest.is_empty() {
+            let mut w = [0u8; 8];
+            w[..rest.len()].copy_from_slice(rest);
+            self.add(u64::from_le_bytes(w));
+        }
+    }
+
+    fn write_usize(&mut self, n: usize) {
+        self.add(n as u64);
+    }
+
+    fn finish(&self) -> u64 {
+        self.0
+    }
+}
+
+impl NameHasher {
+    fn add(&mut self, w: u64) {
+        self.0 = (self.0.rotate_left(5) ^ w).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
 }
 
 static SCHEMA: OnceLock<Schema> = OnceLock::new();
@@ -125,7 +172,7 @@ fn schema() -> &'static Schema {
         let by_name = classes
             .iter()
             .enumerate()
-            .map(|(i, c)| (c.name.clone(), i))
+            .map(|(i, c)| (Box::from(c.name.as_bytes()), i))
             .collect();
         Schema { classes, by_name }
     })
@@ -133,8 +180,13 @@ fn schema() -> &'static Schema {
 
 /// The built-in class called `name` (without the `So` prefix), if there is one.
 pub fn class(name: &str) -> Option<&'static NodeClass> {
+    class_bytes(name.as_bytes())
+}
+
+/// [`class`] by the name's bytes (the binary reader looks up before it checks for text).
+pub(crate) fn class_bytes(name: &[u8]) -> Option<&'static NodeClass> {
     let s = schema();
-    s.by_name.get(name).map(|&i| &s.classes[i])
+    s.by_name.get(name).and_then(|&i| s.classes.get(i))
 }
 
 /// Every built-in class, in table order.

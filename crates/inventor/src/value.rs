@@ -5,6 +5,7 @@
 //! ([`crate::schema`]) or from an extension node's `fields [ ... ]` declaration.
 
 use crate::document::NodeId;
+use crate::name::Name;
 
 macro_rules! field_types {
     ($($name:ident),* $(,)?) => {
@@ -123,9 +124,9 @@ pub enum Value {
     /// 16 values row by row, as written (Inventor's row-vector layout: translation in row 4).
     Matrix([f32; 16]),
     /// The enum value's name as written, e.g. `PER_VERTEX_INDEXED`.
-    Enum(String),
+    Enum(Name),
     /// The names ORed together, in the order written (`( SIDES | TOP )`).
-    BitMask(Vec<String>),
+    BitMask(Vec<Name>),
     String(IvString),
     Name(IvString),
     Image(Image),
@@ -144,8 +145,8 @@ pub enum Value {
     MRotation(Vec<[f32; 4]>),
     MPlane(Vec<[f32; 4]>),
     MMatrix(Vec<[f32; 16]>),
-    MEnum(Vec<String>),
-    MBitMask(Vec<Vec<String>>),
+    MEnum(Vec<Name>),
+    MBitMask(Vec<Vec<Name>>),
     MString(Vec<IvString>),
     MName(Vec<IvString>),
     /// `MFNode` (and `MFPath`, `MFEngine`): `None` entries are `NULL`.
@@ -169,7 +170,7 @@ impl Value {
             SFRotation => Value::Rotation([0.0, 0.0, 1.0, 0.0]),
             SFPlane => Value::Plane([0.0, 0.0, 1.0, 0.0]),
             SFMatrix => Value::Matrix(IDENTITY),
-            SFEnum => Value::Enum(String::new()),
+            SFEnum => Value::Enum(Name::default()),
             SFBitMask => Value::BitMask(Vec::new()),
             SFString => Value::String(IvString::default()),
             SFName => Value::Name(IvString::default()),

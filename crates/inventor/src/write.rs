@@ -24,6 +24,7 @@
 //! `SoField::shouldWrite` skips them too); they carry no information.
 
 use crate::document::{Document, Field, Node, NodeId};
+use crate::name::Name;
 use crate::value::{FieldType, Image, IvString, Value};
 use std::collections::{HashMap, HashSet};
 
@@ -425,7 +426,7 @@ impl Writer<'_> {
         self.str("]");
     }
 
-    fn bitmask(&mut self, names: &[String]) {
+    fn bitmask(&mut self, names: &[Name]) {
         match names {
             [one] => self.str(one),
             _ => {
@@ -746,17 +747,17 @@ mod tests {
             vec![field("radius", FieldType::SFFloat, Value::Float(2.0))],
             vec![],
         );
-        ext.extension = Some(Extension {
+        ext.extension = Some(Box::new(Extension {
             declarations: vec![(FieldType::SFFloat, "radius".into())],
             is_engine: false,
             outputs: vec![],
-        });
+        }));
         let ext = doc.push(ext);
         let mut tr = field("translation", FieldType::SFVec3f, Value::Vec3([0.0; 3]));
-        tr.connection = Some(Connection {
+        tr.connection = Some(Box::new(Connection {
             source: file,
             output: "name".into(),
-        });
+        }));
         let t = doc.push(node("Transform", vec![tr], vec![]));
         doc.roots = vec![file, ext, t];
         let s = text(&doc);

@@ -846,6 +846,18 @@ fn enums_and_bitmasks() {
         &Value::BitMask(vec!["BOTTOM".into()])
     );
     assert_eq!(value(&d, 3, "parts"), &Value::BitMask(vec!["SIDES".into()]));
+    // Built-in class, field and enum names are borrowed from the class table, not copied.
+    for n in &d.nodes {
+        assert!(n.class.is_static(), "{}", n.class);
+        for f in &n.fields {
+            assert!(f.name.is_static(), "{}", f.name);
+            match &f.value {
+                Value::Enum(e) => assert!(e.is_static(), "{e}"),
+                Value::BitMask(b) => assert!(b.iter().all(|e| e.is_static()), "{b:?}"),
+                v => panic!("{v:?}"),
+            }
+        }
+    }
 
     let e = err("Separator {\n  DrawStyle { style DOTTED }\n}");
     assert_eq!(
@@ -1214,7 +1226,7 @@ fn v1_shape_hints() {
           ShapeHints { hints SURFACE } ShapeHints { creaseAngle 1 }",
     )
     .unwrap();
-    let names = |i: usize| -> Vec<(String, Value)> {
+    let names = |i: usize| -> Vec<(inventor::Name, Value)> {
         root(&d, i)
             .fields
             .iter()

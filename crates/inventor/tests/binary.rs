@@ -434,6 +434,16 @@ fn example_3_7_extension_def_use_bitmask() {
         Some(&Value::BitMask(vec!["SIDES".into(), "TOP".into()]))
     );
     assert!(node(&doc, 3).extension.is_none());
+    // Names the class table knows are borrowed from it (no allocation); the rest are owned.
+    assert!(sep.class.is_static() && node(&doc, 3).class.is_static());
+    assert!(!my.class.is_static());
+    assert!(my.fields.iter().all(|f| !f.name.is_static()));
+    let parts = node(&doc, 3).field("parts").unwrap();
+    assert!(parts.name.is_static());
+    match &parts.value {
+        Value::BitMask(names) => assert!(names.iter().all(|n| n.is_static())),
+        v => panic!("{v:?}"),
+    }
 }
 
 impl Bin {

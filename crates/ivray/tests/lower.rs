@@ -1448,7 +1448,7 @@ fn budgets_are_checked_before_expanding() {
 
 fn bare(class: &str, children: Vec<NodeId>) -> Node {
     Node {
-        class: class.to_string(),
+        class: class.into(),
         def_name: Some("LOOP".to_string()),
         fields: Vec::new(),
         children,

@@ -105,7 +105,7 @@ impl<'a> Estimator<'a> {
         if self.on_path[i] {
             let node = &self.doc.nodes[i];
             return Err(LowerError::Cycle {
-                class: node.class.clone(),
+                class: node.class.to_string(),
                 name: node.name().map(str::to_string),
             });
         }
