@@ -86,6 +86,10 @@ pub(crate) fn read(
         defs: HashMap::new(),
         open: Vec::new(),
     };
+    // Node records of the samples average 0.7-1.4 KB (earth's, 56 KB); reserving for one per
+    // 512 bytes saves most of the arena's regrowth copies. Pages never written cost nothing,
+    // and the arena is trimmed to size once the read is done (`read::parse_named`).
+    r.doc.nodes.reserve(r.remaining() / 512);
     let mut roots = Vec::new();
     while r.pos < bytes.len() {
         let at = r.pos;
@@ -161,19 +165,45 @@ fn floats_of<const K: usize>(c: &[u8]) -> [f32; K] {
     a
 }
 
-/// Decodes big-endian words of `data` into `out`, one per element, through `f`. This is the
-/// hot loop of big files (MF coordinates, normals, indices): a flat, branch-free pass that
-/// the compiler turns into vector byte swaps.
+/// Decodes big-endian words of `data` into `out`, one per element, through `f`: a flat,
+/// branch-free pass that the compiler turns into vector byte swaps. Used as is for a few
+/// words; [`words_into_fast`] for arrays.
+#[inline(always)]
 fn words_into<T>(out: &mut [T], data: &[u8], f: impl Fn(u32) -> T) {
     for (x, w) in out.iter_mut().zip(data.chunks_exact(4)) {
         *x = f(u32::from_be_bytes([w[0], w[1], w[2], w[3]]));
     }
 }
 
+/// [`words_into`] for arrays, the hot loop of big files (MF coordinates, normals, indices).
+/// The baseline x86-64 target has no byte shuffle, so its byte swap takes a dozen SSE2
+/// instructions per 16 bytes; with SSSE3 (every x86-64 CPU since about 2008, checked at run
+/// time) it is one `pshufb`, and the loop runs 2-3x faster.
+fn words_into_fast<T>(out: &mut [T], data: &[u8], f: impl Fn(u32) -> T) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("ssse3") {
+        // SAFETY: the CPU supports SSSE3 (checked just above), which is all that
+        // `words_into_ssse3` requires; its body is safe code.
+        unsafe { words_into_ssse3(out, data, f) };
+        return;
+    }
+    words_into(out, data, f);
+}
+
+/// [`words_into`] compiled with SSSE3 enabled.
+///
+/// # Safety
+/// The CPU must support SSSE3.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "ssse3")]
+unsafe fn words_into_ssse3<T>(out: &mut [T], data: &[u8], f: impl Fn(u32) -> T) {
+    words_into(out, data, f);
+}
+
 /// `data.len() / 4` words decoded into a new vector.
 fn words_vec<T: Copy + Default>(data: &[u8], f: impl Fn(u32) -> T) -> Vec<T> {
     let mut v = vec![T::default(); data.len() / 4];
-    words_into(&mut v, data, f);
+    words_into_fast(&mut v, data, f);
     v
 }
 
@@ -879,7 +909,7 @@ impl<'r> Reader<'r, '_> {
         let n = self.count(4 * K, what)?;
         let data = self.take(n * 4 * K)?;
         let mut v = vec![[0f32; K]; n];
-        words_into(v.as_flattened_mut(), data, f32::from_bits);
+        words_into_fast(v.as_flattened_mut(), data, f32::from_bits);
         Ok(v)
     }
 
@@ -1074,5 +1104,43 @@ impl<'r> Reader<'r, '_> {
         } else {
             0
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{words_into, words_into_fast};
+
+    /// The run-time dispatched decoder gives exactly what the plain loop gives, at every
+    /// length around the vector widths and for every conversion the reader uses.
+    #[test]
+    fn fast_word_decoding_matches_the_plain_loop() {
+        let data: Vec<u8> = (0..1031u32)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+            .collect();
+        for n in [0, 1, 3, 4, 5, 7, 8, 9, 15, 16, 17, 31, 32, 33, 64, 255, 257] {
+            let bytes = &data[..4 * n];
+            let (mut a, mut b) = (vec![0u32; n], vec![1u32; n]);
+            words_into(&mut a, bytes, |w| w);
+            words_into_fast(&mut b, bytes, |w| w);
+            assert_eq!(a, b, "u32, {n} words");
+            let (mut a, mut b) = (vec![0i32; n], vec![1i32; n]);
+            words_into(&mut a, bytes, |w| w as i16 as i32);
+            words_into_fast(&mut b, bytes, |w| w as i16 as i32);
+            assert_eq!(a, b, "i16, {n} words");
+            let (mut a, mut b) = (vec![0f32; n], vec![1f32; n]);
+            words_into(&mut a, bytes, f32::from_bits);
+            words_into_fast(&mut b, bytes, f32::from_bits);
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a), bits(&b), "f32, {n} words");
+        }
+        assert_eq!(
+            {
+                let mut v = [0u32; 2];
+                words_into_fast(&mut v, &[1, 2, 3, 4, 5, 6, 7, 8], |w| w);
+                v
+            },
+            [0x0102_0304, 0x0506_0708]
+        );
     }
 }

@@ -80,24 +80,28 @@ pub fn parse_named(
             }
         })
         .unwrap_or(Path::new("."));
-    let root_dir = root_dir
-        .canonicalize()
-        .unwrap_or_else(|_| root_dir.to_path_buf());
     let mut ctx = Context {
         opts,
         depth: 0,
         chain: Vec::new(),
-        root_dir,
+        root_dir: PathBuf::new(),
         cache: HashMap::new(),
         include_count: 0,
+        dirs: HashMap::new(),
     };
+    ctx.root_dir = ctx
+        .canonical_dir(root_dir)
+        .unwrap_or_else(|| root_dir.to_path_buf());
     if let Some(p) = path {
-        ctx.chain
-            .push(p.canonicalize().unwrap_or_else(|_| p.to_path_buf()));
+        let canonical = ctx.canonical(p);
+        ctx.chain.push(canonical);
     }
     let mut doc = Document::default();
     let roots = read_source(&mut doc, bytes, path, &mut ctx)?;
     doc.roots = roots;
+    // The binary reader reserves the arena from the file size; give back what was not used
+    // (shrinking an allocation in place copies nothing).
+    doc.nodes.shrink_to_fit();
     Ok(doc)
 }
 
@@ -114,6 +118,10 @@ pub(crate) struct Context<'o> {
     /// nodes are shared, so include fan-out cannot blow up.
     cache: HashMap<PathBuf, Vec<NodeId>>,
     include_count: usize,
+    /// Folders canonicalised so far, by the path they were reached by: resolving every
+    /// component's symlinks costs a system call per component, and a scene's includes are
+    /// mostly in a few folders.
+    dirs: HashMap<PathBuf, PathBuf>,
 }
 
 impl Context<'_> {
@@ -134,6 +142,39 @@ impl Context<'_> {
     /// Leaves one level of node nesting.
     pub fn leave(&mut self) {
         self.depth = self.depth.saturating_sub(1);
+    }
+
+    /// The folder `dir` canonicalised (symlinks resolved), cached for this read; `None` when
+    /// it does not exist.
+    fn canonical_dir(&mut self, dir: &Path) -> Option<PathBuf> {
+        if let Some(d) = self.dirs.get(dir) {
+            return Some(d.clone());
+        }
+        let d = dir.canonicalize().ok()?;
+        self.dirs.insert(dir.to_path_buf(), d.clone());
+        Some(d)
+    }
+
+    /// `path` as [`Path::canonicalize`] gives it (the path itself where that fails), with
+    /// fewer system calls: a file that is not a symlink is its canonical folder plus its name.
+    fn canonical(&mut self, path: &Path) -> PathBuf {
+        let direct = || path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
+        let (Some(parent), Some(name)) = (path.parent(), path.file_name()) else {
+            return direct();
+        };
+        match path.symlink_metadata() {
+            Ok(m) if m.file_type().is_file() => {}
+            _ => return direct(),
+        }
+        let parent = if parent.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            parent
+        };
+        match self.canonical_dir(parent) {
+            Some(dir) => dir.join(name),
+            None => direct(),
+        }
     }
 }
 
@@ -290,7 +331,7 @@ pub(crate) fn include(
         });
         return Ok(Ok(Vec::new()));
     };
-    let canonical = found.canonicalize().unwrap_or_else(|_| found.clone());
+    let canonical = ctx.canonical(&found);
     if ctx.chain.contains(&canonical) {
         let mut chain = ctx.chain.clone();
         chain.push(canonical);

@@ -1407,6 +1407,37 @@ fn file_include_cycle() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// Cycles are found by canonical path, through a symlinked file and a symlinked folder
+/// alike (the reader canonicalises folders once and files by folder plus name).
+#[test]
+fn file_include_cycle_through_symlinks() {
+    let dir = scratch("cycle-links");
+    let a = write(
+        &dir,
+        "a.iv",
+        "#Inventor V2.1 ascii\nSeparator { File { name \"link.iv\" } }\n",
+    );
+    std::os::unix::fs::symlink(&a, dir.join("link.iv")).unwrap();
+    std::os::unix::fs::symlink(&dir, dir.join("here")).unwrap();
+    let b = write(
+        &dir,
+        "b.iv",
+        "#Inventor V2.1 ascii\nSeparator { File { name \"here/b.iv\" } }\n",
+    );
+    for (main, via) in [(&a, "link.iv"), (&b, "here/b.iv")] {
+        let e = read_file(main, &opts()).unwrap_err();
+        match &e.kind {
+            ErrorKind::IncludeCycle { chain } => {
+                assert_eq!(chain.len(), 2, "{via}: {chain:?}");
+                assert_eq!(chain[0], chain[1], "{via}: {chain:?}");
+                assert_eq!(chain[0], main.canonicalize().unwrap(), "{via}");
+            }
+            k => panic!("{via}: {k:?}"),
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn missing_include_is_a_warning() {
     let dir = scratch("missing");
