@@ -85,6 +85,7 @@ pub(crate) fn read(
         ctx,
         defs: HashMap::new(),
         open: Vec::new(),
+        recent: Vec::new(),
     };
     // Node records of the samples average 0.7-1.4 KB (earth's, 56 KB); reserving for one per
     // 512 bytes saves most of the arena's regrowth copies. Pages never written cost nothing,
@@ -227,6 +228,43 @@ struct Reader<'r, 'o> {
     defs: HashMap<Vec<u8>, NodeId>,
     /// DEF'd nodes whose records are still being read: `USE` of one is a cycle.
     open: Vec<NodeId>,
+    /// Built-in classes met so far (a few; files use few classes), searched before the
+    /// class table: a short scan of cache-hot names beats hashing into the big table.
+    recent: Vec<&'static NodeClass>,
+}
+
+/// How many classes [`Reader::recent`] holds.
+const RECENT_CLASSES: usize = 16;
+
+/// The fields of a node being read.
+struct Fields {
+    list: Vec<Field>,
+    /// Which table fields were stored already: a field written twice keeps its first place
+    /// and its last value. A bitmask avoids comparing names for every field.
+    seen: u128,
+    /// Where to start looking for the next field name: writers put fields in table order, so
+    /// the next name is usually the entry after the last one found.
+    next: usize,
+}
+
+impl Fields {
+    /// Stores field `f`, entry `index` of its table.
+    fn put(&mut self, index: usize, f: Field) {
+        let bit = 1u128.checked_shl(index as u32).unwrap_or(0);
+        let dup = if bit != 0 {
+            self.seen & bit != 0
+        } else {
+            self.list.iter().any(|g| g.name == f.name)
+        };
+        self.seen |= bit;
+        if dup {
+            if let Some(g) = self.list.iter_mut().find(|g| g.name == f.name) {
+                *g = f;
+                return;
+            }
+        }
+        self.list.push(f);
+    }
 }
 
 impl<'r> Reader<'r, '_> {
@@ -398,21 +436,23 @@ impl<'r> Reader<'r, '_> {
         };
         // Built-in classes (abstract ones too) are looked up by their bytes: their names are
         // identifiers, so the check and the copy are needed only for names the table lacks.
-        let table_class = schema::class_bytes(class_bytes);
-        let class: &'r str = match (table_class, std::str::from_utf8(class_bytes)) {
-            (Some(c), _) => c.name.as_str(),
-            (None, Ok(t)) if is_ident(class_bytes) => t,
-            _ => {
-                return Err(self.expected(
-                    class_at,
-                    if def.is_some() {
-                        "a node class name after the DEF name"
-                    } else {
-                        "a node class name, DEF, USE or NULL"
-                    },
-                    show(class_bytes),
-                ))
-            }
+        let table_class = self.class_of(class_bytes);
+        let class: &'r str = match table_class {
+            Some(c) => c.name.as_str(),
+            None => match std::str::from_utf8(class_bytes) {
+                Ok(t) if is_ident(class_bytes) => t,
+                _ => {
+                    return Err(self.expected(
+                        class_at,
+                        if def.is_some() {
+                            "a node class name after the DEF name"
+                        } else {
+                            "a node class name, DEF, USE or NULL"
+                        },
+                        show(class_bytes),
+                    ))
+                }
+            },
         };
         self.ctx.enter().map_err(|kind| fail(start, kind))?;
         let result = self.node_body(start, def, class_at, class, table_class);
@@ -427,6 +467,18 @@ impl<'r> Reader<'r, '_> {
             Some(id) => Ok(id),
             None => Err(self.expected(at, what, "NULL".into())),
         }
+    }
+
+    /// The built-in class (abstract ones included) called `name`, if any.
+    fn class_of(&mut self, name: &[u8]) -> Option<&'static NodeClass> {
+        if let Some(&c) = self.recent.iter().find(|c| c.name.as_bytes() == name) {
+            return Some(c);
+        }
+        let c = schema::class_bytes(name)?;
+        if self.recent.len() < RECENT_CLASSES {
+            self.recent.push(c);
+        }
+        Some(c)
     }
 
     fn lookup(&self, at: usize, name: &[u8]) -> Res<NodeId> {
@@ -574,25 +626,15 @@ impl<'r> Reader<'r, '_> {
             Some(c) => Class::Builtin(c),
             None => Class::Extension(&declarations),
         };
-        let mut fields: Vec<Field> = Vec::with_capacity(num_fields);
-        // Which table fields were stored already: a field written twice keeps its first
-        // place and its last value. A bitmask avoids comparing names for every field.
-        let mut seen: u128 = 0;
+        let mut fields = Fields {
+            list: Vec::with_capacity(num_fields),
+            seen: 0,
+            next: 0,
+        };
         for _ in 0..num_fields {
-            if let Some((index, f)) = self.field(class, table)? {
-                let bit = 1u128.checked_shl(index as u32).unwrap_or(0);
-                let dup = if bit != 0 {
-                    seen & bit != 0
-                } else {
-                    fields.iter().any(|g| g.name == f.name)
-                };
-                seen |= bit;
-                match fields.iter_mut().find(|g| dup && g.name == f.name) {
-                    Some(g) => *g = f,
-                    None => fields.push(f),
-                }
-            }
+            self.field(class, table, &mut fields)?;
         }
+        let fields = fields.list;
 
         let mut children = Vec::new();
         let is_group = match builtin {
@@ -667,21 +709,27 @@ impl<'r> Reader<'r, '_> {
         Ok(out)
     }
 
-    /// One field record (spec §3.5). `None` for a field flagged DEFAULT and not ignored: SGI's
-    /// ASCII writer omits those, so they count as not written.
+    /// One field record (spec §3.5), stored into `out`. A field flagged DEFAULT and not
+    /// ignored is not stored: SGI's ASCII writer omits those, so they count as not written.
     #[inline(never)]
-    fn field(&mut self, class: &str, table: Class) -> Res<Option<(usize, Field)>> {
+    fn field(&mut self, class: &str, table: Class, out: &mut Fields) -> Res<()> {
         let at = self.pos;
         let bytes = self.string()?;
         // Looked up by bytes: a name found in the table or the declarations is an identifier
-        // already, and a built-in one is borrowed from the table rather than copied.
+        // already, and a built-in one is borrowed from the table rather than copied. The
+        // search starts after the last field found and wraps around.
         let found = match table {
-            Class::Builtin(c) => c
-                .fields
-                .iter()
-                .enumerate()
-                .find(|(_, f)| f.name.as_bytes() == bytes)
-                .map(|(i, f)| (i, f.ty, Some(f), Name::from_static(f.name.as_str()))),
+            Class::Builtin(c) => {
+                let n = c.fields.len();
+                let start = out.next.min(n);
+                (start..n)
+                    .chain(0..start)
+                    .find(|&i| c.fields.get(i).is_some_and(|f| f.name.as_bytes() == bytes))
+                    .and_then(|i| {
+                        let f = c.fields.get(i)?;
+                        Some((i, f.ty, Some(f), Name::from_static(f.name.as_str())))
+                    })
+            }
             Class::Extension(decls) => decls
                 .iter()
                 .enumerate()
@@ -691,6 +739,7 @@ impl<'r> Reader<'r, '_> {
         let Some((index, ty, spec, name)) = found else {
             return Err(self.unknown_field_bytes(at, class, table, bytes));
         };
+        out.next = index + 1;
         let value = self.value(ty, spec, &name)?;
         let flags_at = self.pos;
         let flags = self.u32()?;
@@ -723,9 +772,9 @@ impl<'r> Reader<'r, '_> {
         let ignored = flags & FIELD_IGNORED != 0;
         let is_default = flags & FIELD_DEFAULT != 0;
         if is_default && !ignored && connection.is_none() {
-            return Ok(None);
+            return Ok(());
         }
-        Ok(Some((
+        out.put(
             index,
             Field {
                 name,
@@ -736,7 +785,8 @@ impl<'r> Reader<'r, '_> {
                 connection,
                 span: Span::new(self.src.id, at, self.pos),
             },
-        )))
+        );
+        Ok(())
     }
 
     /// The error for a field name that `table` lacks: not an identifier, or not a field.

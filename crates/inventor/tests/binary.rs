@@ -446,6 +446,82 @@ fn example_3_7_extension_def_use_bitmask() {
     }
 }
 
+/// Fields in any order, and a field written twice: the reader looks names up starting after
+/// the last one found, so out-of-order and repeated names must still land right. A repeat
+/// keeps its first place and takes the last value (as the ASCII reader does).
+#[test]
+fn fields_out_of_order_and_repeated() {
+    let b = Bin::v21()
+        .node("Cube", 0, 5)
+        .str("depth")
+        .float(1.0)
+        .word(0)
+        .str("width")
+        .float(2.0)
+        .word(0)
+        .str("depth")
+        .float(3.0)
+        .word(0)
+        .str("height")
+        .float(4.0)
+        .word(0)
+        .str("width")
+        .float(5.0)
+        .word(0);
+    let doc = ok(&b);
+    let cube = node(&doc, 0);
+    let got: Vec<(&str, &Value)> = cube
+        .fields
+        .iter()
+        .map(|f| (f.name.as_str(), &f.value))
+        .collect();
+    assert_eq!(
+        got,
+        [
+            ("depth", &Value::Float(3.0)),
+            ("width", &Value::Float(5.0)),
+            ("height", &Value::Float(4.0)),
+        ]
+    );
+    // The same through an extension node's declarations (the count is both the number of
+    // descriptions and of fields written).
+    let b = Bin::v21()
+        .node("MyNode", 0, 0x4000 | 3)
+        .str("SFFloat")
+        .str("a")
+        .str("SFFloat")
+        .str("b")
+        .str("SFFloat")
+        .str("c")
+        .str("b")
+        .float(1.0)
+        .word(0)
+        .str("a")
+        .float(2.0)
+        .word(0)
+        .str("b")
+        .float(3.0)
+        .word(0);
+    let doc = ok(&b);
+    let got: Vec<(&str, &Value)> = node(&doc, 0)
+        .fields
+        .iter()
+        .map(|f| (f.name.as_str(), &f.value))
+        .collect();
+    assert_eq!(got, [("b", &Value::Float(3.0)), ("a", &Value::Float(2.0))]);
+    // A name the class lacks is still an error after a found one.
+    let b = Bin::v21()
+        .node("Cube", 0, 2)
+        .str("height")
+        .float(1.0)
+        .word(0)
+        .str("radius")
+        .float(1.0)
+        .word(0);
+    let e = err(&b);
+    assert!(e.to_string().contains("radius"), "{e}");
+}
+
 impl Bin {
     fn words(self, w: &[u32]) -> Bin {
         w.iter().fold(self, |b, &x| b.word(x))
