@@ -782,7 +782,8 @@ fn quad_mesh_bindings_by_row_quad_and_vertex() {
             }
         }
     }
-    // The split of quad (r,c): (P[r,c], P[r+1,c], P[r,c+1]) and (P[r,c+1], P[r+1,c], P[r+1,c+1]).
+    // The split of quad (r,c) along P[r,c]–P[r+1,c+1]: (P[r,c], P[r+1,c], P[r+1,c+1]) and
+    // (P[r,c], P[r+1,c+1], P[r,c+1]).
     let l = run("Coordinate3 { point [ 0 0 0, 1 0 0, 0 1 0, 1 1 0 ] } QuadMesh { verticesPerColumn 2 verticesPerRow 2 }");
     let m = only_mesh(&l);
     let tris: Vec<[Vec3; 3]> = m
@@ -790,8 +791,8 @@ fn quad_mesh_bindings_by_row_quad_and_vertex() {
         .iter()
         .map(|t| t.map(|i| m.positions[i as usize]))
         .collect();
-    assert_eq!(tris[0], [Vec3::ZERO, Vec3::Y, Vec3::X]);
-    assert_eq!(tris[1], [Vec3::X, Vec3::Y, Vec3::new(1.0, 1.0, 0.0)]);
+    assert_eq!(tris[0], [Vec3::ZERO, Vec3::Y, Vec3::new(1.0, 1.0, 0.0)]);
+    assert_eq!(tris[1], [Vec3::ZERO, Vec3::new(1.0, 1.0, 0.0), Vec3::X]);
     // Its generated normals point along (P[r+1,c] − P[r,c]) × (P[r,c+1] − P[r,c]) = y × x = −z.
     for (_, _, n) in corners(m) {
         assert_close(n, -Vec3::Z);
@@ -1611,4 +1612,27 @@ fn every_sample_lowers() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn quad_mesh_splits_along_the_r_c_to_r1_c1_diagonal() {
+    // One non-planar quad: P[0,0] = (0,0,0), P[0,1] = (1,0,1), P[1,0] = (0,1,1),
+    // P[1,1] = (1,1,0). Split along P[0,0]–P[1,1] (Coin's choice, which the visibility check
+    // against Coin needs), both triangles contain vertices 0 and 3 and keep the winding of
+    // (P[1,0] − P[0,0]) × (P[0,1] − P[0,0]) = (0,1,1) × (1,0,1) = (1, 1, −1).
+    let l = run("Coordinate3 { point [ 0 0 0, 1 0 1, 0 1 1, 1 1 0 ] } \
+                 QuadMesh { verticesPerColumn 2 verticesPerRow 2 }");
+    let m = only_mesh(&l);
+    assert_eq!(m.triangles.len(), 2);
+    let reference = glam::Vec3::new(1.0, 1.0, -1.0);
+    for tri in &m.triangles {
+        let idx: Vec<glam::Vec3> = tri.iter().map(|&i| m.positions[i as usize]).collect();
+        assert!(idx.contains(&glam::Vec3::ZERO), "{idx:?} lacks P[0,0]");
+        assert!(
+            idx.contains(&glam::Vec3::new(1.0, 1.0, 0.0)),
+            "{idx:?} lacks P[1,1]"
+        );
+        let n = (idx[1] - idx[0]).cross(idx[2] - idx[0]);
+        assert!(n.dot(reference) > 0.0, "winding flipped: {n}");
+    }
 }

@@ -437,8 +437,14 @@ pub(crate) fn triangle_strip_set(
     soup
 }
 
-/// QuadMesh: `rows` × `cols` vertices from startIndex, row by row; quad (r, c) splits into
-/// (P[r,c], P[r+1,c], P[r,c+1]) and (P[r,c+1], P[r+1,c], P[r+1,c+1]).
+/// QuadMesh: `rows` × `cols` vertices from startIndex, row by row; quad (r, c) splits along
+/// its P[r,c]–P[r+1,c+1] diagonal into (P[r,c], P[r+1,c], P[r+1,c+1]) and
+/// (P[r,c], P[r+1,c+1], P[r,c+1]), with the winding of (P[r+1,c] − P[r,c]) × (P[r,c+1] − P[r,c]).
+///
+/// Why this diagonal: a non-planar quad's surface depends on it. SGI drew quad strips, whose
+/// split is up to the GL driver (the spec's §4.6 reads the other diagonal from SGI's primitive
+/// generator); Coin, the independent implementation we check visibility against, picks this
+/// one, and with the other the CyberHeads faces disagree with Coin's depth on most pixels.
 ///
 /// With `generate`, corner normals index the QuadMesh generator's per-vertex list by vertex
 /// number (r·cols + c). Returns the soup and the number of rows actually used.
@@ -469,8 +475,8 @@ pub(crate) fn quad_mesh(
         for c in 0..cols - 1 {
             let quad = r * (cols - 1) + c;
             for tri in [
-                [(r, c), (r + 1, c), (r, c + 1)],
-                [(r, c + 1), (r + 1, c), (r + 1, c + 1)],
+                [(r, c), (r + 1, c), (r + 1, c + 1)],
+                [(r, c), (r + 1, c + 1), (r, c + 1)],
             ] {
                 let first = soup.corners.len();
                 let mut ok = true;
