@@ -3,17 +3,23 @@
 # spheres.iv for ivray, spheres_noshadow.pov (shadowless light: the fair peer for a ray caster
 # without shadow rays) for POV-Ray, 1024×1024, whole process, all in the same run.
 #
-#   bench/pov_compare.sh                 # 5 runs each (+1 warm-up), medians and ratios
+#   bench/pov_compare.sh                 # 5 interleaved rounds (+1 warm-up): medians, ratios
 #   RUNS=9 SIZE=512 bench/pov_compare.sh
 #
-# Commands timed (hyperfine -N, or a date loop when hyperfine is missing):
+# Commands timed:
 #   1 spp:   povray +Ispheres_noshadow.pov +O… +W1024 +H1024 -D -A +WT2
-#            ivray render spheres.iv -o … --size 1024x1024 -q
-#   ~16 spp: povray … -D +A0.0 +AM1 +R4 +WT2   (threshold 0: every pixel gets 4×4 + 1 = 17 samples)
+#            ivray render spheres.iv -o … --size 1024x1024 --threads 2 -q
+#   ~16 spp: povray … -D +A0.0 +AM1 +R4 +WT2   (threshold 0: every pixel is supersampled, 4×4
+#            samples + the centre: POV-Ray reports 17 rays a pixel)
 #            ivray render … --spp 16 --sampler jittered -q
-# Then one run of each with its own phase times (ivray --stats, POV-Ray's "Trace Time"), and a
-# check that both 1-spp images show the same scene: the masks of non-background pixels are
-# compared (needs python3 with Pillow and numpy); the images stay in $OUT for viewing.
+# The rounds are interleaved (round 0 is a warm-up and not counted): on a shared machine the
+# load changes by the second, and interleaving lets every command see the same mix of it. Each
+# round times each command once, with hyperfine (-N, one run) when it is installed, else with
+# GNU time. Wall time is what a user waits for; user + system CPU time is reported beside it,
+# being far less sensitive to other processes.
+# Then one run of each with its own phase times (ivray --stats, POV-Ray's "Trace Time" and ray
+# count), and a check that both 1-spp images show the same scene: the masks of non-background
+# pixels are compared (needs python3 with Pillow and numpy); the images stay in $OUT.
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
@@ -26,12 +32,12 @@ THREADS=${THREADS:-2}
 
 command -v povray >/dev/null || { echo "povray is not installed (apt-get install povray)" >&2; exit 1; }
 if [ "${NO_BUILD:-0}" != 1 ]; then
-  (cd "$ROOT" && cargo build --release -p ivray-cli)
+  (cd "$ROOT" && cargo build --release -p ivray-cli >&2)
 fi
 [ -x "$IVRAY" ] || { echo "$IVRAY missing: cargo build --release -p ivray-cli" >&2; exit 1; }
 mkdir -p "$OUT"
-# POV-Ray resolves the scene relative to the working folder; copy it so that the folder can be
-# read-only.
+# POV-Ray resolves the scene relative to the working folder; copy it so that the shared folder
+# may stay read-only.
 cp "$BENCH/spheres_noshadow.pov" "$OUT/"
 cd "$OUT"
 
@@ -45,55 +51,70 @@ cmds=(
   "$IVRAY render $BENCH/spheres.iv -o $OUT/ivray_16spp.png --size $S --threads $THREADS --spp 16 --sampler jittered -q"
 )
 
-echo "# machine: $(nproc) CPUs, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg)"
-echo "# $(povray --version 2>&1 | grep -m1 POV-Ray); ivray at $(git -C "$ROOT" rev-parse --short HEAD)$(git -C "$ROOT" diff --quiet HEAD -- crates || echo ' + uncommitted changes in crates/')"
-
-if command -v hyperfine >/dev/null; then
-  args=()
-  for i in "${!names[@]}"; do args+=(-n "${names[$i]}" "${cmds[$i]}"); done
-  hyperfine -N -w 1 -r "$RUNS" --style basic --export-json "$OUT/times.json" "${args[@]}" >&2
+echo "# machine: $(nproc) CPUs, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg) at start"
+if commit=$(git -C "$ROOT" rev-parse --short HEAD 2>/dev/null); then
+  git -C "$ROOT" diff --quiet HEAD -- crates || commit="$commit + uncommitted changes in crates/"
 else
-  # Fallback: interleaved rounds, wall time from date.
-  echo '{"results": [' > "$OUT/times.json"
-  declare -A all
-  for ((r = 0; r <= RUNS; r++)); do
-    for i in "${!names[@]}"; do
-      t0=$(date +%s.%N); ${cmds[$i]} >/dev/null 2>&1; t1=$(date +%s.%N)
-      [ "$r" -gt 0 ] && all[${names[$i]}]+="$(echo "$t1 - $t0" | bc) "
-    done
-  done
-  sep=
-  for n in "${names[@]}"; do
-    echo "$sep{\"command\": \"$n\", \"times\": [$(echo ${all[$n]} | tr ' ' ',')]}" >> "$OUT/times.json"; sep=,
-  done
-  echo ']}' >> "$OUT/times.json"
+  commit=$(cat "$ROOT/SNAP_COMMIT" 2>/dev/null || echo '?') # an exported snapshot (git archive)
 fi
+echo "# $(povray --version 2>&1 | grep -m1 POV-Ray); ivray at $commit"
 
-python3 - "$OUT/times.json" <<'EOF'
+rm -f "$OUT"/round_*.json
+for ((r = 0; r <= RUNS; r++)); do
+  if command -v hyperfine >/dev/null; then
+    args=()
+    for i in "${!names[@]}"; do args+=(-n "${names[$i]}" "${cmds[$i]}"); done
+    hyperfine -N --runs 1 --style none --export-json "$OUT/round_$r.json" "${args[@]}" >/dev/null
+  else
+    echo '{"results": [' >"$OUT/round_$r.json"
+    for i in "${!names[@]}"; do
+      # shellcheck disable=SC2086 # the command lines are meant to be split into words
+      /usr/bin/time -f "%e %U %S" -o "$OUT/time.txt" ${cmds[$i]} >/dev/null 2>&1
+      read -r e u s <"$OUT/time.txt"
+      [ "$i" -gt 0 ] && echo , >>"$OUT/round_$r.json"
+      echo "{\"command\": \"${names[$i]}\", \"times\": [$e], \"user\": $u, \"system\": $s}" >>"$OUT/round_$r.json"
+    done
+    echo ']}' >>"$OUT/round_$r.json"
+  fi
+  echo "round $r of $RUNS done" >&2
+done
+echo "# load $(cut -d' ' -f1-3 /proc/loadavg) at the end of the timed rounds"
+
+python3 - "$OUT" "$RUNS" <<'PY'
 import json, statistics, sys
-res = {r["command"]: sorted(r["times"]) for r in json.load(open(sys.argv[1]))["results"]}
-med = {k: statistics.median(v) for k, v in res.items()}
-print("| command | runs | median s | min s | max s |")
+out, runs = sys.argv[1], int(sys.argv[2])
+wall, cpu = {}, {}
+for r in range(1, runs + 1):
+    for res in json.load(open(f"{out}/round_{r}.json"))["results"]:
+        wall.setdefault(res["command"], []).append(res["times"][0])
+        cpu.setdefault(res["command"], []).append(res["user"] + res["system"])
+med = {k: statistics.median(v) for k, v in wall.items()}
+cmed = {k: statistics.median(v) for k, v in cpu.items()}
+print("| command | runs | wall median s | wall min–max s | CPU (user+sys) median s |")
 print("|---|---:|---:|---:|---:|")
-for k, v in res.items():
-    print(f"| {k} | {len(v)} | {med[k]:.3f} | {v[0]:.3f} | {v[-1]:.3f} |")
+for k, v in wall.items():
+    print(f"| {k} | {len(v)} | {med[k]:.3f} | {min(v):.3f}–{max(v):.3f} | {cmed[k]:.3f} |")
 print()
 for sp, (p, i) in {"1 spp": ("pov_1spp", "ivray_1spp"), "~16 spp": ("pov_17spp", "ivray_16spp")}.items():
-    r = med[p] / med[i]
-    print(f"{sp}: POV-Ray {med[p]:.3f} s / ivray {med[i]:.3f} s = {r:.2f}x  (bar: 4x, {'met' if r >= 4 else 'MISSED'})")
-EOF
+    r, rc = med[p] / med[i], cmed[p] / cmed[i]
+    ratios = sorted(a / b for a, b in zip(wall[p], wall[i]))
+    print(f"{sp}: POV-Ray {med[p]:.3f} s / ivray {med[i]:.3f} s = {r:.2f}x wall "
+          f"(same-round ratios {ratios[0]:.2f}-{ratios[-1]:.2f}), {rc:.2f}x CPU time "
+          f"(bar 4x: {'met' if r >= 4 else 'MISSED'})")
+PY
 
 echo
 echo "# phase times of one run each"
 "$IVRAY" render "$BENCH/spheres.iv" -o "$OUT/ivray_1spp.png" --size "$S" --threads "$THREADS" -q --stats 2>&1 | grep -E '^(read|lower|bvh|render|write|rays) '
 "$IVRAY" render "$BENCH/spheres.iv" -o "$OUT/ivray_16spp.png" --size "$S" --threads "$THREADS" -q --stats --spp 16 --sampler jittered 2>&1 | grep -E '^(render|rays) '
 for a in "-A" "+A0.0 +AM1 +R4"; do
-  echo "povray $a: $($POV +O"$OUT/pov_check.png" $a 2>&1 | grep -E 'Parse Time|Trace Time' | sed 's/  */ /g' | tr '\n' ';')"
+  # shellcheck disable=SC2086
+  echo "povray $a: $($POV +O"$OUT/pov_check.png" $a 2>&1 | tr '\r' '\n' | grep -E '^ *(Trace Time|Rays:)' | sed 's/  */ /g' | tr '\n' ';')"
 done
 
 echo
 echo "# same scene? non-background pixel masks of the 1-spp images (top-left pixel is background in both)"
-python3 - "$OUT/pov_1spp.png" "$OUT/ivray_1spp.png" <<'EOF' || echo "(image check skipped: needs Pillow and numpy)"
+python3 - "$OUT/pov_1spp.png" "$OUT/ivray_1spp.png" <<'PY' || echo "(image check skipped: needs Pillow and numpy)"
 import sys
 import numpy as np
 from PIL import Image
@@ -103,5 +124,5 @@ if p.shape != i.shape:
 pm = np.abs(p - p[0, 0]).sum(-1) > 6
 im = np.abs(i - i[0, 0]).sum(-1) > 6
 print(f"coverage POV-Ray {pm.mean():.4f}, ivray {im.mean():.4f}; masks differ on {(pm != im).mean() * 100:.3f} % of pixels")
-EOF
-echo "images: $OUT/{pov,ivray}_{1,16,17}spp.png"
+PY
+echo "images: $OUT/{pov_1spp,ivray_1spp,pov_17spp,ivray_16spp}.png"
