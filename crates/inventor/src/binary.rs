@@ -248,22 +248,22 @@ struct Fields {
 }
 
 impl Fields {
-    /// Stores field `f`, entry `index` of its table.
-    fn put(&mut self, index: usize, f: Field) {
-        let bit = 1u128.checked_shl(index as u32).unwrap_or(0);
-        let dup = if bit != 0 {
-            self.seen & bit != 0
-        } else {
-            self.list.iter().any(|g| g.name == f.name)
+    /// Settles the field just pushed, entry `index` of its table: if the node has that
+    /// field already, it replaces the earlier one.
+    fn settle(&mut self, index: usize) {
+        let Some((f, earlier)) = self.list.split_last_mut() else {
+            return;
         };
+        let bit = 1u128.checked_shl(index as u32).unwrap_or(0);
+        let dup = bit == 0 || self.seen & bit != 0;
         self.seen |= bit;
-        if dup {
-            if let Some(g) = self.list.iter_mut().find(|g| g.name == f.name) {
-                *g = f;
-                return;
-            }
+        if !dup {
+            return;
         }
-        self.list.push(f);
+        if let Some(g) = earlier.iter_mut().find(|g| g.name == f.name) {
+            std::mem::swap(g, f);
+            self.list.pop();
+        }
     }
 }
 
@@ -727,20 +727,38 @@ impl<'r> Reader<'r, '_> {
                     .find(|&i| c.fields.get(i).is_some_and(|f| f.name.as_bytes() == bytes))
                     .and_then(|i| {
                         let f = c.fields.get(i)?;
-                        Some((i, f.ty, Some(f), Name::from_static(f.name.as_str())))
+                        let name = f.name.as_str();
+                        Some((i, f.ty, Some(f), name, Name::from_static(name)))
                     })
             }
             Class::Extension(decls) => decls
                 .iter()
                 .enumerate()
                 .find(|(_, (_, n))| n.as_bytes() == bytes)
-                .map(|(i, (ty, n))| (i, *ty, None, Name::from(n.as_str()))),
+                .map(|(i, (ty, n))| (i, *ty, None, n.as_str(), Name::from(n.as_str()))),
         };
-        let Some((index, ty, spec, name)) = found else {
+        let Some((index, ty, spec, name_text, field_name)) = found else {
             return Err(self.unknown_field_bytes(at, class, table, bytes));
         };
         out.next = index + 1;
-        let value = self.value(ty, spec, &name)?;
+        // The field goes into the list first and its value is decoded in place: a value
+        // returned through the stack is copied in pieces that straddle the callee's stores,
+        // and those copies were a fifth of this function's time.
+        let slot = out.list.len();
+        out.list.push(Field {
+            name: field_name,
+            ty,
+            value: Value::Trigger,
+            ignored: false,
+            is_default: false,
+            connection: None,
+            span: Span::new(self.src.id, at, at),
+        });
+        let name = name_text;
+        match out.list.get_mut(slot) {
+            Some(f) => self.value_into(ty, spec, name, &mut f.value)?,
+            None => return Ok(()),
+        }
         let flags_at = self.pos;
         let flags = self.u32()?;
         if flags & !(FIELD_IGNORED | FIELD_CONNECTED | FIELD_DEFAULT) != 0 {
@@ -772,20 +790,16 @@ impl<'r> Reader<'r, '_> {
         let ignored = flags & FIELD_IGNORED != 0;
         let is_default = flags & FIELD_DEFAULT != 0;
         if is_default && !ignored && connection.is_none() {
+            out.list.truncate(slot);
             return Ok(());
         }
-        out.put(
-            index,
-            Field {
-                name,
-                ty,
-                value,
-                ignored,
-                is_default,
-                connection,
-                span: Span::new(self.src.id, at, self.pos),
-            },
-        );
+        if let Some(f) = out.list.get_mut(slot) {
+            f.ignored = ignored;
+            f.is_default = is_default;
+            f.connection = connection;
+            f.span.end = Span::new(self.src.id, at, self.pos).end;
+        }
+        out.settle(index);
         Ok(())
     }
 
@@ -832,8 +846,21 @@ impl<'r> Reader<'r, '_> {
 
     // ---- values ----------------------------------------------------------------------------
 
-    /// One value of type `ty` (spec §3.6). `spec` gives the enum names of built-in fields.
+    /// [`Self::value`] stored into `dst`.
     #[inline(never)]
+    fn value_into(
+        &mut self,
+        ty: FieldType,
+        spec: Option<&'static FieldSpec>,
+        field: &str,
+        dst: &mut Value,
+    ) -> Res<()> {
+        *dst = self.value(ty, spec, field)?;
+        Ok(())
+    }
+
+    /// One value of type `ty` (spec §3.6). `spec` gives the enum names of built-in fields.
+    #[inline(always)]
     fn value(
         &mut self,
         ty: FieldType,
