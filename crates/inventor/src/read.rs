@@ -70,32 +70,16 @@ pub fn parse_named(
     path: Option<&Path>,
     opts: &ReadOptions,
 ) -> Result<Document, ParseError> {
-    let root_dir = path
-        .and_then(|p| p.parent())
-        .map(|d| {
-            if d.as_os_str().is_empty() {
-                Path::new(".")
-            } else {
-                d
-            }
-        })
-        .unwrap_or(Path::new("."));
     let mut ctx = Context {
         opts,
         depth: 0,
+        top: path,
         chain: Vec::new(),
-        root_dir: PathBuf::new(),
+        root_dir: None,
         cache: HashMap::new(),
         include_count: 0,
         dirs: HashMap::new(),
     };
-    ctx.root_dir = ctx
-        .canonical_dir(root_dir)
-        .unwrap_or_else(|| root_dir.to_path_buf());
-    if let Some(p) = path {
-        let canonical = ctx.canonical(p);
-        ctx.chain.push(canonical);
-    }
     let mut doc = Document::default();
     let roots = read_source(&mut doc, bytes, path, &mut ctx)?;
     doc.roots = roots;
@@ -110,10 +94,14 @@ pub(crate) struct Context<'o> {
     pub opts: &'o ReadOptions,
     /// Current node nesting depth, includes counted.
     pub depth: usize,
+    /// The file read first (`None` for bytes from memory).
+    top: Option<&'o Path>,
     /// Canonical paths of the files being read, outermost first (for cycle detection).
     chain: Vec<PathBuf>,
-    /// The folder includes must stay inside unless allowed.
-    root_dir: PathBuf,
+    /// The folder includes must stay inside unless allowed, canonical. Like `top`'s entry in
+    /// `chain`, it is resolved when the first include is met: a scene without includes then
+    /// costs no path system calls beyond reading the file.
+    root_dir: Option<PathBuf>,
     /// Includes already read, by canonical path: a file included twice is read once and its
     /// nodes are shared, so include fan-out cannot blow up.
     cache: HashMap<PathBuf, Vec<NodeId>>,
@@ -144,6 +132,26 @@ impl Context<'_> {
         self.depth = self.depth.saturating_sub(1);
     }
 
+    /// The canonical folder includes must stay inside; on first use, also puts the file read
+    /// first at the head of the include chain.
+    fn root_dir(&mut self) -> PathBuf {
+        if let Some(d) = &self.root_dir {
+            return d.clone();
+        }
+        let dir = self
+            .top
+            .and_then(Path::parent)
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        let root = self.canonical_dir(dir).unwrap_or_else(|| dir.to_path_buf());
+        if let Some(top) = self.top {
+            let canonical = self.canonical(top, false);
+            self.chain.insert(0, canonical);
+        }
+        self.root_dir = Some(root.clone());
+        root
+    }
+
     /// The folder `dir` canonicalised (symlinks resolved), cached for this read; `None` when
     /// it does not exist.
     fn canonical_dir(&mut self, dir: &Path) -> Option<PathBuf> {
@@ -157,14 +165,18 @@ impl Context<'_> {
 
     /// `path` as [`Path::canonicalize`] gives it (the path itself where that fails), with
     /// fewer system calls: a file that is not a symlink is its canonical folder plus its name.
-    fn canonical(&mut self, path: &Path) -> PathBuf {
+    /// `plain`: the caller knows already that `path` is a regular file, not a symlink.
+    fn canonical(&mut self, path: &Path, plain: bool) -> PathBuf {
         let direct = || path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
         let (Some(parent), Some(name)) = (path.parent(), path.file_name()) else {
             return direct();
         };
-        match path.symlink_metadata() {
-            Ok(m) if m.file_type().is_file() => {}
-            _ => return direct(),
+        if !plain
+            && !path
+                .symlink_metadata()
+                .is_ok_and(|m| m.file_type().is_file())
+        {
+            return direct();
         }
         let parent = if parent.as_os_str().is_empty() {
             Path::new(".")
@@ -321,7 +333,8 @@ pub(crate) fn include(
     if !ctx.opts.resolve_includes {
         return Ok(Ok(Vec::new()));
     }
-    let Some(found) = resolve(name, src.path, ctx) else {
+    let root_dir = ctx.root_dir();
+    let Some((found, plain)) = resolve(name, src.path, ctx) else {
         let shown = src
             .path
             .map_or("<input>".to_string(), |p| p.display().to_string());
@@ -331,20 +344,20 @@ pub(crate) fn include(
         });
         return Ok(Ok(Vec::new()));
     };
-    let canonical = ctx.canonical(&found);
+    let canonical = ctx.canonical(&found, plain);
     if ctx.chain.contains(&canonical) {
         let mut chain = ctx.chain.clone();
         chain.push(canonical);
         return Ok(Err(ErrorKind::IncludeCycle { chain }));
     }
-    if !ctx.opts.allow_outside_includes && !canonical.starts_with(&ctx.root_dir) {
+    if !ctx.opts.allow_outside_includes && !canonical.starts_with(&root_dir) {
         return Ok(Err(ErrorKind::Include {
             name: name.to_string(),
             reason: format!(
                 "it resolves to {}, outside the scene's folder {}; allow this with \
                  ReadOptions::allow_outside_includes (ivray: --allow-outside-includes)",
                 found.display(),
-                ctx.root_dir.display()
+                root_dir.display()
             ),
         }));
     }
@@ -385,10 +398,25 @@ pub(crate) fn include(
     }
 }
 
+/// Whether `p` is a file: `Some(true)` for a regular file that is not a symlink (what
+/// [`Context::canonical`] needs to know, so one `lstat` answers both), `Some(false)` for a
+/// symlink to a file.
+fn file_kind(p: &Path) -> Option<bool> {
+    let m = p.symlink_metadata().ok()?;
+    if m.file_type().is_file() {
+        Some(true)
+    } else if m.file_type().is_symlink() && p.is_file() {
+        Some(false)
+    } else {
+        None
+    }
+}
+
 /// Finds an include: absolute as is; relative to the including file's folder, then the
 /// current folder and the search paths; failing that, the name's trailing components relative
 /// to the including folder and its ancestors (which finds chesschairs' absolute IRIX path).
-fn resolve(name: &str, including: Option<&Path>, ctx: &Context) -> Option<PathBuf> {
+/// Returns the path and whether it is a regular file rather than a symlink.
+fn resolve(name: &str, including: Option<&Path>, ctx: &Context) -> Option<(PathBuf, bool)> {
     let name_path = Path::new(name);
     let dir = including
         .and_then(Path::parent)
@@ -409,7 +437,10 @@ fn resolve(name: &str, including: Option<&Path>, ctx: &Context) -> Option<PathBu
     for s in &ctx.opts.search_paths {
         candidates.push(s.join(name_path.strip_prefix("/").unwrap_or(name_path)));
     }
-    if let Some(found) = candidates.into_iter().find(|c| c.is_file()) {
+    if let Some(found) = candidates
+        .into_iter()
+        .find_map(|c| file_kind(&c).map(|plain| (c, plain)))
+    {
         return Some(found);
     }
     let comps: Vec<_> = name_path
@@ -421,8 +452,8 @@ fn resolve(name: &str, including: Option<&Path>, ctx: &Context) -> Option<PathBu
         for k in (1..=comps.len()).rev() {
             let tail: PathBuf = comps[comps.len() - k..].iter().collect();
             let c = b.join(&tail);
-            if c.is_file() {
-                return Some(c);
+            if let Some(plain) = file_kind(&c) {
+                return Some((c, plain));
             }
         }
         base = b.parent().map(Path::to_path_buf);
