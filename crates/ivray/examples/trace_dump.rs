@@ -88,11 +88,29 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// CPU time of the calling thread in seconds (Linux), which a loaded machine distorts less
-/// than wall time; `None` elsewhere.
+/// than wall time; `None` elsewhere. `clock_gettime(CLOCK_THREAD_CPUTIME_ID)` is exact to the
+/// nanosecond, where `/proc/thread-self/schedstat` lags by up to a scheduler tick (4 ms, a
+/// tenth of a 40 ms trace).
+#[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 fn thread_cpu_s() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
-    Some(ns * 1e-9)
+    #[repr(C)]
+    struct Timespec {
+        sec: i64,
+        nsec: i64,
+    }
+    extern "C" {
+        fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
+    }
+    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+    let mut ts = Timespec { sec: 0, nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec (two 64-bit fields on 64-bit Linux).
+    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    (rc == 0).then_some(ts.sec as f64 + ts.nsec as f64 * 1e-9)
+}
+
+#[cfg(not(all(target_os = "linux", target_pointer_width = "64")))]
+fn thread_cpu_s() -> Option<f64> {
+    None
 }
 
 /// A `/proc/self/status` field in bytes (VmRSS, VmHWM, RssAnon).
