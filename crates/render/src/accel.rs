@@ -619,9 +619,26 @@ impl Scene {
         #[cfg(target_arch = "x86_64")]
         if self.avx {
             // SAFETY: `avx` is only set when `is_x86_feature_detected!("avx")` said so.
-            return unsafe { self.intersect_avx(ray, t_min, t_max) };
+            return unsafe { self.intersect_avx::<true>(ray, t_min, t_max) };
         }
-        self.intersect_with::<false>(ray, t_min, t_max)
+        self.intersect_with::<false, true>(ray, t_min, t_max)
+    }
+
+    /// [`Scene::intersect`] without the surface coordinates of analytic shapes: their `u`
+    /// and `v` are 0 (triangles keep their barycentrics). For callers that only need
+    /// [`Scene::interaction`], which does not read them; the coordinates cost trigonometry
+    /// per hit.
+    #[inline]
+    pub fn intersect_no_uv(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+        if !valid(ray) {
+            return None;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.avx {
+            // SAFETY: as in `intersect`.
+            return unsafe { self.intersect_avx::<false>(ray, t_min, t_max) };
+        }
+        self.intersect_with::<false, false>(ray, t_min, t_max)
     }
 
     /// [`Scene::intersect`] compiled with AVX, so that the 8-wide node tests of both levels
@@ -631,18 +648,28 @@ impl Scene {
     /// The CPU must support AVX.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    unsafe fn intersect_avx(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        self.intersect_with::<true>(ray, t_min, t_max)
+    unsafe fn intersect_avx<const UV: bool>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Hit> {
+        self.intersect_with::<true, UV>(ray, t_min, t_max)
     }
 
     #[inline(always)]
-    fn intersect_with<const AVX: bool>(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+    fn intersect_with<const AVX: bool, const UV: bool>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Hit> {
         let mut best = Best::new(t_max);
         if let [only] = self.placed.as_slice() {
             // One instance (a single-mesh file): its own BVH culls; the top level would only
             // repeat its root box.
             self.intersect_placed::<AVX>(only, ray, t_min, &mut best);
-            return best.found.then(|| self.finish(ray, &best));
+            return best.found.then(|| self.finish::<UV>(ray, &best));
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
@@ -659,11 +686,13 @@ impl Scene {
                 false
             },
         );
-        best.found.then(|| self.finish(ray, &best))
+        best.found.then(|| self.finish::<UV>(ray, &best))
     }
 
-    /// The winner's [`Hit`]; analytic shapes get their surface coordinates only here.
-    fn finish(&self, ray: &Ray, best: &Best) -> Hit {
+    /// The winner's [`Hit`]; analytic shapes get their surface coordinates only here, and
+    /// only with `UV`.
+    #[inline(always)]
+    fn finish<const UV: bool>(&self, ray: &Ray, best: &Best) -> Hit {
         let mut hit = Hit {
             t: best.t,
             instance: best.instance,
@@ -671,12 +700,14 @@ impl Scene {
             u: best.u,
             v: best.v,
         };
+        if !UV {
+            return hit;
+        }
         if let Some(p) = self.placed_of(hit.instance) {
             if let Kind::Analytic(a) = p.kind {
                 let o = p.object_from_world.transform_point3(ray.origin);
                 let d = p.object_from_world.transform_vector3(ray.dir);
-                let (_, _, uv) = a.surface(o + hit.t * d, hit.prim);
-                [hit.u, hit.v] = uv;
+                [hit.u, hit.v] = a.surface_uv(o + hit.t * d, hit.prim);
             }
         }
         hit
@@ -757,7 +788,7 @@ impl Scene {
                 }
             }
         }
-        best.found.then(|| self.finish(ray, &best))
+        best.found.then(|| self.finish::<true>(ray, &best))
     }
 
     fn placed_of(&self, instance: u32) -> Option<&Placed> {
@@ -845,7 +876,7 @@ impl Scene {
             Kind::Analytic(a) => {
                 let o = p.object_from_world.transform_point3(ray.origin);
                 let d = p.object_from_world.transform_vector3(ray.dir);
-                let (p_obj, n_obj, _) = a.surface(o + hit.t * d, hit.prim);
+                let (p_obj, n_obj) = a.surface_point(o + hit.t * d, hit.prim);
                 let n = to_world_n(n_obj);
                 let color = match material {
                     Some(m) if !m.part_colors.is_empty() => {

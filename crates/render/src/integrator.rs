@@ -55,7 +55,7 @@ fn trace(
     let mut rays = 0;
     for _ in 0..MAX_LAYERS {
         rays += 1;
-        let Some(hit) = scene.intersect(ray, t_min, f32::INFINITY) else {
+        let Some(hit) = scene.intersect_no_uv(ray, t_min, f32::INFINITY) else {
             return (color + throughput * background, rays, first);
         };
         let it = scene.interaction(ray, &hit);
@@ -129,12 +129,13 @@ impl FrameJob<'_> {
                         None => {
                             let ray = self.view.ray(x as f32 + 0.5, y as f32 + 0.5);
                             buf.rays += 1;
-                            let first = self.scene.intersect(&ray, 0.0, f32::INFINITY).map(|hit| {
-                                FirstHit {
-                                    hit,
-                                    it: self.scene.interaction(&ray, &hit),
-                                }
-                            });
+                            let first =
+                                self.scene
+                                    .intersect_no_uv(&ray, 0.0, f32::INFINITY)
+                                    .map(|hit| FirstHit {
+                                        hit,
+                                        it: self.scene.interaction(&ray, &hit),
+                                    });
                             (ray, first)
                         }
                     };

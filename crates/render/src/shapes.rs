@@ -99,45 +99,31 @@ impl Analytic {
         Aabb::new(-h, h)
     }
 
-    /// The surface record at an object-space hit point on part `prim`: the point moved onto
-    /// the surface (removing the rounding of `o + t·d`), the outward unit normal, and the
-    /// surface coordinates `(u, v)` in [0, 1]².
-    ///
-    /// Coordinates: Sphere u = longitude (see [`longitude`]), v = latitude from the south
-    /// pole; Cuboid faces the two other object coordinates in x, y, z order mapped from
-    /// [−half, half] to [0, 1]; Cone and Cylinder sides u = longitude, v = height from the
-    /// bottom; caps (x, z) mapped from [−r, r] to [0, 1].
-    pub fn surface(&self, p: Vec3, prim: u32) -> (Vec3, Vec3, [f32; 2]) {
+    /// The point moved onto the surface and the outward unit normal at an object-space hit
+    /// point on part `prim`, without the surface coordinates (see [`Analytic::surface_uv`]):
+    /// shading needs only these, and the coordinates cost trigonometry.
+    pub fn surface_point(&self, p: Vec3, prim: u32) -> (Vec3, Vec3) {
         let p = p.as_dvec3();
-        let (p, n, uv) = match *self {
+        let (p, n) = match *self {
             Analytic::Sphere { radius } => {
                 let r = radius as f64;
-                let len = p.length();
-                let n = if len > 0.0 { p / len } else { DVec3::Y };
-                let uv = [longitude(n), 0.5 + n.y.clamp(-1.0, 1.0).asin() / PI];
-                (n * r, n, uv)
+                let n = sphere_normal(p);
+                (n * r, n)
             }
-            Analytic::Cuboid { half } => cuboid_surface(p, half.as_dvec3(), prim),
+            Analytic::Cuboid { half } => {
+                let (q, n, _) = cuboid_surface(p, half.as_dvec3(), prim);
+                (q, n)
+            }
             Analytic::Cylinder(c) => {
                 let (r, hh) = (c.radius as f64, 0.5 * c.height as f64);
                 match prim {
                     0 => {
-                        let rho = (p.x * p.x + p.z * p.z).sqrt();
-                        let (x, z) = if rho > 0.0 {
-                            (p.x / rho, p.z / rho)
-                        } else {
-                            (0.0, 1.0)
-                        };
+                        let (x, z) = radial(p);
                         let y = p.y.clamp(-hh, hh);
-                        let n = DVec3::new(x, 0.0, z);
-                        (
-                            DVec3::new(x * r, y, z * r),
-                            n,
-                            [longitude(n), (y + hh) / (2.0 * hh)],
-                        )
+                        (DVec3::new(x * r, y, z * r), DVec3::new(x, 0.0, z))
                     }
-                    1 => cap(p, r, hh, DVec3::Y),
-                    _ => cap(p, r, -hh, DVec3::NEG_Y),
+                    1 => (DVec3::new(p.x, hh, p.z), DVec3::Y),
+                    _ => (DVec3::new(p.x, -hh, p.z), DVec3::NEG_Y),
                 }
             }
             Analytic::Cone(c) => {
@@ -148,24 +134,82 @@ impl Analytic {
                     // Radius at height y: R·(h/2 − y)/h, zero at the apex.
                     let rho_surface = r * (hh - y) / h;
                     let rho = (p.x * p.x + p.z * p.z).sqrt();
-                    let (x, z) = if rho > 0.0 {
-                        (p.x / rho, p.z / rho)
-                    } else {
-                        (0.0, 1.0)
-                    };
+                    let (x, z) = radial(p);
                     let n = if rho > 0.0 {
                         DVec3::new(x, r / h, z).normalize()
                     } else {
                         DVec3::Y
                     };
-                    let uv = [longitude(DVec3::new(x, 0.0, z)), (y + hh) / h];
-                    (DVec3::new(x * rho_surface, y, z * rho_surface), n, uv)
+                    (DVec3::new(x * rho_surface, y, z * rho_surface), n)
                 } else {
-                    cap(p, r, -hh, DVec3::NEG_Y)
+                    (DVec3::new(p.x, -hh, p.z), DVec3::NEG_Y)
                 }
             }
         };
-        (p.as_vec3(), n.as_vec3(), [uv[0] as f32, uv[1] as f32])
+        (p.as_vec3(), n.as_vec3())
+    }
+
+    /// The surface coordinates `(u, v)` in [0, 1]² at an object-space hit point on part
+    /// `prim`.
+    ///
+    /// Coordinates: Sphere u = longitude (see [`longitude`]), v = latitude from the south
+    /// pole; Cuboid faces the two other object coordinates in x, y, z order mapped from
+    /// [−half, half] to [0, 1]; Cone and Cylinder sides u = longitude, v = height from the
+    /// bottom; caps (x, z) mapped from [−r, r] to [0, 1].
+    pub fn surface_uv(&self, p: Vec3, prim: u32) -> [f32; 2] {
+        let p = p.as_dvec3();
+        let uv = match *self {
+            Analytic::Sphere { .. } => {
+                let n = sphere_normal(p);
+                [longitude(n), 0.5 + n.y.clamp(-1.0, 1.0).asin() / PI]
+            }
+            Analytic::Cuboid { half } => cuboid_surface(p, half.as_dvec3(), prim).2,
+            Analytic::Cylinder(c) => {
+                let (r, hh) = (c.radius as f64, 0.5 * c.height as f64);
+                match prim {
+                    0 => {
+                        let (x, z) = radial(p);
+                        let y = p.y.clamp(-hh, hh);
+                        [longitude(DVec3::new(x, 0.0, z)), (y + hh) / (2.0 * hh)]
+                    }
+                    _ => cap_uv(p, r),
+                }
+            }
+            Analytic::Cone(c) => {
+                let (r, h) = (c.bottom_radius as f64, c.height as f64);
+                let hh = 0.5 * h;
+                if prim == 0 {
+                    let y = p.y.clamp(-hh, hh);
+                    let (x, z) = radial(p);
+                    [longitude(DVec3::new(x, 0.0, z)), (y + hh) / h]
+                } else {
+                    cap_uv(p, r)
+                }
+            }
+        };
+        [uv[0] as f32, uv[1] as f32]
+    }
+}
+
+/// The unit direction of `p` from the centre (+y at the centre itself).
+#[inline]
+fn sphere_normal(p: DVec3) -> DVec3 {
+    let len = p.length();
+    if len > 0.0 {
+        p / len
+    } else {
+        DVec3::Y
+    }
+}
+
+/// The unit direction of `p` from the y axis in the xz plane ((0, 1) on the axis).
+#[inline]
+fn radial(p: DVec3) -> (f64, f64) {
+    let rho = (p.x * p.x + p.z * p.z).sqrt();
+    if rho > 0.0 {
+        (p.x / rho, p.z / rho)
+    } else {
+        (0.0, 1.0)
     }
 }
 
@@ -181,12 +225,8 @@ fn longitude(n: DVec3) -> f64 {
     }
 }
 
-fn cap(p: DVec3, r: f64, y: f64, n: DVec3) -> (DVec3, DVec3, [f64; 2]) {
-    (
-        DVec3::new(p.x, y, p.z),
-        n,
-        [0.5 + 0.5 * p.x / r, 0.5 + 0.5 * p.z / r],
-    )
+fn cap_uv(p: DVec3, r: f64) -> [f64; 2] {
+    [0.5 + 0.5 * p.x / r, 0.5 + 0.5 * p.z / r]
 }
 
 /// Face axis and sign for Cuboid faces 0..6 = +z, −z, −x, +x, +y, −y.
