@@ -30,15 +30,14 @@
 //   its ancestors. Coin alone would leave it empty (scenes/chesschairs.iv names an IRIX path).
 // Nodes are replaced in place (never removed) so that Switch child indices keep their meaning.
 //
-// With --sgi, two places where Coin's picking departs from SGI Inventor (and so from the spec
-// ivray follows) are undone, so that the remaining differences are ivray's own:
-// - QuadMesh: Coin splits quad (r, c) along the diagonal (r, c)-(r+1, c+1) (it emits a
-//   QUAD_STRIP that SoShape cuts into (v0, v1, v3), (v0, v3, v2)); SGI emits a triangle strip,
-//   whose diagonal is (r+1, c)-(r, c+1) (spec 4.6). Each QuadMesh becomes an IndexedFaceSet
-//   of SGI's triangles on the same coordinates.
+// With --sgi, a place where Coin's picking departs from SGI Inventor (and so from the spec
+// ivray follows) is undone, so that the remaining differences are ivray's own:
 // - IndexedFaceSet: Coin stops generating a face set's polygons at an empty polygon
 //   ("-1, -1" in coordIndex; buildings/Barcelona.iv loses its floor and most walls), SGI skips
 //   polygons of fewer than 3 vertices and goes on. They are removed from coordIndex.
+// (QuadMesh: Coin splits quad (r, c) along the diagonal (r, c)-(r+1, c+1), where SGI's
+// triangle strips use (r+1, c)-(r, c+1); ivray follows Coin there, so --sgi leaves QuadMesh
+// alone. make_sgi_quadmesh is kept for --sgi-quadmesh, which replays SGI's split.)
 
 #include <Inventor/SbLinear.h>
 #include <Inventor/SbViewportRegion.h>
@@ -138,6 +137,7 @@ struct Options {
   std::vector<std::pair<int, int>> probes;
   bool no_nurbs = false;
   bool sgi = false;
+  bool sgi_quadmesh = false;
   double nurbs_complexity = 1.0;
   bool quiet_coin = true;
 };
@@ -158,8 +158,9 @@ void usage() {
       "  --no-nurbs            remove NURBS surfaces before picking\n"
       "  --nurbs-complexity V  Complexity value above a scene with NURBS surfaces (default 1:\n"
       "                        finest GLU tessellation; 0 leaves Coin's default of 0.5)\n"
-      "  --sgi                 undo two Coin departures from SGI Inventor (see the top of\n"
-      "                        coinpick.cpp): QuadMesh diagonals, IndexedFaceSet empty faces\n"
+      "  --sgi                 undo a Coin departure from SGI Inventor (see the top of\n"
+      "                        coinpick.cpp): IndexedFaceSet stops at an empty face\n"
+      "  --sgi-quadmesh        --sgi, and SGI's QuadMesh diagonal (ivray follows Coin's)\n"
       "  --dump-scene FILE     write the scene as picked (after the edits) to FILE\n"
       "  --coin-warnings       show Coin's read warnings\n"
       "Prints one line per view: view NAME size W H eye X Y Z target X Y Z up X Y Z fov DEG\n");
@@ -279,6 +280,9 @@ bool parse_args(int argc, char **argv, Options &o) {
       o.no_nurbs = true;
     } else if (a == "--sgi") {
       o.sgi = true;
+    } else if (a == "--sgi-quadmesh") {
+      o.sgi = true;
+      o.sgi_quadmesh = true;
     } else if (a == "--nurbs-complexity") {
       char *end = nullptr;
       if (!next(val)) return false;
@@ -732,7 +736,8 @@ int main(int argc, char **argv) {
   }
   removed += replace_everywhere(scene, SoPickStyle::getClassTypeId(), make_neutral_pickstyle);
   if (opt.sgi) {
-    int quadmeshes = replace_everywhere(scene, SoQuadMesh::getClassTypeId(), make_sgi_quadmesh);
+    int quadmeshes =
+        opt.sgi_quadmesh ? replace_everywhere(scene, SoQuadMesh::getClassTypeId(), make_sgi_quadmesh) : 0;
     int short_polygons = drop_short_polygons(scene);
     std::printf("sgi quadmeshes %d short_polygons %d\n", quadmeshes, short_polygons);
   }
