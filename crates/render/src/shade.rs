@@ -68,7 +68,9 @@ pub struct ShadeContext<'a> {
     view: RayGenerator,
     model: Shading,
     /// The headlight with its direction (or position) taken to world space.
-    headlight: Option<Light>,
+    headlight: Option<FrameLight>,
+    /// [`SceneDesc::light_sets`] with the per-frame parts of each light computed once.
+    light_sets: Vec<Vec<FrameLight>>,
     fog: Option<Fog>,
     /// Distances (along the ray) of the near and far side of the scene's bounding sphere.
     depth_near: f32,
@@ -111,6 +113,13 @@ impl<'a> ShadeContext<'a> {
             },
             color: light.color,
         });
+        let v_prime = view.backward();
+        let headlight = headlight.map(|l| FrameLight::new(l, v_prime));
+        let light_sets = desc
+            .light_sets
+            .iter()
+            .map(|set| set.iter().map(|&l| FrameLight::new(l, v_prime)).collect())
+            .collect();
 
         let (centre, radius) = bounding_sphere(bounds.0, bounds.1);
         // Perspective depth is the distance from the eye; orthographic depth is measured
@@ -129,6 +138,7 @@ impl<'a> ShadeContext<'a> {
             view: *view,
             model,
             headlight,
+            light_sets,
             fog,
             depth_near,
             depth_far,
@@ -210,20 +220,22 @@ impl<'a> ShadeContext<'a> {
         let terms = PhongTerms {
             kd,
             ks: material.specular,
+            specular: material.specular != Vec3::ZERO,
             exponent: 128.0 * saturate1(material.shininess),
             attenuation: env.attenuation,
+            v_prime,
         };
         let mut c = material.emissive + material.ambient * env.ambient;
         if let Some(light) = &self.headlight {
-            c += terms.light(light, it.p, n, v_prime);
+            c += terms.light(light, it.p, n);
         }
         let set = self
             .desc
             .instances
             .get(it.instance as usize)
-            .and_then(|inst| self.desc.light_sets.get(inst.lights.0 as usize));
+            .and_then(|inst| self.light_sets.get(inst.lights.0 as usize));
         for light in set.into_iter().flatten() {
-            c += terms.light(light, it.p, n, v_prime);
+            c += terms.light(light, it.p, n);
         }
         saturate(c)
     }
@@ -239,33 +251,69 @@ impl<'a> ShadeContext<'a> {
     }
 }
 
-/// Per-material factors of the light sum.
+/// A light as one frame sees it: directional lights are the same at every point, so their
+/// L and half vector are computed once instead of per hit and light.
+#[derive(Clone, Copy, Debug)]
+struct FrameLight {
+    light: Light,
+    /// Directional lights: L = −normalize(direction) and H = normalize(L + V′).
+    fixed: Option<(Vec3, Vec3)>,
+}
+
+impl FrameLight {
+    fn new(light: Light, v_prime: Vec3) -> FrameLight {
+        let fixed = match light.kind {
+            LightKind::Directional { direction } => {
+                let l = -direction.normalize_or_zero();
+                Some((l, (l + v_prime).normalize_or_zero()))
+            }
+            _ => None,
+        };
+        FrameLight { light, fixed }
+    }
+}
+
+/// Per-hit factors of the light sum.
 struct PhongTerms {
     kd: Vec3,
     ks: Vec3,
+    /// `ks` is not black: without it the specular term (and its powf) is skipped, since
+    /// 0·x adds nothing for the finite x it takes.
+    specular: bool,
     exponent: f32,
     /// (quadratic, linear, constant).
     attenuation: Vec3,
+    /// The camera's backward axis (non-local viewer).
+    v_prime: Vec3,
 }
 
 impl PhongTerms {
     /// One light's att·spot·[diffuse + specular] at `p` with unit normal `n`.
-    fn light(&self, light: &Light, p: Vec3, n: Vec3, v_prime: Vec3) -> Vec3 {
-        let (l, att, spot) = match light.kind {
-            LightKind::Directional { direction } => (-direction.normalize_or_zero(), 1.0, 1.0),
-            LightKind::Point { position } => {
-                let (l, d) = towards(position, p);
-                (l, self.attenuate(d), 1.0)
+    #[inline]
+    fn light(&self, frame_light: &FrameLight, p: Vec3, n: Vec3) -> Vec3 {
+        let light = &frame_light.light;
+        let (l, h, att, spot) = match (frame_light.fixed, light.kind) {
+            (Some((l, h)), _) => (l, Some(h), 1.0, 1.0),
+            (None, LightKind::Directional { direction }) => {
+                (-direction.normalize_or_zero(), None, 1.0, 1.0)
             }
-            LightKind::Spot {
-                position,
-                direction,
-                exponent,
-                cut_off,
-            } => {
+            (None, LightKind::Point { position }) => {
+                let (l, d) = towards(position, p);
+                (l, None, self.attenuate(d), 1.0)
+            }
+            (
+                None,
+                LightKind::Spot {
+                    position,
+                    direction,
+                    exponent,
+                    cut_off,
+                },
+            ) => {
                 let (l, d) = towards(position, p);
                 (
                     l,
+                    None,
                     self.attenuate(d),
                     spot_factor(l, direction, exponent, cut_off),
                 )
@@ -279,7 +327,10 @@ impl PhongTerms {
             // No diffuse, and OpenGL gates the specular term on N·L > 0.
             return Vec3::ZERO;
         }
-        let h = (l + v_prime).normalize_or_zero();
+        if !self.specular {
+            return att * spot * light.color * (self.kd * n_dot_l);
+        }
+        let h = h.unwrap_or_else(|| (l + self.v_prime).normalize_or_zero());
         // powf(x, 0) is 1 even for x = 0: shininess 0 lights every N·L > 0 point, as GL does.
         let spec = n.dot(h).max(0.0).powf(self.exponent);
         att * spot * light.color * (self.kd * n_dot_l + self.ks * spec)
