@@ -152,6 +152,11 @@ fn parse_aov(s: &str) -> Result<(Aov, PathBuf), String> {
 /// output file.
 pub fn run(args: &Args) -> Result<(), Failure> {
     let (width, height) = args.size;
+    // Output paths are checked first, so that a typo does not cost a whole render.
+    output::check_color_path(&args.output).map_err(|e| Failure(e.to_string()))?;
+    for (aov, path) in &args.aovs {
+        output::aov_format(*aov, path).map_err(|e| Failure(e.to_string()))?;
+    }
     let t0 = Instant::now();
     let loaded = common::load(&args.scene, &args.read)?;
     let read_time = t0.elapsed();

@@ -1,4 +1,4 @@
-//! End-to-end tests of the `ivray` binary: `cat` and `info`, files and stdin, and errors.
+//! End-to-end tests of the `ivray` binary: `render`, `cat` and `info`, files and stdin, and errors.
 
 use ivray::inventor;
 use std::io::Write;
@@ -199,4 +199,96 @@ fn a_missing_file_fails() {
     let err = stderr(&out);
     assert!(err.starts_with("error: "), "{err}");
     assert!(err.contains("/nonexistent/scene.iv"), "{err}");
+}
+
+#[test]
+fn render_writes_a_png_of_the_asked_size() {
+    let dir = Scratch::new("render-png");
+    let out = dir.join("lecture.png");
+    let o = ivray(&[
+        "render",
+        lecture().to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--size",
+        "40x30",
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let bytes = std::fs::read(&out).expect("the PNG exists");
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR: width and height are the first two big-endian words after the chunk type.
+    assert_eq!(u32::from_be_bytes(bytes[16..20].try_into().unwrap()), 40);
+    assert_eq!(u32::from_be_bytes(bytes[20..24].try_into().unwrap()), 30);
+}
+
+#[test]
+fn render_to_stdout_is_the_same_png_for_any_thread_count() {
+    let scene = lecture();
+    let run = |threads: &str| {
+        let o = ivray(&[
+            "render",
+            scene.to_str().unwrap(),
+            "-o",
+            "-",
+            "--size",
+            "48x48",
+            "--spp",
+            "4",
+            "--sampler",
+            "jittered",
+            "--seed",
+            "7",
+            "--threads",
+            threads,
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        o.stdout
+    };
+    let one = run("1");
+    assert_eq!(&one[..4], b"\x89PNG");
+    assert_eq!(one, run("2"), "the image depends on the thread count");
+}
+
+#[test]
+fn render_refuses_a_bad_output_before_rendering() {
+    let o = ivray(&["render", lecture().to_str().unwrap(), "-o", "out.xyz"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("out.xyz: unknown image extension"),
+        "{}",
+        stderr(&o)
+    );
+    let o = ivray(&[
+        "render",
+        lecture().to_str().unwrap(),
+        "-o",
+        "-",
+        "--aov",
+        "depth=d.png",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("the depth AOV needs a float format"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        o.stdout.is_empty(),
+        "nothing is rendered when an output path is wrong"
+    );
+}
+
+#[test]
+fn render_of_a_scene_without_surfaces_says_why() {
+    let o = ivray_stdin(
+        &["render", "-", "-o", "-"],
+        b"#Inventor V2.1 ascii\nSeparator { Coordinate3 { point [ 0 0 0, 1 1 1 ] } LineSet { } }\n",
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("no surfaces to render"),
+        "{}",
+        stderr(&o)
+    );
 }

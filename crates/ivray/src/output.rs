@@ -171,17 +171,7 @@ pub fn save_color(frame: &Frame, path: &Path, stdout: &mut dyn Write) -> Result<
 /// # Errors
 /// Unknown or unsuitable extension, the AOV wasn't rendered, `-` given, or I/O failure.
 pub fn save_aov(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputError> {
-    if is_stdout(path) {
-        return Err(OutputError::AovToStdout { aov });
-    }
-    let format = ImageFormat::from_path(path)?;
-    let single = matches!(aov, Aov::Depth | Aov::Id);
-    if single && !format.is_float() {
-        return Err(OutputError::NeedsFloatFormat {
-            path: path.to_path_buf(),
-            aov,
-        });
-    }
+    let format = aov_format(aov, path)?;
     let len = match aov {
         Aov::Depth => frame.depth.as_ref().map(Vec::len),
         Aov::Normal => frame.normal.as_ref().map(Vec::len),
@@ -191,6 +181,38 @@ pub fn save_aov(frame: &Frame, aov: Aov, path: &Path) -> Result<(), OutputError>
     .ok_or(OutputError::MissingAov { aov })?;
     check_len(frame, len)?;
     with_file(path, |w| write_aov(frame, aov, format, w))
+}
+
+/// Checks, before anything is rendered, that the colour image can be written to `path`:
+/// `-` (PNG on stdout) or a known extension.
+///
+/// # Errors
+/// [`OutputError::UnknownExtension`].
+pub fn check_color_path(path: &Path) -> Result<(), OutputError> {
+    if is_stdout(path) {
+        return Ok(());
+    }
+    ImageFormat::from_path(path).map(|_| ())
+}
+
+/// The format an AOV is written in at `path`: a known extension that can hold it (depth and
+/// id need a float format), never stdout. Used to check the paths before rendering.
+///
+/// # Errors
+/// [`OutputError::AovToStdout`], [`OutputError::UnknownExtension`] or
+/// [`OutputError::NeedsFloatFormat`].
+pub fn aov_format(aov: Aov, path: &Path) -> Result<ImageFormat, OutputError> {
+    if is_stdout(path) {
+        return Err(OutputError::AovToStdout { aov });
+    }
+    let format = ImageFormat::from_path(path)?;
+    if matches!(aov, Aov::Depth | Aov::Id) && !format.is_float() {
+        return Err(OutputError::NeedsFloatFormat {
+            path: path.to_path_buf(),
+            aov,
+        });
+    }
+    Ok(format)
 }
 
 /// Buffers hold exactly width·height entries; a mismatch would misplace rows.
