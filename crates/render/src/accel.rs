@@ -155,10 +155,67 @@ enum Kind {
     Mesh(u32),
 }
 
+/// A world-space form of an analytic instance, tested without mapping the ray into object
+/// space. Found at build time; the same surface up to float rounding.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Fast {
+    /// Use `object_from_world` and the object-space test.
+    General,
+    /// A Sphere under a similarity (rotation, possibly a reflection, times a uniform scale,
+    /// plus translation): a world sphere.
+    Sphere { centre: Vec3, radius: f32 },
+    /// A Cuboid under a positive per-axis scale plus translation: a world box, whose faces
+    /// keep their object-space part numbers.
+    Cuboid { centre: Vec3, half: Vec3 },
+}
+
+/// Relative tolerance of the similarity test: the world surface then departs from the exact
+/// one by about this fraction of its size, far below a pixel and near f32 rounding.
+const SIMILAR_EPS: f32 = 1e-6;
+
+/// The world-space form of analytic shape `a` under `m`, where there is one.
+fn fast_form(a: &Analytic, m: &Affine3A) -> Fast {
+    let c = [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis].map(Vec3::from);
+    let centre = Vec3::from(m.translation);
+    match *a {
+        Analytic::Sphere { radius } => {
+            // Columns orthogonal and of one length s: MᵀM = s²·I.
+            let s2 = (c[0].length_squared() + c[1].length_squared() + c[2].length_squared()) / 3.0;
+            let tol = SIMILAR_EPS * s2;
+            let ok = c.iter().all(|v| (v.length_squared() - s2).abs() <= tol)
+                && c[0].dot(c[1]).abs() <= tol
+                && c[0].dot(c[2]).abs() <= tol
+                && c[1].dot(c[2]).abs() <= tol;
+            let r = radius * s2.sqrt();
+            if ok && s2 > 0.0 && r.is_finite() && r > 0.0 {
+                Fast::Sphere { centre, radius: r }
+            } else {
+                Fast::General
+            }
+        }
+        Analytic::Cuboid { half } => {
+            let diag = Vec3::new(c[0].x, c[1].y, c[2].z);
+            let off = Vec3::new(c[0].y, c[0].z, c[1].x)
+                .abs()
+                .max(Vec3::new(c[1].z, c[2].x, c[2].y).abs());
+            let ok =
+                diag.min_element() > 0.0 && off.max_element() <= SIMILAR_EPS * diag.min_element();
+            let h = half * diag;
+            if ok && h.is_finite() && h.min_element() > 0.0 {
+                Fast::Cuboid { centre, half: h }
+            } else {
+                Fast::General
+            }
+        }
+        _ => Fast::General,
+    }
+}
+
 /// An instance as the traversal needs it.
 #[derive(Clone, Copy, Debug)]
 struct Placed {
     object_from_world: Affine3A,
+    fast: Fast,
     kind: Kind,
     cull_back: bool,
     /// Index into [`SceneDesc::instances`].
@@ -523,8 +580,13 @@ impl Scene {
                 }
             }
             boxes.push(world_box);
+            let fast = match kind {
+                Kind::Analytic(a) => fast_form(&a, &inst.world_from_object),
+                Kind::Mesh(_) => Fast::General,
+            };
             placed.push(Placed {
                 object_from_world,
+                fast,
                 kind,
                 cull_back: inst.sidedness == Sidedness::CullBack,
                 index: i as u32,
@@ -804,6 +866,12 @@ impl Scene {
         t_min: f32,
         best: &mut Best,
     ) {
+        if let Some(found) = intersect_fast(p, ray, t_min, best.t) {
+            if let Some((t, prim)) = found {
+                best.offer(t, p.index, prim, 0.0, 0.0);
+            }
+            return;
+        }
         let o = p.object_from_world.transform_point3(ray.origin);
         let d = p.object_from_world.transform_vector3(ray.dir);
         match p.kind {
@@ -826,6 +894,9 @@ impl Scene {
         t_min: f32,
         t_max: f32,
     ) -> bool {
+        if let Some(found) = intersect_fast(p, ray, t_min, t_max) {
+            return matches!(found, Some((t, _)) if t < t_max);
+        }
         let o = p.object_from_world.transform_point3(ray.origin);
         let d = p.object_from_world.transform_vector3(ray.dir);
         match p.kind {
@@ -949,6 +1020,30 @@ impl Scene {
     }
 }
 
+/// The world-space test of an instance with a [`Fast`] form: `None` when it has none,
+/// else the hit as [`Analytic::intersect`] gives it. `t` is the same parameter as in
+/// object space, since the ray is not renormalised there.
+#[inline(always)]
+fn intersect_fast(p: &Placed, ray: &Ray, t_min: f32, t_max: f32) -> Option<Option<(f32, u32)>> {
+    match p.fast {
+        Fast::General => None,
+        Fast::Sphere { centre, radius } => Some(Analytic::Sphere { radius }.intersect(
+            ray.origin - centre,
+            ray.dir,
+            t_min,
+            t_max,
+            p.cull_back,
+        )),
+        Fast::Cuboid { centre, half } => Some(Analytic::Cuboid { half }.intersect(
+            ray.origin - centre,
+            ray.dir,
+            t_min,
+            t_max,
+            p.cull_back,
+        )),
+    }
+}
+
 /// Closest hit in one mesh instance (object-space ray `o + t·d`), offered to `best`. The ray
 /// is prepared here, inside the (possibly AVX-compiled) caller, so that parts the chosen node
 /// test does not use are never computed.
@@ -1031,4 +1126,170 @@ fn offer_packet(tr: &TriRay4, pk: &Tri4, t_min: f32, p: &Placed, best: &mut Best
 #[inline(always)]
 fn valid(ray: &Ray) -> bool {
     ray.origin.is_finite() && ray.dir.is_finite() && ray.dir != Vec3::ZERO
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Instance, LightSetId, Material, MaterialId};
+    use glam::{Mat3, Quat};
+
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+        fn f(&mut self, lo: f32, hi: f32) -> f32 {
+            lo + (hi - lo) * ((self.next() >> 40) as f32 / (1u64 << 24) as f32)
+        }
+        fn v(&mut self, lo: f32, hi: f32) -> Vec3 {
+            Vec3::new(self.f(lo, hi), self.f(lo, hi), self.f(lo, hi))
+        }
+    }
+
+    /// One instance of `shape` under `m`, with its placed record.
+    fn single(shape: Shape, m: Affine3A, sidedness: Sidedness) -> Scene {
+        let desc = SceneDesc {
+            materials: vec![Material::default()],
+            instances: vec![Instance {
+                shape,
+                world_from_object: m,
+                material: MaterialId(0),
+                lights: LightSetId(0),
+                sidedness,
+            }],
+            ..SceneDesc::default()
+        };
+        Scene::build(desc).expect("scene builds")
+    }
+
+    type Answer = Option<(f32, u32)>;
+
+    /// The fast world-space answer and the general object-space one for `ray`.
+    fn both(s: &Scene, ray: &Ray, t_min: f32) -> (Answer, Answer) {
+        let p = &s.placed[0];
+        let fast = intersect_fast(p, ray, t_min, f32::INFINITY).expect("has a fast form");
+        let Kind::Analytic(a) = p.kind else {
+            panic!("analytic instance expected")
+        };
+        let o = p.object_from_world.transform_point3(ray.origin);
+        let d = p.object_from_world.transform_vector3(ray.dir);
+        (fast, a.intersect(o, d, t_min, f32::INFINITY, p.cull_back))
+    }
+
+    #[track_caller]
+    fn same(fast: Answer, general: Answer) {
+        match (fast, general) {
+            (Some((tf, pf)), Some((tg, pg))) => {
+                assert_eq!(pf, pg, "part: {fast:?} vs {general:?}");
+                assert!((tf - tg).abs() <= 1e-4 * tg.abs().max(1.0), "{tf} vs {tg}");
+            }
+            (None, None) => {}
+            _ => panic!("fast {fast:?} vs general {general:?}"),
+        }
+    }
+
+    #[test]
+    fn world_sphere_equals_object_space_sphere_under_similarities() {
+        let mut rng = Rng(7);
+        let sides = [Sidedness::AsIs, Sidedness::CullBack];
+        for i in 0..300 {
+            let axis = rng.v(-1.0, 1.0).normalize_or(Vec3::Y);
+            let rot = Mat3::from_quat(Quat::from_axis_angle(axis, rng.f(-3.0, 3.0)));
+            // Every third a reflection: still a similarity.
+            let flip = if i % 3 == 0 { -1.0 } else { 1.0 };
+            let m = Affine3A::from_mat3_translation(
+                rot * Mat3::from_diagonal(Vec3::new(flip, 1.0, 1.0)) * rng.f(0.2, 3.0),
+                rng.v(-10.0, 10.0),
+            );
+            let radius = rng.f(0.2, 2.0);
+            let s = single(Shape::Sphere { radius }, m, sides[i % 2]);
+            assert!(matches!(s.placed[0].fast, Fast::Sphere { .. }), "{m:?}");
+            let centre: Vec3 = m.translation.into();
+            for _ in 0..20 {
+                let o = rng.v(-20.0, 20.0);
+                // Aim well inside or well outside the silhouette: grazing rays may round
+                // either way in either path.
+                let world_r = match s.placed[0].fast {
+                    Fast::Sphere { radius, .. } => radius,
+                    _ => unreachable!(),
+                };
+                let target: Vec3 = centre + rng.v(-0.6, 0.6) * world_r * (1 + i % 2) as f32;
+                let ray = Ray::new(o, (target - o).normalize_or(Vec3::X) * rng.f(0.5, 2.0));
+                let (fast, general) = both(&s, &ray, 0.0);
+                if let (Some(f), Some(g)) = (fast, general) {
+                    same(Some(f), Some(g));
+                } else if fast.is_some() != general.is_some() {
+                    // Only a grazing ray may differ: its closest approach is at the radius.
+                    let oc = ray.origin - centre;
+                    let d = ray.dir.normalize();
+                    let miss = (oc - oc.dot(d) * d).length();
+                    assert!(
+                        (miss - world_r).abs() < 1e-3 * world_r,
+                        "{fast:?} vs {general:?}"
+                    );
+                }
+                // From the inside too: only the far side.
+                let inside = Ray::new(centre + rng.v(-0.3, 0.3) * world_r, ray.dir);
+                let (fast, general) = both(&s, &inside, 0.0);
+                same(fast, general);
+            }
+        }
+    }
+
+    #[test]
+    fn world_box_equals_object_space_cuboid_under_scale_and_translation() {
+        let mut rng = Rng(11);
+        let sides = [Sidedness::AsIs, Sidedness::CullBack];
+        for i in 0..300 {
+            let m = Affine3A::from_scale_rotation_translation(
+                rng.v(0.2, 3.0),
+                Quat::IDENTITY,
+                rng.v(-10.0, 10.0),
+            );
+            let half = rng.v(0.1, 1.5);
+            let s = single(Shape::Cuboid { half }, m, sides[i % 2]);
+            let Fast::Cuboid { centre, half: wh } = s.placed[0].fast else {
+                panic!("no fast form for {m:?}")
+            };
+            for _ in 0..20 {
+                let o = rng.v(-20.0, 20.0);
+                let target = centre + rng.v(-0.9, 0.9) * wh * (1 + i % 2) as f32;
+                let ray = Ray::new(o, (target - o).normalize_or(Vec3::X));
+                let (fast, general) = both(&s, &ray, 0.0);
+                if fast.is_some() == general.is_some() {
+                    same(fast, general);
+                }
+                let inside = Ray::new(centre + rng.v(-0.8, 0.8) * wh, ray.dir);
+                let (fast, general) = both(&s, &inside, 0.0);
+                same(fast, general);
+            }
+        }
+    }
+
+    #[test]
+    fn only_similarities_and_axis_scales_get_a_fast_form() {
+        let shear =
+            Affine3A::from_mat3(Mat3::from_cols(Vec3::X, Vec3::new(0.3, 1.0, 0.0), Vec3::Z));
+        let squash = Affine3A::from_scale(Vec3::new(1.0, 2.0, 1.0));
+        let turn = Affine3A::from_rotation_y(0.5);
+        let mirror = Affine3A::from_scale(Vec3::new(-1.0, 1.0, 1.0));
+        let sphere = Shape::Sphere { radius: 1.0 };
+        let cube = Shape::Cuboid { half: Vec3::ONE };
+        let form = |shape, m| single(shape, m, Sidedness::AsIs).placed[0].fast;
+        assert_eq!(form(sphere, shear), Fast::General);
+        assert_eq!(form(sphere, squash), Fast::General);
+        assert!(matches!(form(sphere, turn), Fast::Sphere { .. }));
+        assert!(matches!(form(sphere, mirror), Fast::Sphere { .. }));
+        assert_eq!(form(cube, shear), Fast::General);
+        assert_eq!(form(cube, turn), Fast::General);
+        // A mirrored box would swap its faces' part numbers: left to the general path.
+        assert_eq!(form(cube, mirror), Fast::General);
+        assert!(matches!(form(cube, squash), Fast::Cuboid { .. }));
+    }
 }
