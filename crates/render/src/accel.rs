@@ -945,10 +945,29 @@ impl Scene {
         });
         match p.kind {
             Kind::Analytic(a) => {
-                let o = p.object_from_world.transform_point3(ray.origin);
-                let d = p.object_from_world.transform_vector3(ray.dir);
-                let (p_obj, n_obj) = a.surface_point(o + hit.t * d, hit.prim);
-                let n = to_world_n(n_obj);
+                let (p_world, n) = match p.fast {
+                    // A similarity maps the sphere's outward normals to the world sphere's:
+                    // no trip through object space.
+                    Fast::Sphere { centre, radius } => {
+                        let n = (ray.at(hit.t) - centre).normalize_or(Vec3::Y);
+                        (centre + radius * n, n)
+                    }
+                    Fast::Cuboid { centre, half } => {
+                        // Positive axis scales keep the faces' axes and signs.
+                        let (p_rel, n) = Analytic::Cuboid { half }
+                            .surface_point(ray.at(hit.t) - centre, hit.prim);
+                        (centre + p_rel, n)
+                    }
+                    Fast::General => {
+                        let o = p.object_from_world.transform_point3(ray.origin);
+                        let d = p.object_from_world.transform_vector3(ray.dir);
+                        let (p_obj, n_obj) = a.surface_point(o + hit.t * d, hit.prim);
+                        (
+                            inst.world_from_object.transform_point3(p_obj),
+                            to_world_n(n_obj),
+                        )
+                    }
+                };
                 let color = match material {
                     Some(m) if !m.part_colors.is_empty() => {
                         m.part_colors[hit.prim as usize % m.part_colors.len()]
@@ -956,7 +975,7 @@ impl Scene {
                     _ => base,
                 };
                 Interaction {
-                    p: inst.world_from_object.transform_point3(p_obj),
+                    p: p_world,
                     n_geom: n,
                     n_shading: n,
                     color,
@@ -1269,6 +1288,61 @@ mod tests {
                 let (fast, general) = both(&s, &inside, 0.0);
                 same(fast, general);
             }
+        }
+    }
+
+    #[test]
+    fn fast_interactions_match_the_object_space_record() {
+        let mut rng = Rng(3);
+        for i in 0..200 {
+            let rot = Mat3::from_quat(Quat::from_axis_angle(
+                rng.v(-1.0, 1.0).normalize_or(Vec3::Y),
+                rng.f(-3.0, 3.0),
+            ));
+            let (shape, m) = if i % 2 == 0 {
+                let m = Affine3A::from_mat3_translation(rot * rng.f(0.2, 3.0), rng.v(-5.0, 5.0));
+                (
+                    Shape::Sphere {
+                        radius: rng.f(0.2, 2.0),
+                    },
+                    m,
+                )
+            } else {
+                let m = Affine3A::from_scale_rotation_translation(
+                    rng.v(0.2, 3.0),
+                    Quat::IDENTITY,
+                    rng.v(-5.0, 5.0),
+                );
+                (
+                    Shape::Cuboid {
+                        half: rng.v(0.1, 1.5),
+                    },
+                    m,
+                )
+            };
+            let mut s = single(shape, m, Sidedness::AsIs);
+            assert_ne!(s.placed[0].fast, Fast::General);
+            let centre: Vec3 = m.translation.into();
+            let o = centre + rng.v(-20.0, 20.0);
+            let ray = Ray::new(o, (centre + rng.v(-0.05, 0.05) - o).normalize());
+            let hit = s
+                .intersect(&ray, 0.0, f32::INFINITY)
+                .expect("aimed at the centre");
+            let fast = s.interaction(&ray, &hit);
+            s.placed[0].fast = Fast::General;
+            let general = s.interaction(&ray, &hit);
+            let scale = fast.p.abs().max_element().max(1.0);
+            assert!(
+                (fast.p - general.p).length() <= 1e-5 * scale,
+                "{fast:?} {general:?}"
+            );
+            // The hit point's f32 rounding (~1e-7 of a distance up to ~35) seen from a surface
+            // as small as 0.04 tilts either path's normal by up to ~1e-4.
+            assert!(
+                (fast.n_geom - general.n_geom).length() <= 3e-4,
+                "{fast:?} {general:?}"
+            );
+            assert_eq!(fast.n_shading, fast.n_geom);
         }
     }
 
