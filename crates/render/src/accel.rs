@@ -1046,13 +1046,21 @@ impl Scene {
 fn intersect_fast(p: &Placed, ray: &Ray, t_min: f32, t_max: f32) -> Option<Option<(f32, u32)>> {
     match p.fast {
         Fast::General => None,
-        Fast::Sphere { centre, radius } => Some(Analytic::Sphere { radius }.intersect(
-            ray.origin - centre,
-            ray.dir,
-            t_min,
-            t_max,
-            p.cull_back,
-        )),
+        Fast::Sphere { centre, radius } => {
+            let o = ray.origin - centre;
+            let d = ray.dir;
+            // Most spheres a ray reaches in the BVH it misses: reject those in f32 first.
+            // g/a is the vector from the centre to the ray's closest point; its f32 error is
+            // below ~1e-6·|o|, so with this margin (ten times that, plus 1e-4 of the radius)
+            // only sure misses are rejected and every answer stays the f64 test's.
+            let a = d.length_squared();
+            let g = a * o - o.dot(d) * d;
+            let bound = a * (radius * (1.0 + 1e-4) + 1e-5 * o.abs().element_sum());
+            if g.length_squared() > bound * bound {
+                return Some(None);
+            }
+            Some(Analytic::Sphere { radius }.intersect(o, d, t_min, t_max, p.cull_back))
+        }
         Fast::Cuboid { centre, half } => Some(Analytic::Cuboid { half }.intersect(
             ray.origin - centre,
             ray.dir,
@@ -1288,6 +1296,31 @@ mod tests {
                 let (fast, general) = both(&s, &inside, 0.0);
                 same(fast, general);
             }
+        }
+    }
+
+    #[test]
+    fn sphere_pre_rejection_only_drops_misses() {
+        let mut rng = Rng(5);
+        for _ in 0..2000 {
+            let centre = rng.v(-10.0, 10.0);
+            let radius = rng.f(0.05, 2.0);
+            let s = single(
+                Shape::Sphere { radius },
+                Affine3A::from_translation(centre),
+                Sidedness::AsIs,
+            );
+            let d = rng.v(-1.0, 1.0).normalize_or(Vec3::X) * rng.f(0.5, 2.0);
+            // A point at the grazing distance (within a few parts in a million) from the
+            // centre, perpendicular to d, and an origin far back along the ray.
+            let side = d.any_orthonormal_vector();
+            let graze = radius * (1.0 + rng.f(-3e-6, 3e-6));
+            let o = centre + side * graze - d * rng.f(1.0, 30.0);
+            let ray = Ray::new(o, d);
+            let fast = intersect_fast(&s.placed[0], &ray, 0.0, f32::INFINITY).expect("fast");
+            let exact =
+                Analytic::Sphere { radius }.intersect(o - centre, d, 0.0, f32::INFINITY, false);
+            assert_eq!(fast, exact, "{ray:?} {centre} {radius}");
         }
     }
 
