@@ -937,8 +937,11 @@ impl Scene {
         ) else {
             return fallback();
         };
-        let normal_m = self.world_normal_from_object[hit.instance as usize];
-        let to_world_n = |n: Vec3| (normal_m * n).normalize_or_zero();
+        // Looked up only by the paths that need it (not world-space spheres and boxes).
+        let to_world_n = |n: Vec3| {
+            let normal_m = self.world_normal_from_object[hit.instance as usize];
+            (normal_m * n).normalize_or_zero()
+        };
         let material = self.desc.materials.get(inst.material.0 as usize);
         let base = material.map_or([0.8, 0.8, 0.8, 0.0], |m| {
             [m.diffuse.x, m.diffuse.y, m.diffuse.z, m.transparency]
