@@ -703,6 +703,37 @@ impl Scene {
         self.intersect_with::<false, false>(ray, t_min, t_max)
     }
 
+    /// Whether queries from an AVX-compiled caller may use [`Scene::intersect_no_uv_inline`]
+    /// with `AVX = true`: the CPU has AVX and the wide test is enabled.
+    #[inline]
+    pub(crate) fn uses_avx(&self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            self.avx
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        false
+    }
+
+    /// [`Scene::intersect_no_uv`] inlined into its caller, so that a frame loop compiled with
+    /// AVX gets the whole query without a call boundary (whose by-memory `Ray` and `Hit`
+    /// cost store-forwarding stalls). Same answers.
+    ///
+    /// With `AVX` only call it from a function compiled with
+    /// `#[target_feature(enable = "avx")]`, and only when [`Scene::uses_avx`] is true.
+    #[inline(always)]
+    pub(crate) fn intersect_no_uv_inline<const AVX: bool>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Hit> {
+        if !valid(ray) {
+            return None;
+        }
+        self.intersect_with::<AVX, false>(ray, t_min, t_max)
+    }
+
     /// [`Scene::intersect`] compiled with AVX, so that the 8-wide node tests of both levels
     /// use 256-bit registers and the whole query inlines into one function.
     ///

@@ -41,12 +41,15 @@ struct FirstHit {
 }
 
 /// Colour seen along `ray`, compositing transparent surfaces front to back:
-/// C = (1−τ)·C_surface + τ·C_behind. Returns the colour, rays traced, and the first hit.
-fn trace(
+/// C = (1−τ)·C_surface + τ·C_behind. Returns the colour, rays traced, and (with
+/// `want_first`) the first hit.
+#[inline(always)]
+fn trace<const AVX: bool>(
     scene: &Scene,
     ctx: &ShadeContext<'_>,
     ray: &Ray,
     background: Vec3,
+    want_first: bool,
 ) -> (Vec3, u64, Option<FirstHit>) {
     let mut color = Vec3::ZERO;
     let mut throughput = 1.0f32;
@@ -55,11 +58,12 @@ fn trace(
     let mut rays = 0;
     for _ in 0..MAX_LAYERS {
         rays += 1;
-        let Some(hit) = scene.intersect_no_uv(ray, t_min, f32::INFINITY) else {
+        let Some(hit) = scene.intersect_no_uv_inline::<AVX>(ray, t_min, f32::INFINITY) else {
             return (color + throughput * background, rays, first);
         };
         let it = scene.interaction(ray, &hit);
-        if first.is_none() {
+        // Only when asked: copying the record costs store-forwarding stalls per sample.
+        if want_first && first.is_none() {
             first = Some(FirstHit { hit, it });
         }
         let surface = ctx.shade(&it, ray, hit.t);
@@ -86,6 +90,28 @@ struct FrameJob<'a> {
 
 impl FrameJob<'_> {
     fn render_tile(&self, tile: &Tile) -> TileBuffer {
+        #[cfg(target_arch = "x86_64")]
+        if self.scene.uses_avx() {
+            // SAFETY: `uses_avx` is only true when the CPU has AVX.
+            return unsafe { self.render_tile_avx(tile) };
+        }
+        self.render_tile_with::<false>(tile)
+    }
+
+    /// The tile loop compiled with AVX, so that the scene query (whose node tests use
+    /// 256-bit registers) inlines into it. The answers are the same: AVX brings no fused
+    /// multiply-add, only wider registers and other encodings.
+    ///
+    /// # Safety
+    /// The CPU must support AVX and [`Scene::uses_avx`] must be true.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn render_tile_avx(&self, tile: &Tile) -> TileBuffer {
+        self.render_tile_with::<true>(tile)
+    }
+
+    #[inline(always)]
+    fn render_tile_with<const AVX: bool>(&self, tile: &Tile) -> TileBuffer {
         let n = tile.w as usize * tile.h as usize;
         let aovs = self.settings.aovs;
         let mut buf = TileBuffer {
@@ -114,8 +140,13 @@ impl FrameJob<'_> {
                 let mut centre_hit = None;
                 for o in &offsets {
                     let ray = self.view.ray(x as f32 + o.x, y as f32 + o.y);
-                    let (c, rays, first) =
-                        trace(self.scene, &self.ctx, &ray, self.settings.background);
+                    let (c, rays, first) = trace::<AVX>(
+                        self.scene,
+                        &self.ctx,
+                        &ray,
+                        self.settings.background,
+                        self.centre_is_sample && aovs.any(),
+                    );
                     sum += c;
                     buf.rays += rays;
                     if self.centre_is_sample {
