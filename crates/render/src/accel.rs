@@ -675,15 +675,7 @@ impl Scene {
     /// primitive. A ray with a NaN, infinite or zero direction hits nothing.
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        if !valid(ray) {
-            return None;
-        }
-        #[cfg(target_arch = "x86_64")]
-        if self.avx {
-            // SAFETY: `avx` is only set when `is_x86_feature_detected!("avx")` said so.
-            return unsafe { self.intersect_avx::<true>(ray, t_min, t_max) };
-        }
-        self.intersect_with::<false, true>(ray, t_min, t_max)
+        self.closest::<true>(ray, t_min, t_max)
     }
 
     /// [`Scene::intersect`] without the surface coordinates of analytic shapes: their `u`
@@ -692,15 +684,22 @@ impl Scene {
     /// per hit.
     #[inline]
     pub fn intersect_no_uv(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+        self.closest::<false>(ray, t_min, t_max)
+    }
+
+    /// [`Scene::intersect`] (`UV`) or [`Scene::intersect_no_uv`]: the ray check and the
+    /// choice between the AVX and the portable traversal, in one place.
+    #[inline]
+    fn closest<const UV: bool>(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
         if !valid(ray) {
             return None;
         }
         #[cfg(target_arch = "x86_64")]
         if self.avx {
-            // SAFETY: as in `intersect`.
-            return unsafe { self.intersect_avx::<false>(ray, t_min, t_max) };
+            // SAFETY: `avx` is only set when `is_x86_feature_detected!("avx")` said so.
+            return unsafe { self.intersect_avx::<UV>(ray, t_min, t_max) };
         }
-        self.intersect_with::<false, false>(ray, t_min, t_max)
+        self.intersect_with::<false, UV>(ray, t_min, t_max)
     }
 
     /// Whether queries from an AVX-compiled caller may use [`Scene::intersect_no_uv_inline`]

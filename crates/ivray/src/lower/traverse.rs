@@ -702,7 +702,7 @@ impl<'a> Lowerer<'a> {
         match kind {
             Kind::Sphere => {
                 let radius = v.f32_or("radius", 1.0).abs();
-                if radius > 0.0 && radius.is_finite() {
+                if positive_finite(&[radius]) {
                     self.analytic(v.id, Shape::Sphere { radius }, Parts::None, st)?;
                 } else {
                     self.degenerate(v.class);
@@ -726,12 +726,7 @@ impl<'a> Lowerer<'a> {
                 let parts = self.parts_mask(v, 3);
                 let bottom_radius = v.f32_or("bottomRadius", 1.0).abs();
                 let height = v.f32_or("height", 2.0).abs();
-                if parts != 0
-                    && bottom_radius > 0.0
-                    && height > 0.0
-                    && bottom_radius.is_finite()
-                    && height.is_finite()
-                {
+                if parts != 0 && positive_finite(&[bottom_radius, height]) {
                     let shape = Shape::Cone(render::Cone {
                         bottom_radius,
                         height,
@@ -746,12 +741,7 @@ impl<'a> Lowerer<'a> {
                 let parts = self.parts_mask(v, 7);
                 let radius = v.f32_or("radius", 1.0).abs();
                 let height = v.f32_or("height", 2.0).abs();
-                if parts != 0
-                    && radius > 0.0
-                    && height > 0.0
-                    && radius.is_finite()
-                    && height.is_finite()
-                {
+                if parts != 0 && positive_finite(&[radius, height]) {
                     let shape = Shape::Cylinder(render::Cylinder {
                         radius,
                         height,
@@ -1370,4 +1360,10 @@ fn property<'a>(v: &View<'a>, kind: Kind, st: &mut State<'a>) {
         }
         _ => {}
     }
+}
+
+/// True when every size is finite and above zero: an analytic shape with a zero, infinite or
+/// NaN size has no surface and is skipped as degenerate.
+fn positive_finite(sizes: &[f32]) -> bool {
+    sizes.iter().all(|x| x.is_finite() && *x > 0.0)
 }
