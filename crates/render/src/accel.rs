@@ -15,7 +15,7 @@ use glam::{Affine3A, Mat3A, Vec3};
 use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
-use crate::bvh4::{BoxRay4, Bvh8, WideNode};
+use crate::bvh4::{BeamRay, BoxRay4, Bvh8, WideNode};
 use crate::ray::{Hit, Interaction, Ray};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
@@ -781,6 +781,73 @@ impl Scene {
         best.found.then(|| self.finish::<UV>(ray, &best))
     }
 
+    /// Prepares `beam` for the rays it holds (one pixel's samples, see [`Beam::fill`]): the
+    /// top-level leaves any of them can reach, nearest bound first. [`Scene::intersect_beam`]
+    /// then answers those rays without walking the top level per ray. A bundle that would
+    /// gather more than [`Beam::CAP`] leaves, rays that are not finite, or a scene of one
+    /// instance leave the beam unused: its queries then go through the tree as usual.
+    ///
+    /// With `AVX`, as for [`Scene::intersect_no_uv_inline`].
+    #[inline(always)]
+    pub(crate) fn prepare_beam<const AVX: bool>(&self, beam: &mut Beam) {
+        beam.used = false;
+        beam.leaves.clear();
+        if self.placed.len() < 2 || !beam.rays.iter().all(valid) {
+            return;
+        }
+        let Some(bundle) = BeamRay::new(&beam.rays) else {
+            return;
+        };
+        if !self
+            .top
+            .beam_leaves::<AVX>(&bundle, &mut beam.leaves, Beam::CAP)
+        {
+            beam.leaves.clear();
+            return;
+        }
+        // Insertion sort: a few dozen entries at most, often in order already.
+        let l = &mut beam.leaves;
+        for i in 1..l.len() {
+            let mut j = i;
+            while j > 0 && l[j - 1].0 > l[j].0 {
+                l.swap(j - 1, j);
+                j -= 1;
+            }
+        }
+        beam.used = true;
+    }
+
+    /// [`Scene::intersect_no_uv_inline`] for ray `i` of `beam`, the same answer: the leaves
+    /// are all those the tree walk could reach for that ray, visited until one starts beyond
+    /// the closest hit so far, and each instance is tested exactly as there. Before
+    /// [`Scene::prepare_beam`] (or when it left the beam unused) the tree is walked.
+    ///
+    /// With `AVX`, as for [`Scene::intersect_no_uv_inline`].
+    #[inline(always)]
+    pub(crate) fn intersect_beam<const AVX: bool>(
+        &self,
+        beam: &Beam,
+        i: usize,
+        t_min: f32,
+        t_max: f32,
+    ) -> Option<Hit> {
+        let ray = beam.rays.get(i)?;
+        if !beam.used {
+            return self.intersect_no_uv_inline::<AVX>(ray, t_min, t_max);
+        }
+        let mut best = Best::new(t_max);
+        for &(near, first, count) in &beam.leaves {
+            if near > best.t {
+                break;
+            }
+            let (first, count) = (first as usize, count as usize);
+            for p in self.placed.get(first..first + count).unwrap_or_default() {
+                self.intersect_placed::<AVX>(p, ray, t_min, &mut best);
+            }
+        }
+        best.found.then(|| self.finish::<false>(ray, &best))
+    }
+
     /// The winner's [`Hit`]; analytic shapes get their surface coordinates only here, and
     /// only with `UV`.
     #[inline(always)]
@@ -1069,6 +1136,41 @@ impl Scene {
                 }
             }
         }
+    }
+}
+
+/// A bundle of rays (one pixel's samples) and the top-level leaves they can reach, for
+/// [`Scene::prepare_beam`] and [`Scene::intersect_beam`]. Reused from pixel to pixel so
+/// that no query allocates. Rays are taken by index, so a query cannot name a ray the
+/// leaves were not gathered for.
+#[derive(Debug, Default)]
+pub(crate) struct Beam {
+    rays: Vec<Ray>,
+    /// `(lower bound of the entry distance, first instance, instances)`, sorted by the bound.
+    leaves: Vec<(f32, u32, u32)>,
+    /// Whether `leaves` was gathered for `rays`.
+    used: bool,
+}
+
+impl Beam {
+    /// Most leaves a bundle gathers; past it single rays are cheaper.
+    pub const CAP: usize = 64;
+
+    /// Replaces the rays (the beam is unused until [`Scene::prepare_beam`]).
+    pub fn fill(&mut self, rays: impl IntoIterator<Item = Ray>) {
+        self.used = false;
+        self.rays.clear();
+        self.rays.extend(rays);
+    }
+
+    pub fn rays(&self) -> &[Ray] {
+        &self.rays
+    }
+
+    /// Whether the last [`Scene::prepare_beam`] gathered the leaves.
+    #[cfg(test)]
+    pub fn used(&self) -> bool {
+        self.used
     }
 }
 
@@ -1410,6 +1512,207 @@ mod tests {
             );
             assert_eq!(fast.n_shading, fast.n_geom);
         }
+    }
+
+    /// A scene of many small shapes of every kind (fast spheres and boxes, general
+    /// transforms, meshes), as a field of them a bundle looks into.
+    fn field(seed: u64) -> Scene {
+        let mut rng = Rng(seed);
+        let mut mesh = Mesh::default();
+        for i in 0..60u32 {
+            let c = rng.v(-1.0, 1.0);
+            mesh.positions
+                .extend([c, c + rng.v(-0.4, 0.4), c + rng.v(-0.4, 0.4)]);
+            mesh.triangles.push([3 * i, 3 * i + 1, 3 * i + 2]);
+        }
+        let sides = [Sidedness::AsIs, Sidedness::TwoSided, Sidedness::CullBack];
+        let instances = (0..300)
+            .map(|i| {
+                let at = rng.v(-8.0, 8.0);
+                let (shape, m) = match i % 5 {
+                    0 => (
+                        Shape::Sphere {
+                            radius: rng.f(0.1, 0.8),
+                        },
+                        Affine3A::from_translation(at),
+                    ),
+                    1 => (
+                        Shape::Cuboid {
+                            half: rng.v(0.1, 0.6),
+                        },
+                        Affine3A::from_translation(at),
+                    ),
+                    2 => (
+                        Shape::Cylinder(Cylinder {
+                            radius: rng.f(0.1, 0.6),
+                            height: rng.f(0.2, 1.0),
+                            parts: 7,
+                        }),
+                        Affine3A::from_mat3_translation(
+                            Mat3::from_cols(rng.v(-1.0, 1.0), rng.v(-1.0, 1.0), rng.v(-1.0, 1.0)),
+                            at,
+                        ),
+                    ),
+                    3 => (
+                        Shape::Sphere {
+                            radius: rng.f(0.1, 0.8),
+                        },
+                        // Sheared: the general object-space test.
+                        Affine3A::from_mat3_translation(
+                            Mat3::from_cols(Vec3::X, Vec3::new(0.4, 1.0, 0.2), Vec3::Z),
+                            at,
+                        ),
+                    ),
+                    _ => (
+                        Shape::Mesh(crate::scene::MeshId(0)),
+                        Affine3A::from_scale_rotation_translation(
+                            Vec3::splat(rng.f(0.3, 1.2)),
+                            Quat::from_rotation_y(rng.f(-3.0, 3.0)),
+                            at,
+                        ),
+                    ),
+                };
+                Instance {
+                    shape,
+                    world_from_object: m,
+                    material: MaterialId(0),
+                    lights: LightSetId(0),
+                    sidedness: sides[i % 3],
+                }
+            })
+            .collect();
+        let desc = SceneDesc {
+            materials: vec![Material::default()],
+            meshes: vec![mesh],
+            instances,
+            ..SceneDesc::default()
+        };
+        Scene::build(desc).expect("scene builds")
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn prepare_beam_avx(s: &Scene, beam: &mut Beam) {
+        s.prepare_beam::<true>(beam)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn intersect_beam_avx(s: &Scene, beam: &Beam, i: usize, t_min: f32) -> Option<Hit> {
+        s.intersect_beam::<true>(beam, i, t_min, f32::INFINITY)
+    }
+
+    #[test]
+    fn beam_answers_equal_single_rays() {
+        let avx = cfg!(target_arch = "x86_64") && std::is_x86_feature_detected!("avx");
+        let mut rng = Rng(11);
+        let (mut used, mut bundles, mut hits, mut rays) = (0, 0, 0, 0);
+        let mut beam = Beam::default();
+        for seed in 0..3 {
+            let s = field(seed);
+            for b in 0..400 {
+                // Pinhole pixels of several sizes, orthographic pixels (parallel rays from a
+                // small square), and directions with a component at or across zero.
+                let eye = rng.v(-20.0, 20.0) * Vec3::new(1.0, 0.5, 1.0) + Vec3::Z * 14.0;
+                let target = rng.v(-8.0, 8.0);
+                let mut axis = target - eye;
+                if b % 7 == 0 {
+                    axis.x = 0.0;
+                }
+                let spread = [1e-4, 2e-3, 3e-2, 0.4][b % 4];
+                let ortho = b % 3 == 0;
+                let side = axis.any_orthonormal_vector();
+                let up = axis.normalize().cross(side);
+                beam.fill((0..16).map(|_| {
+                    let (u, v) = (rng.f(-1.0, 1.0), rng.f(-1.0, 1.0));
+                    if ortho {
+                        Ray::new(eye + (side * u + up * v) * spread * 10.0, axis)
+                    } else {
+                        Ray::new(eye, axis + (side * u + up * v) * spread * axis.length())
+                    }
+                }));
+                bundles += 1;
+                for use_avx in [false, true] {
+                    if use_avx && !avx {
+                        continue;
+                    }
+                    if use_avx {
+                        // SAFETY: the CPU has AVX (checked above).
+                        #[cfg(target_arch = "x86_64")]
+                        unsafe {
+                            prepare_beam_avx(&s, &mut beam)
+                        };
+                    } else {
+                        s.prepare_beam::<false>(&mut beam);
+                    }
+                    used += beam.used() as u32;
+                    for i in 0..beam.rays().len() {
+                        let ray = beam.rays()[i];
+                        for t_min in [0.0, rng.f(0.0, 25.0)] {
+                            let want = s.intersect_no_uv(&ray, t_min, f32::INFINITY);
+                            let got = if use_avx {
+                                // SAFETY: as above.
+                                #[cfg(target_arch = "x86_64")]
+                                unsafe {
+                                    intersect_beam_avx(&s, &beam, i, t_min)
+                                }
+                                #[cfg(not(target_arch = "x86_64"))]
+                                unreachable!()
+                            } else {
+                                s.intersect_beam::<false>(&beam, i, t_min, f32::INFINITY)
+                            };
+                            assert_eq!(got, want, "seed {seed} bundle {b} ray {i} t_min {t_min}");
+                            hits += want.is_some() as u32;
+                            rays += 1;
+                        }
+                    }
+                }
+            }
+        }
+        // Not vacuous: most bundles went through the leaves, and many rays hit something.
+        let runs = bundles * if avx { 2 } else { 1 };
+        assert!(used * 2 > runs, "beam used in {used} of {runs} bundles");
+        assert!(
+            used < runs,
+            "wide bundles should overflow the cap sometimes"
+        );
+        assert!(hits * 8 > rays, "{hits} hits of {rays} rays");
+        eprintln!("beam used in {used} of {runs} bundles; {hits} hits of {rays} rays");
+    }
+
+    #[test]
+    fn beam_unused_for_one_instance_and_bad_rays() {
+        let s = single(
+            Shape::Sphere { radius: 1.0 },
+            Affine3A::IDENTITY,
+            Sidedness::AsIs,
+        );
+        let mut beam = Beam::default();
+        beam.fill([Ray::new(Vec3::Z * 5.0, -Vec3::Z); 4]);
+        s.prepare_beam::<false>(&mut beam);
+        assert!(!beam.used());
+        assert_eq!(
+            s.intersect_beam::<false>(&beam, 0, 0.0, f32::INFINITY)
+                .map(|h| h.t),
+            Some(4.0)
+        );
+        // A non-finite ray in a bundle: not gathered, and that ray misses.
+        let f = field(1);
+        beam.fill([
+            Ray::new(Vec3::Z * 30.0, -Vec3::Z),
+            Ray::new(Vec3::Z * 30.0, Vec3::new(f32::NAN, 0.0, -1.0)),
+        ]);
+        f.prepare_beam::<false>(&mut beam);
+        assert!(!beam.used());
+        assert_eq!(
+            f.intersect_beam::<false>(&beam, 1, 0.0, f32::INFINITY),
+            None
+        );
+        // An index past the rays is no ray.
+        assert_eq!(
+            f.intersect_beam::<false>(&beam, 2, 0.0, f32::INFINITY),
+            None
+        );
     }
 
     #[test]

@@ -255,6 +255,192 @@ impl<const Q: usize> WideBvh<Q> {
     }
 }
 
+/// A bundle of rays (one pixel's samples) as intervals, for a slab test that is
+/// conservative for every ray of the bundle at once (interval arithmetic over the origins and
+/// the reciprocal directions, Boulos et al. 2006).
+///
+/// On an axis where every ray's direction has the same sign and a finite reciprocal, the
+/// bundle's entry distance into a slab is bounded below by the smallest of the four products
+/// of the interval ends, and its exit distance above by the largest. Rounding is monotone, so
+/// these bounds hold for the distances [`WideBvh::traverse`] computes for each ray, not only
+/// for the exact ones: a box that test reaches for any ray of the bundle, this one reaches
+/// too. An axis where the signs differ, or a component is zero, constrains nothing.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BeamRay {
+    axes: [BeamAxis; 3],
+    /// How many entries of `axes` are used.
+    len: usize,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct BeamAxis {
+    /// Rows of `WideNode::b` with the near and the far planes (as in [`BoxRay4`]).
+    near_row: usize,
+    far_row: usize,
+    org: [f32; 2],
+    inv: [f32; 2],
+    inv_far: [f32; 2],
+}
+
+impl BeamRay {
+    /// The bundle of the rays `origin + t·dir` in `rays`, or `None` when no axis constrains
+    /// it (then every box would pass and a bundle gains nothing). The reciprocals are those
+    /// [`BoxRay4::new`] computes (IEEE division is correctly rounded, lane by lane alike).
+    pub fn new(rays: &[crate::ray::Ray]) -> Option<BeamRay> {
+        use glam::Vec3A;
+        let mut o_lo = Vec3A::INFINITY;
+        let mut o_hi = Vec3A::NEG_INFINITY;
+        let mut i_lo = Vec3A::INFINITY;
+        let mut i_hi = Vec3A::NEG_INFINITY;
+        for r in rays {
+            let o = Vec3A::from(r.origin);
+            let inv = Vec3A::ONE / Vec3A::from(r.dir);
+            o_lo = o_lo.min(o);
+            o_hi = o_hi.max(o);
+            i_lo = i_lo.min(inv);
+            i_hi = i_hi.max(inv);
+        }
+        let mut axes = [BeamAxis::default(); 3];
+        let mut len = 0;
+        for a in 0..3 {
+            // One sign throughout (−0 has an infinite reciprocal, so zero is excluded) and
+            // finite ends; origins finite (a NaN would have made the ends infinite too).
+            let same_sign =
+                (i_lo[a] > 0.0 || i_hi[a] < 0.0) && i_lo[a].is_finite() && i_hi[a].is_finite();
+            if !same_sign || !o_lo[a].is_finite() || !o_hi[a].is_finite() {
+                continue;
+            }
+            let (near_row, far_row) = if i_hi[a] < 0.0 {
+                (2 * a + 1, 2 * a)
+            } else {
+                (2 * a, 2 * a + 1)
+            };
+            axes[len] = BeamAxis {
+                near_row,
+                far_row,
+                org: [o_lo[a], o_hi[a]],
+                inv: [i_lo[a], i_hi[a]],
+                // Multiplying by the same positive constant keeps the order: these are the
+                // ends of the rays' far reciprocals.
+                inv_far: [
+                    i_lo[a] * crate::bvh::FAR_SCALE,
+                    i_hi[a] * crate::bvh::FAR_SCALE,
+                ],
+            };
+            len += 1;
+        }
+        (len > 0).then_some(BeamRay { axes, len })
+    }
+}
+
+impl<const Q: usize> WideBvh<Q> {
+    /// Every leaf that [`WideBvh::traverse`] could visit for some ray of the bundle (with any
+    /// `t_min ≥ 0` and `t_max`), appended to `out` as `(lower bound of the entry distance,
+    /// first item, items)` in no particular order. Returns false, with `out` holding an
+    /// unspecified part of them, when there would be more than `cap` (the caller then falls
+    /// back to single rays).
+    ///
+    /// With `AVX`, only call it from code compiled with AVX (as for `traverse`).
+    #[inline(always)]
+    pub fn beam_leaves<const AVX: bool>(
+        &self,
+        beam: &BeamRay,
+        out: &mut Vec<(f32, u32, u32)>,
+        cap: usize,
+    ) -> bool {
+        let nodes = self.nodes.as_slice();
+        if nodes.is_empty() {
+            return true;
+        }
+        let axes = beam.axes.get(..beam.len).unwrap_or_default();
+        let mut stack = Stack::<STACK_WIDE>::new();
+        let mut cur = 0u32;
+        loop {
+            if cur & LEAF != 0 {
+                return false; // a root leaf: not produced by `from_binary` for > 1 item
+            }
+            if let Some(node) = nodes.get(cur as usize) {
+                let mut mask = 0u32;
+                let mut d = [0.0f32; 8];
+                #[cfg(target_arch = "x86_64")]
+                if AVX && Q == 2 {
+                    use crate::simd::avx::F8;
+                    let mut near = F8::splat(0.0);
+                    let mut far = F8::splat(f32::INFINITY);
+                    for ax in axes {
+                        let row = |r: usize| {
+                            F8::load(node.b[r].first_chunk::<2>().unwrap_or(&[[0.0; 4]; 2]))
+                        };
+                        let (lo, hi) = (row(ax.near_row), row(ax.far_row));
+                        let (o0, o1) = (F8::splat(ax.org[0]), F8::splat(ax.org[1]));
+                        let (i0, i1) = (F8::splat(ax.inv[0]), F8::splat(ax.inv[1]));
+                        let (f0, f1) = (F8::splat(ax.inv_far[0]), F8::splat(ax.inv_far[1]));
+                        let (a, b) = (lo.sub(o1), lo.sub(o0));
+                        let n = a
+                            .mul(i0)
+                            .min_keep(a.mul(i1))
+                            .min_keep(b.mul(i0).min_keep(b.mul(i1)));
+                        near = n.max_keep(near);
+                        let (a, b) = (hi.sub(o0), hi.sub(o1));
+                        let f = a
+                            .mul(f0)
+                            .max_keep(a.mul(f1))
+                            .max_keep(b.mul(f0).max_keep(b.mul(f1)));
+                        far = f.min_keep(far);
+                    }
+                    mask = near.le_bits(far);
+                    d = near.to_array();
+                }
+                for q in 0..if AVX && cfg!(target_arch = "x86_64") && Q == 2 {
+                    0
+                } else {
+                    Q
+                } {
+                    let mut near = F4::splat(0.0);
+                    let mut far = F4::splat(f32::INFINITY);
+                    for ax in axes {
+                        let lo = F4::load(&node.b[ax.near_row][q]);
+                        let hi = F4::load(&node.b[ax.far_row][q]);
+                        let (o0, o1) = (F4::splat(ax.org[0]), F4::splat(ax.org[1]));
+                        let (i0, i1) = (F4::splat(ax.inv[0]), F4::splat(ax.inv[1]));
+                        let (f0, f1) = (F4::splat(ax.inv_far[0]), F4::splat(ax.inv_far[1]));
+                        let (a, b) = (lo - o1, lo - o0);
+                        let n = (a * i0)
+                            .min_keep(a * i1)
+                            .min_keep((b * i0).min_keep(b * i1));
+                        near = n.max_keep(near);
+                        let (a, b) = (hi - o0, hi - o1);
+                        let f = (a * f0)
+                            .max_keep(a * f1)
+                            .max_keep((b * f0).max_keep(b * f1));
+                        far = f.min_keep(far);
+                    }
+                    mask |= near.le(far).bits() << (4 * q);
+                    d[4 * q..4 * q + 4].copy_from_slice(&near.to_array());
+                }
+                let children = node.child.as_flattened();
+                while mask != 0 {
+                    let lane = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    let c = children[lane];
+                    if c & LEAF != 0 {
+                        if out.len() >= cap {
+                            return false;
+                        }
+                        out.push((d[lane], (c & !LEAF) >> 3, (c & 7) + 1));
+                    } else {
+                        stack.push((c, 0.0));
+                    }
+                }
+            }
+            let Some((n, _)) = stack.pop() else {
+                return true;
+            };
+            cur = n;
+        }
+    }
+}
+
 /// A ray prepared for the 4-wide slab test, broadcast to four lanes.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct BoxRay4 {

@@ -9,7 +9,7 @@ use std::time::Instant;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::accel::Scene;
+use crate::accel::{Beam, Scene};
 use crate::camera::RayGenerator;
 use crate::film::{blit, check_size, tiles, try_filled, Frame, RenderError, RenderSettings};
 use crate::film::{RenderStats, Tile, TileBuffer};
@@ -33,6 +33,10 @@ fn next_t_min(t_hit: f32, origin: Vec3) -> f32 {
     t_hit + CONTINUE_EPS * (t_hit.abs() + origin.abs().max_element())
 }
 
+/// Fewest samples a pixel for which the pixel's rays are traced as a bundle
+/// ([`Scene::prepare_beam`]): below it, gathering the bundle's leaves costs more than it saves.
+const BEAM_MIN_RAYS: usize = 4;
+
 /// The first surface a ray met, kept so AOVs can reuse a sample through the pixel centre.
 #[derive(Clone, Copy)]
 struct FirstHit {
@@ -46,11 +50,15 @@ struct FirstHit {
 #[inline(always)]
 fn trace<const AVX: bool>(
     scene: &Scene,
+    beam: &Beam,
+    i: usize,
     ctx: &ShadeContext<'_>,
-    ray: &Ray,
     background: Vec3,
     want_first: bool,
 ) -> (Vec3, u64, Option<FirstHit>) {
+    let Some(ray) = beam.rays().get(i) else {
+        return (background, 0, None);
+    };
     let mut color = Vec3::ZERO;
     let mut throughput = 1.0f32;
     let mut t_min = 0.0f32;
@@ -58,7 +66,7 @@ fn trace<const AVX: bool>(
     let mut rays = 0;
     for _ in 0..MAX_LAYERS {
         rays += 1;
-        let Some(hit) = scene.intersect_no_uv_inline::<AVX>(ray, t_min, f32::INFINITY) else {
+        let Some(hit) = scene.intersect_beam::<AVX>(beam, i, t_min, f32::INFINITY) else {
             return (color + throughput * background, rays, first);
         };
         let it = scene.interaction(ray, &hit);
@@ -133,17 +141,26 @@ impl FrameJob<'_> {
         let spp = self.sampler.spp();
         let inv_spp = 1.0 / spp as f32;
         let mut offsets = Vec::with_capacity(spp as usize);
+        let mut beam = Beam::default();
         for y in tile.y0..tile.y0 + tile.h {
             for x in tile.x0..tile.x0 + tile.w {
                 self.sampler.pixel_samples(x, y, &mut offsets);
+                beam.fill(
+                    offsets
+                        .iter()
+                        .map(|o| self.view.ray(x as f32 + o.x, y as f32 + o.y)),
+                );
+                if offsets.len() >= BEAM_MIN_RAYS {
+                    self.scene.prepare_beam::<AVX>(&mut beam);
+                }
                 let mut sum = Vec3::ZERO;
                 let mut centre_hit = None;
-                for o in &offsets {
-                    let ray = self.view.ray(x as f32 + o.x, y as f32 + o.y);
+                for (i, &ray) in beam.rays().iter().enumerate() {
                     let (c, rays, first) = trace::<AVX>(
                         self.scene,
+                        &beam,
+                        i,
                         &self.ctx,
-                        &ray,
                         self.settings.background,
                         self.centre_is_sample && aovs.any(),
                     );
