@@ -781,7 +781,7 @@ impl Scene {
         best.found.then(|| self.finish::<UV>(ray, &best))
     }
 
-    /// Prepares `beam` for the rays it holds (one pixel's samples, see [`Beam::fill`]): the
+    /// Prepares `beam` for the rays it holds (a block of pixels' samples, see [`Beam::push`]): the
     /// top-level leaves any of them can reach, nearest bound first. [`Scene::intersect_beam`]
     /// then answers those rays without walking the top level per ray. A bundle that would
     /// gather more than [`Beam::CAP`] leaves, rays that are not finite, or a scene of one
@@ -1156,11 +1156,23 @@ impl Beam {
     /// Most leaves a bundle gathers; past it single rays are cheaper.
     pub const CAP: usize = 64;
 
-    /// Replaces the rays (the beam is unused until [`Scene::prepare_beam`]).
-    pub fn fill(&mut self, rays: impl IntoIterator<Item = Ray>) {
+    /// Removes the rays (the beam is unused until [`Scene::prepare_beam`]).
+    pub fn clear(&mut self) {
         self.used = false;
         self.rays.clear();
-        self.rays.extend(rays);
+    }
+
+    /// Adds a ray (the beam is unused until [`Scene::prepare_beam`]).
+    pub fn push(&mut self, ray: Ray) {
+        self.used = false;
+        self.rays.push(ray);
+    }
+
+    /// Replaces the rays.
+    #[cfg(test)]
+    pub fn fill(&mut self, rays: impl IntoIterator<Item = Ray>) {
+        self.clear();
+        rays.into_iter().for_each(|r| self.push(r));
     }
 
     pub fn rays(&self) -> &[Ray] {

@@ -122,114 +122,122 @@ impl FrameJob<'_> {
     fn render_tile_with<const AVX: bool>(&self, tile: &Tile) -> TileBuffer {
         let n = tile.w as usize * tile.h as usize;
         let aovs = self.settings.aovs;
+        // Every pixel is written once below, wherever the blocks put it; AOVs start as misses.
         let mut buf = TileBuffer {
-            color: Vec::with_capacity(n),
+            color: vec![[0.0; 3]; n],
             ..TileBuffer::default()
         };
         if aovs.depth {
-            buf.depth.reserve_exact(n);
+            buf.depth = vec![f32::INFINITY; n];
         }
         if aovs.normal {
-            buf.normal.reserve_exact(n);
+            buf.normal = vec![[0.0; 3]; n];
         }
         if aovs.id {
-            buf.id.reserve_exact(n);
+            buf.id = vec![-1; n];
         }
         if aovs.albedo {
-            buf.albedo.reserve_exact(n);
+            buf.albedo = vec![[0.0; 3]; n];
         }
-        let spp = self.sampler.spp();
+        let spp = self.sampler.spp() as usize;
         let inv_spp = 1.0 / spp as f32;
-        let mut offsets = Vec::with_capacity(spp as usize);
+        let side = block_side(spp);
+        let mut offsets = Vec::with_capacity(spp);
         let mut beam = Beam::default();
-        for y in tile.y0..tile.y0 + tile.h {
-            for x in tile.x0..tile.x0 + tile.w {
-                self.sampler.pixel_samples(x, y, &mut offsets);
-                beam.fill(
-                    offsets
-                        .iter()
-                        .map(|o| self.view.ray(x as f32 + o.x, y as f32 + o.y)),
-                );
-                if offsets.len() >= BEAM_MIN_RAYS {
-                    self.scene.prepare_beam::<AVX>(&mut beam);
-                }
-                let mut sum = Vec3::ZERO;
-                let mut centre_hit = None;
-                for (i, &ray) in beam.rays().iter().enumerate() {
-                    let (c, rays, first) = trace::<AVX>(
-                        self.scene,
-                        &beam,
-                        i,
-                        &self.ctx,
-                        self.settings.background,
-                        self.centre_is_sample && aovs.any(),
-                    );
-                    sum += c;
-                    buf.rays += rays;
-                    if self.centre_is_sample {
-                        centre_hit = Some((ray, first));
+        let mut pixels = Vec::with_capacity((side * side) as usize);
+        for by in (tile.y0..tile.y0 + tile.h).step_by(side as usize) {
+            for bx in (tile.x0..tile.x0 + tile.w).step_by(side as usize) {
+                // One block of pixels, its samples traced as one bundle.
+                pixels.clear();
+                for y in by..(by + side).min(tile.y0 + tile.h) {
+                    for x in bx..(bx + side).min(tile.x0 + tile.w) {
+                        pixels.push((x, y));
                     }
                 }
-                buf.color.push((sum * inv_spp).to_array());
-                if aovs.any() {
-                    let (ray, first) = match centre_hit {
-                        Some(found) => found,
-                        None => {
-                            let ray = self.view.ray(x as f32 + 0.5, y as f32 + 0.5);
-                            buf.rays += 1;
-                            let first =
-                                self.scene
+                beam.clear();
+                for &(x, y) in &pixels {
+                    self.sampler.pixel_samples(x, y, &mut offsets);
+                    for o in &offsets {
+                        beam.push(self.view.ray(x as f32 + o.x, y as f32 + o.y));
+                    }
+                }
+                if beam.rays().len() >= BEAM_MIN_RAYS {
+                    self.scene.prepare_beam::<AVX>(&mut beam);
+                }
+                for (k, &(x, y)) in pixels.iter().enumerate() {
+                    let idx = ((y - tile.y0) * tile.w + (x - tile.x0)) as usize;
+                    let mut sum = Vec3::ZERO;
+                    let mut centre_hit = None;
+                    for i in k * spp..(k + 1) * spp {
+                        let (c, rays, first) = trace::<AVX>(
+                            self.scene,
+                            &beam,
+                            i,
+                            &self.ctx,
+                            self.settings.background,
+                            self.centre_is_sample && aovs.any(),
+                        );
+                        sum += c;
+                        buf.rays += rays;
+                        if self.centre_is_sample {
+                            centre_hit = beam.rays().get(i).map(|&ray| (ray, first));
+                        }
+                    }
+                    if let Some(c) = buf.color.get_mut(idx) {
+                        *c = (sum * inv_spp).to_array();
+                    }
+                    if aovs.any() {
+                        let (ray, first) = match centre_hit {
+                            Some(found) => found,
+                            None => {
+                                let ray = self.view.ray(x as f32 + 0.5, y as f32 + 0.5);
+                                buf.rays += 1;
+                                let first = self
+                                    .scene
                                     .intersect_no_uv(&ray, 0.0, f32::INFINITY)
                                     .map(|hit| FirstHit {
                                         hit,
                                         it: self.scene.interaction(&ray, &hit),
                                     });
-                            (ray, first)
-                        }
-                    };
-                    self.push_aovs(&mut buf, &ray, first.as_ref());
+                                (ray, first)
+                            }
+                        };
+                        self.set_aovs(&mut buf, idx, &ray, first.as_ref());
+                    }
                 }
             }
         }
         buf
     }
 
-    fn push_aovs(&self, buf: &mut TileBuffer, ray: &Ray, first: Option<&FirstHit>) {
+    /// Writes pixel `idx`'s AOVs from the first hit of its centre ray (a miss leaves the
+    /// values the buffers start with).
+    fn set_aovs(&self, buf: &mut TileBuffer, idx: usize, ray: &Ray, first: Option<&FirstHit>) {
         let aovs = self.settings.aovs;
-        match first {
-            Some(f) => {
-                if aovs.depth {
-                    // Unit directions: t is the distance from the eye (or image plane).
-                    buf.depth.push(f.hit.t);
-                }
-                if aovs.normal {
-                    buf.normal
-                        .push(self.ctx.oriented_normal(&f.it, ray).to_array());
-                }
-                if aovs.id {
-                    buf.id
-                        .push(i32::try_from(f.hit.instance).unwrap_or(i32::MAX));
-                }
-                if aovs.albedo {
-                    buf.albedo
-                        .push([f.it.color[0], f.it.color[1], f.it.color[2]]);
-                }
-            }
-            None => {
-                if aovs.depth {
-                    buf.depth.push(f32::INFINITY);
-                }
-                if aovs.normal {
-                    buf.normal.push([0.0; 3]);
-                }
-                if aovs.id {
-                    buf.id.push(-1);
-                }
-                if aovs.albedo {
-                    buf.albedo.push([0.0; 3]);
-                }
-            }
+        let Some(f) = first else { return };
+        if let (true, Some(d)) = (aovs.depth, buf.depth.get_mut(idx)) {
+            // Unit directions: t is the distance from the eye (or image plane).
+            *d = f.hit.t;
         }
+        if let (true, Some(n)) = (aovs.normal, buf.normal.get_mut(idx)) {
+            *n = self.ctx.oriented_normal(&f.it, ray).to_array();
+        }
+        if let (true, Some(id)) = (aovs.id, buf.id.get_mut(idx)) {
+            *id = i32::try_from(f.hit.instance).unwrap_or(i32::MAX);
+        }
+        if let (true, Some(a)) = (aovs.albedo, buf.albedo.get_mut(idx)) {
+            *a = [f.it.color[0], f.it.color[1], f.it.color[2]];
+        }
+    }
+}
+
+/// The side of the square blocks of pixels whose samples are traced as one bundle: enough
+/// pixels for about 16 rays (one pixel at 16 spp and more, 2×2 from 4, 4×4 below).
+fn block_side(spp: usize) -> u32 {
+    match spp {
+        16.. => 1,
+        4..=15 => 2,
+        _ => 4,
     }
 }
 
