@@ -5,7 +5,7 @@ use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use ivray::output::{self, Aov};
 use ivray::render::{self as core, Aovs, ColorMode, RenderSettings, SamplerKind, Shading};
-use ivray::{CameraOverride, PrepareOptions};
+use ivray::{CameraOverride, PrepareOptions, ShortPolygons};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -73,6 +73,10 @@ pub struct Args {
     /// Never cull back faces, whatever ShapeHints say (as ray picking does).
     #[arg(long)]
     pub no_cull: bool,
+    /// An IndexedFaceSet polygon with fewer than 3 indices (e.g. an empty `-1, -1`): `skip` it
+    /// and draw the polygons after it (SGI Inventor), or `end` the face set there (Coin3D).
+    #[arg(long, value_enum, default_value_t = ShortPolygonsArg::Skip)]
+    pub short_polygons: ShortPolygonsArg,
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,
@@ -99,6 +103,13 @@ pub enum ShadingArg {
     Ambient,
     Phong,
     Depth,
+}
+
+/// Readings of a short face-set polygon, as given on the command line.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum ShortPolygonsArg {
+    Skip,
+    End,
 }
 
 /// Colour encodings, as given on the command line.
@@ -178,6 +189,10 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     if args.no_headlight {
         opts.lower.headlight = None;
     }
+    opts.lower.short_polygons = match args.short_polygons {
+        ShortPolygonsArg::Skip => ShortPolygons::Skip,
+        ShortPolygonsArg::End => ShortPolygons::EndFaceSet,
+    };
     let scene_path = (!common::is_dash(&args.scene)).then_some(args.scene.as_path());
     let prepared = ivray::prepare(&loaded.doc, scene_path, &opts, width as f32 / height as f32)
         .map_err(|e| Failure(e.to_string()))?;

@@ -292,3 +292,55 @@ fn render_of_a_scene_without_surfaces_says_why() {
         stderr(&o)
     );
 }
+
+#[test]
+fn short_polygons_flag_chooses_sgi_or_coin_reading() {
+    // A big quad after an empty polygon `-1, -1`: SGI (the default) draws it, Coin (`end`)
+    // ends the face set before it (a sphere out of view keeps the scene from being empty).
+    // Flat shading on a white background.
+    let scene = b"#Inventor V2.1 ascii
+        PerspectiveCamera { position 0 0 5 }
+        Coordinate3 { point [ -9 -9 0, 9 -9 0, 9 9 0, -9 9 0 ] }
+        Material { diffuseColor 1 0 0 }
+        IndexedFaceSet { coordIndex [ -1, -1, 0, 1, 2, 3, -1 ] }
+        Translation { translation 100 0 0 } Sphere {}";
+    let dir = Scratch::new("short-polygons");
+    let run = |rule: &str| {
+        let out = dir.join(&format!("{rule}.ppm"));
+        let o = ivray_stdin(
+            &[
+                "render",
+                "-",
+                "-o",
+                out.to_str().unwrap(),
+                "--size",
+                "8x8",
+                "-s",
+                "flat",
+                "--background",
+                "1,1,1",
+                "--short-polygons",
+                rule,
+                "-q",
+            ],
+            scene,
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        let ppm = std::fs::read(&out).expect("the PPM exists");
+        // Binary PPM: a text header, then the 8·8 RGB pixels.
+        let pixels = ppm[ppm.len() - 8 * 8 * 3..].to_vec();
+        (pixels, stderr(&o))
+    };
+    let (skip, skip_err) = run("skip");
+    let (end, end_err) = run("end");
+    assert!(
+        skip.chunks(3).all(|p| p == [255, 0, 0]),
+        "the quad covers the view"
+    );
+    assert!(end.chunks(3).all(|p| p == [255, 255, 255]), "nothing drawn");
+    assert!(
+        skip_err.contains("fewer than 3 indices skipped"),
+        "{skip_err}"
+    );
+    assert!(end_err.contains("face set ended"), "{end_err}");
+}

@@ -22,7 +22,10 @@
 //! - `IVRAY_COIN_DIFF_JOBS`: parallel models (default: available cores);
 //! - `IVRAY_COIN_DIFF_SGI=1`: run coinpick with `--sgi`, which undoes Coin's two known
 //!   departures from SGI Inventor (QuadMesh diagonals, empty IndexedFaceSet polygons); output
-//!   then goes to `target/coin-diff-sgi`.
+//!   then goes to `target/coin-diff-sgi`;
+//! - `IVRAY_COIN_DIFF_COIN_RULES=1`: the other way round: ivray renders with
+//!   `--short-polygons end`, Coin's reading of IndexedFaceSet polygons with fewer than three
+//!   indices; Coin's cache is shared and the table goes to `coin-diff-coin-rules.tsv`.
 //!
 //! The quick tests at the bottom (PFM reading, the comparison arithmetic) run in the normal
 //! suite.
@@ -511,7 +514,7 @@ fn fmt3(v: &[f64; 3]) -> String {
 
 /// The `ivray render` arguments for one Coin camera (flags of crates/ivray-cli/src/render.rs).
 fn ivray_args(scene: &Path, v: &CoinView, png: &Path, depth: &Path) -> Vec<String> {
-    vec![
+    let mut args: Vec<String> = vec![
         "render".into(),
         scene.display().to_string(),
         "-o".into(),
@@ -540,7 +543,16 @@ fn ivray_args(scene: &Path, v: &CoinView, png: &Path, depth: &Path) -> Vec<Strin
         // The models run in parallel already.
         "--threads".into(),
         "1".into(),
-    ]
+    ];
+    if coin_rules() {
+        args.extend(["--short-polygons".into(), "end".into()]);
+    }
+    args
+}
+
+/// Whether ivray is asked to follow Coin's reading of short face-set polygons.
+fn coin_rules() -> bool {
+    std::env::var("IVRAY_COIN_DIFF_COIN_RULES").is_ok_and(|v| v == "1")
 }
 
 struct Row {
@@ -772,7 +784,11 @@ fn visibility_matches_coin_ray_picking() {
             }
         }
     }
-    let tsv_path = out_root.join("coin-diff.tsv");
+    let tsv_path = out_root.join(if coin_rules() {
+        "coin-diff-coin-rules.tsv"
+    } else {
+        "coin-diff.tsv"
+    });
     fs::write(&tsv_path, &tsv).expect("write the TSV");
 
     println!();

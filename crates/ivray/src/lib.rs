@@ -3,7 +3,9 @@ pub use inventor;
 mod lower;
 pub mod output;
 mod pipeline;
-pub use lower::{lower, read_env, EnvFile, LowerError, LowerOptions, LowerStats, Lowered};
+pub use lower::{
+    lower, read_env, EnvFile, LowerError, LowerOptions, LowerStats, Lowered, ShortPolygons,
+};
 pub use pipeline::{
     prepare, prepare_file, CameraOverride, Error, PrepareOptions, Prepared, Timings,
 };

@@ -58,6 +58,23 @@ pub struct LowerOptions {
     /// Segments per knot span (in u and in v) when tessellating a NURBS surface of degree ≥ 2.
     /// 32 keeps the facets of a teapot patch invisible at 1024×1024.
     pub nurbs_segments: u32,
+    /// What an IndexedFaceSet polygon with fewer than three indices (`a, -1` or an empty
+    /// `-1, -1`) does to the polygons after it.
+    pub short_polygons: ShortPolygons,
+}
+
+/// The two readings of a face-set polygon with fewer than three indices. They differ only
+/// when more polygons follow it; among the sample models only `buildings/Barcelona.iv` has
+/// such a polygon (an empty `-1, -1` before its floor and most of its walls).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ShortPolygons {
+    /// SGI Inventor's rule (spec §4.6): the polygon is skipped, still counts in the face
+    /// counter, and the polygons after it are drawn.
+    #[default]
+    Skip,
+    /// Coin3D's rule (its rendering and its ray picking): the face set ends at the first
+    /// polygon with fewer than three indices; nothing after it is drawn.
+    EndFaceSet,
 }
 
 impl LowerOptions {
@@ -81,6 +98,7 @@ impl Default for LowerOptions {
             max_node_visits: 100_000_000,
             headlight: Some(LowerOptions::default_headlight()),
             nurbs_segments: 32,
+            short_polygons: ShortPolygons::Skip,
         }
     }
 }

@@ -53,6 +53,8 @@ struct Case {
     shading: Shading,
     /// Whether the viewer's headlight is on.
     headlight: bool,
+    /// The one warning the scene must give (a part of its text), if any.
+    warning: Option<&'static str>,
     probes: &'static [Probe],
 }
 
@@ -64,6 +66,7 @@ const fn case(name: &'static str, scene: &'static str, probes: &'static [Probe])
         height: 65,
         shading: Shading::Phong,
         headlight: true,
+        warning: None,
         probes,
     }
 }
@@ -169,9 +172,11 @@ fn cases() -> Vec<Case> {
             ],
         ),
         // ---- Bindings -----------------------------------------------------------------------
-        case(
-            "ifs_per_face",
-            "PerspectiveCamera { position 0 0 5 }
+        Case {
+            warning: Some("polygons with fewer than 3 indices skipped"),
+            ..case(
+                "ifs_per_face",
+                "PerspectiveCamera { position 0 0 5 }
              Coordinate3 {
                  point [ -2.2 -1 0,  -0.2 -1 0,  -0.2 1 0,  -2.2 1 0,
                           0.2 -1 0,   2.2 -1 0,   2.2 1 0,   0.2 1 0 ]
@@ -179,16 +184,17 @@ fn cases() -> Vec<Case> {
              Material { diffuseColor [ 0.8 0 0,  0 0.8 0,  0 0 0.8 ] }
              MaterialBinding { value PER_FACE }
              IndexedFaceSet { coordIndex [ 0, 1, 2, 3, -1,  0, 1, -1,  4, 5, 6, 7, -1 ] }",
-            &[
-                // Face 0 is red; the two-index polygon is skipped but still counts (spec
-                // §4.6), so the right quad is face 2, blue, not green. Both face +z
-                // (generated normals): 0.04 + 0.8·0.960769 = 0.808615 → 206. Pixel 13 is at
-                // x = −1.21 on the plane z = 0, pixel 51 at +1.21; the centre is the gap.
-                Rgb(13, 32, [206, 10, 10]),
-                Rgb(51, 32, [10, 10, 206]),
-                Background(32, 32),
-            ],
-        ),
+                &[
+                    // Face 0 is red; the two-index polygon is skipped but still counts (spec
+                    // §4.6), so the right quad is face 2, blue, not green. Both face +z
+                    // (generated normals): 0.04 + 0.8·0.960769 = 0.808615 → 206. Pixel 13 is at
+                    // x = −1.21 on the plane z = 0, pixel 51 at +1.21; the centre is the gap.
+                    Rgb(13, 32, [206, 10, 10]),
+                    Rgb(51, 32, [10, 10, 206]),
+                    Background(32, 32),
+                ],
+            )
+        },
         case(
             "ifs_per_vertex_indexed",
             "PerspectiveCamera { position 0 0 5 }
@@ -573,12 +579,20 @@ fn render_case(case: &Case) -> Frame {
     }
     let prepared = prepare(&doc, None, &opts, case.width as f32 / case.height as f32)
         .unwrap_or_else(|e| panic!("{}: prepare failed: {e}", case.name));
-    assert!(
-        prepared.warnings.is_empty(),
-        "{}: unexpected warnings {:?}",
-        case.name,
-        prepared.warnings
-    );
+    match case.warning {
+        None => assert!(
+            prepared.warnings.is_empty(),
+            "{}: unexpected warnings {:?}",
+            case.name,
+            prepared.warnings
+        ),
+        Some(w) => assert!(
+            matches!(prepared.warnings.as_slice(), [only] if only.contains(w)),
+            "{}: expected one warning containing {w:?}, got {:?}",
+            case.name,
+            prepared.warnings
+        ),
+    }
     let settings = RenderSettings {
         width: case.width,
         height: case.height,

@@ -6,7 +6,7 @@
 
 use glam::{Affine3A, Vec3};
 use inventor::{Document, Node, NodeId, Span};
-use ivray::{lower, read_env, LowerError, LowerOptions, Lowered};
+use ivray::{lower, read_env, LowerError, LowerOptions, Lowered, ShortPolygons};
 use render::{LightKind, Lighting, Mesh, Shape, Sidedness};
 use std::path::{Path, PathBuf};
 
@@ -622,6 +622,57 @@ fn face_counter_counts_short_polygons_and_repeats_count_as_vertices() {
     // Second face: 1 (v3), 4 (v4), 4 dropped (v5), 5 (v6), 2 (v7); fan (1,4,5), (1,5,2).
     let cols: Vec<usize> = c.iter().map(|c| color_index(c.1)).collect();
     assert_eq!(cols, [0, 1, 2, 3, 4, 6, 3, 6, 7]);
+}
+
+#[test]
+fn short_polygons_are_skipped_as_sgi_does_or_end_the_face_set_as_coin_does() {
+    // An empty polygon (`-1, -1`) and a two-index one, each followed by a real polygon, then a
+    // trailing empty one (which no reading draws anything after).
+    let src = format!(
+        "{TWO_QUADS} IndexedFaceSet {{ coordIndex [ 0, 1, 3, -1, -1, 1, 4, 3, -1, 1, 2, -1, 4, 5, 2, -1, -1 ] }}"
+    );
+    let doc = parse(&src);
+    let sgi = lower(&doc, &LowerOptions::default()).expect("lowers");
+    assert_eq!(only_mesh(&sgi).triangles.len(), 3);
+    assert!(
+        sgi.warnings
+            .iter()
+            .any(|w| w.contains("fewer than 3 indices skipped") && w.contains("2 times")),
+        "{:?}",
+        sgi.warnings
+    );
+    let opts = LowerOptions {
+        short_polygons: ShortPolygons::EndFaceSet,
+        ..LowerOptions::default()
+    };
+    let coin = lower(&doc, &opts).expect("lowers");
+    let m = only_mesh(&coin);
+    assert_eq!(m.triangles.len(), 1);
+    let tri: Vec<Vec3> = m.triangles[0]
+        .iter()
+        .map(|&k| m.positions[k as usize])
+        .collect();
+    assert_eq!(tri, [Vec3::ZERO, Vec3::X, Vec3::Y]);
+    assert!(
+        coin.warnings
+            .iter()
+            // The three polygons after the empty one are not drawn.
+            .any(|w| w.contains("face set ended") && w.contains("3 times")),
+        "{:?}",
+        coin.warnings
+    );
+    // Nothing short before the end: both readings agree and nothing is said.
+    let plain =
+        format!("{TWO_QUADS} IndexedFaceSet {{ coordIndex [ 0, 1, 3, -1, 1, 4, 3, -1, -1 ] }}");
+    for o in [LowerOptions::default(), opts] {
+        let l = lower(&parse(&plain), &o).expect("lowers");
+        assert_eq!(only_mesh(&l).triangles.len(), 2);
+        assert!(
+            !l.warnings.iter().any(|w| w.contains("fewer than 3")),
+            "{:?}",
+            l.warnings
+        );
+    }
 }
 
 /// Two strips of two triangles: (0,1,2), (2,1,3) and (2,3,4), (4,3,5) over a zigzag.

@@ -14,6 +14,7 @@
 use super::normals;
 use super::state::{Binding, Coords, MaterialState, Ordering};
 use super::triangulate;
+use super::ShortPolygons;
 use glam::{DVec3, Vec3};
 use render::Mesh;
 use std::collections::HashMap;
@@ -54,6 +55,11 @@ pub(crate) struct Issues {
     pub big_polygons: u64,
     /// Polygons dropped because there were no coordinates at all.
     pub no_coords: u64,
+    /// IndexedFaceSet polygons with fewer than three indices that more polygons follow
+    /// (where SGI's and Coin's readings differ, see [`ShortPolygons`]).
+    pub short_polygons: u64,
+    /// Polygons not drawn because [`ShortPolygons::EndFaceSet`] ended their face set.
+    pub cut_polygons: u64,
 }
 
 /// What a shape binds and to which lists.
@@ -209,12 +215,14 @@ fn clamp_coord(i: i64, len: usize, issues: &mut Issues) -> Option<u32> {
     Some(i as u32)
 }
 
-/// IndexedFaceSet: polygons are runs of coordIndex separated by −1.
+/// IndexedFaceSet: polygons are runs of coordIndex separated by −1. A polygon with fewer than
+/// three indices is skipped, or under [`ShortPolygons::EndFaceSet`] ends the face set.
 pub(crate) fn indexed_face_set(
     a: &Attrs,
     coord_index: &[i32],
     material_index: &[i32],
     normal_index: &[i32],
+    short: ShortPolygons,
     issues: &mut Issues,
 ) -> Soup {
     let binds = Binds::new(
@@ -229,6 +237,7 @@ pub(crate) fn indexed_face_set(
     let mut i = 0usize;
     while i < coord_index.len() {
         let start = soup.corners.len();
+        let first = i;
         let mut dropped = false;
         while i < coord_index.len() && coord_index[i] >= 0 {
             let c = Counters {
@@ -257,6 +266,18 @@ pub(crate) fn indexed_face_set(
             soup.corners.pop();
         }
         let len = soup.corners.len() - start;
+        let more = i + 1 < coord_index.len();
+        if i - first < 3 && more {
+            issues.short_polygons += 1;
+            if short == ShortPolygons::EndFaceSet {
+                soup.corners.truncate(start);
+                issues.cut_polygons += coord_index[i + 1..]
+                    .split(|&k| k < 0)
+                    .filter(|p| !p.is_empty())
+                    .count() as u64;
+                break;
+            }
+        }
         if dropped {
             issues.no_coords += 1;
             soup.corners.truncate(start);

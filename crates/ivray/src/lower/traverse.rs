@@ -928,6 +928,7 @@ impl<'a> Lowerer<'a> {
                         coord_index,
                         v.mint("materialIndex"),
                         v.mint("normalIndex"),
+                        self.opts.short_polygons,
                         &mut issues,
                     ),
                     Kind::IndexedTriangleStripSet => shapes::indexed_triangle_strip_set(
@@ -1025,6 +1026,17 @@ impl<'a> Lowerer<'a> {
             format!("{class}: no coordinates to draw polygons with"),
             i.no_coords,
         );
+        if i.cut_polygons > 0 {
+            w.add(
+                format!("{class}: face set ended at a polygon with fewer than 3 indices (Coin's rule, --short-polygons end); polygons after it not drawn"),
+                i.cut_polygons,
+            );
+        } else {
+            w.add(
+                format!("{class}: polygons with fewer than 3 indices skipped and the ones after them drawn (SGI Inventor's rule; Coin ends the face set there: --short-polygons end)"),
+                i.short_polygons,
+            );
+        }
         self.stats.degenerate_skipped += i.nan + i.degenerate;
     }
 
