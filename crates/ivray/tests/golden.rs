@@ -384,6 +384,71 @@ fn cases() -> Vec<Case> {
                 Background(32, 49),
             ],
         ),
+        // CROP_* with aspect 2 on a 65×65 image: the viewport is 65×33 (32.5 rounded), rows
+        // 16–48; the orthographic view 8 × 4 world units fills it, so the sphere (radius 1)
+        // is about 8 pixels across in both directions, centred on pixel (32, 32) where N is
+        // +z: 0.04 + 0.8·0.979796 → 206. SGI's frame grey is 0.38 → 97.
+        case(
+            "camera_crop_fill",
+            "OrthographicCamera {
+                 position 0 0 5 height 4
+                 viewportMapping CROP_VIEWPORT_FILL_FRAME aspectRatio 2
+             }
+             Sphere {}",
+            &[
+                Rgb(32, 32, [206, 206, 206]),
+                Covered(32, 39),
+                Background(32, 42),
+                Covered(39, 32),
+                Background(42, 32),
+                Background(2, 16),
+                Background(2, 48),
+                Rgb(2, 15, [97, 97, 97]),
+                Rgb(32, 0, [97, 97, 97]),
+                Rgb(32, 49, [97, 97, 97]),
+                Rgb(62, 64, [97, 97, 97]),
+            ],
+        ),
+        case(
+            "camera_crop_line",
+            "OrthographicCamera {
+                 position 0 0 5 height 4
+                 viewportMapping CROP_VIEWPORT_LINE_FRAME aspectRatio 2
+             }
+             Sphere {}",
+            &[
+                Rgb(32, 32, [206, 206, 206]),
+                // The frame is the one-pixel ring around the viewport: rows 15 and 49 (its
+                // columns −1 and 65 are off the image).
+                Rgb(2, 15, [97, 97, 97]),
+                Rgb(60, 49, [97, 97, 97]),
+                Background(2, 14),
+                Background(2, 16),
+                Background(60, 48),
+                Background(60, 50),
+                Background(32, 0),
+            ],
+        ),
+        case(
+            "camera_crop_no_frame",
+            "PerspectiveCamera {
+                 position 0 0 5
+                 viewportMapping CROP_VIEWPORT_NO_FRAME aspectRatio 0.5
+             }
+             Sphere {}",
+            &[
+                // Aspect 0.5: a 33×65 viewport, columns 16–48, heightAngle vertical (no
+                // rescaling below 1, unlike ADJUST_CAMERA): the sphere's outline has radius
+                // 16 pixels vertically and 0.204124/(0.5·0.414214)·16.5 = 16.3 horizontally.
+                Rgb(32, 32, [206, 206, 206]),
+                Covered(32, 46),
+                Background(32, 50),
+                Covered(46, 32),
+                Background(50, 32),
+                Background(15, 32),
+                Background(49, 32),
+            ],
+        ),
         Case {
             width: 97,
             ..case(

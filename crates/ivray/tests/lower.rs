@@ -1348,6 +1348,18 @@ fn first_camera_in_traversal_order_with_its_model_matrix() {
     assert_eq!(c.aspect_ratio, 2.0);
     // Looking along local −z rotated 90° about +y: along −x.
     assert_close(c.orientation * -Vec3::Z, -Vec3::X);
+    for (name, frame) in [
+        ("CROP_VIEWPORT_FILL_FRAME", render::CropFrame::Fill),
+        ("CROP_VIEWPORT_LINE_FRAME", render::CropFrame::Line),
+        ("CROP_VIEWPORT_NO_FRAME", render::CropFrame::None),
+    ] {
+        let l = run(&format!(
+            "OrthographicCamera {{ viewportMapping {name} aspectRatio 1.5 }} Cube {{ }}"
+        ));
+        let c = l.camera.expect("a camera");
+        assert_eq!(c.mapping, render::ViewportMapping::Crop(frame));
+        assert!(l.warnings.is_empty(), "{:?}", l.warnings);
+    }
     let l = run("Cube { }");
     assert!(l.camera.is_none());
 }

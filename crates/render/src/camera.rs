@@ -9,7 +9,7 @@ use std::fmt;
 use glam::{Mat3, Quat, Vec3};
 
 use crate::ray::Ray;
-use crate::scene::{Camera, Projection, ViewportMapping};
+use crate::scene::{Camera, CropFrame, Projection, ViewportMapping};
 
 /// Why a camera cannot produce rays.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -20,7 +20,8 @@ pub enum CameraError {
     SingularOrientation,
     /// `height_angle` must lie in (0, π); orthographic `height` must be positive.
     BadProjection(Projection),
-    /// [`ViewportMapping::LeaveAlone`] needs a positive, finite `aspect_ratio`.
+    /// [`ViewportMapping::LeaveAlone`] and [`ViewportMapping::Crop`] need a positive, finite
+    /// `aspect_ratio`.
     BadAspectRatio(f32),
     /// The image has no pixels.
     EmptyImage { width: u32, height: u32 },
@@ -47,7 +48,7 @@ impl fmt::Display for CameraError {
             CameraError::BadAspectRatio(a) => {
                 write!(
                     f,
-                    "camera aspectRatio {a} is not positive (LEAVE_ALONE mapping)"
+                    "camera aspectRatio {a} is not positive (LEAVE_ALONE and CROP_* mappings use it)"
                 )
             }
             CameraError::EmptyImage { width, height } => {
@@ -66,6 +67,34 @@ impl fmt::Display for CameraError {
 
 impl std::error::Error for CameraError {}
 
+/// The rectangle of the image the camera's view fills, in pixels (`y0` from the top).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Viewport {
+    pub x0: u32,
+    pub y0: u32,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Viewport {
+    /// Whether pixel `(x, y)` lies inside.
+    pub fn contains(&self, x: u32, y: u32) -> bool {
+        x >= self.x0 && y >= self.y0 && x - self.x0 < self.width && y - self.y0 < self.height
+    }
+
+    /// Whether pixel `(x, y)` lies on the one-pixel ring just outside (SGI's line frame).
+    pub fn on_ring(&self, x: u32, y: u32) -> bool {
+        let (x, y) = (x as i64, y as i64);
+        let (x0, y0) = (self.x0 as i64 - 1, self.y0 as i64 - 1);
+        let (x1, y1) = (
+            self.x0 as i64 + self.width as i64,
+            self.y0 as i64 + self.height as i64,
+        );
+        let inside_outer = x >= x0 && x <= x1 && y >= y0 && y <= y1;
+        inside_outer && (x == x0 || x == x1 || y == y0 || y == y1)
+    }
+}
+
 /// Precomputed primary-ray generation for one camera and one image size.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RayGenerator {
@@ -76,8 +105,13 @@ pub struct RayGenerator {
     forward: Vec3,
     half_w: f32,
     half_h: f32,
+    /// The viewport's origin and size in pixels, as floats for the mapping.
+    vp_x0: f32,
+    vp_y0: f32,
     width: f32,
     height: f32,
+    viewport: Viewport,
+    frame: Option<CropFrame>,
     orthographic: bool,
 }
 
@@ -86,9 +120,10 @@ impl RayGenerator {
     /// edge). The direction is unit length, so the ray parameter is a world distance: from
     /// the eye for perspective, from the image plane for orthographic.
     pub fn ray(&self, px: f32, py: f32) -> Ray {
-        // §4.10: x = (2·px/W − 1)·half_w, y = (1 − 2·py/H)·half_h.
-        let x = (2.0 * px / self.width - 1.0) * self.half_w;
-        let y = (1.0 - 2.0 * py / self.height) * self.half_h;
+        // §4.10: x = (2·px/W − 1)·half_w, y = (1 − 2·py/H)·half_h, with px, py and W, H
+        // those of the viewport (the whole image but for the CROP_* mappings).
+        let x = (2.0 * (px - self.vp_x0) / self.width - 1.0) * self.half_w;
+        let y = (1.0 - 2.0 * (py - self.vp_y0) / self.height) * self.half_h;
         if self.orthographic {
             Ray::new(self.position + x * self.right + y * self.up, self.forward)
         } else {
@@ -134,6 +169,37 @@ impl RayGenerator {
     /// (orthographic), after the viewport mapping.
     pub fn half_extent(&self) -> (f32, f32) {
         (self.half_w, self.half_h)
+    }
+
+    /// The part of the image the view fills: all of it, but for the CROP_* mappings.
+    pub fn viewport(&self) -> Viewport {
+        self.viewport
+    }
+
+    /// What is drawn outside the viewport: `None` when the view fills the image.
+    pub fn frame(&self) -> Option<CropFrame> {
+        self.frame
+    }
+}
+
+/// The largest rectangle of aspect ratio `aspect` centred in a `width × height` image (SGI's
+/// `getViewportBounds`: one side kept, the other scaled about the centre), rounded to whole
+/// pixels and at least one pixel wide and high.
+fn cropped(width: u32, height: u32, aspect: f32) -> Viewport {
+    let image_aspect = width as f64 / height as f64;
+    let a = aspect as f64;
+    let (w, h) = if a > image_aspect {
+        let h = (width as f64 / a).round().clamp(1.0, height as f64) as u32;
+        (width, h)
+    } else {
+        let w = (height as f64 * a).round().clamp(1.0, width as f64) as u32;
+        (w, height)
+    };
+    Viewport {
+        x0: (width - w) / 2,
+        y0: (height - h) / 2,
+        width: w,
+        height: h,
     }
 }
 
@@ -187,14 +253,28 @@ impl Camera {
         }
         let rot = Mat3::from_quat(self.rotation()?);
         let image_aspect = width as f32 / height as f32;
-        let (aspect, adjust) = match self.mapping {
-            ViewportMapping::AdjustCamera => (image_aspect, true),
-            ViewportMapping::LeaveAlone => {
-                let a = self.aspect_ratio;
-                if !(a.is_finite() && a > 0.0) {
-                    return Err(CameraError::BadAspectRatio(a));
-                }
-                (a, false)
+        let full = Viewport {
+            x0: 0,
+            y0: 0,
+            width,
+            height,
+        };
+        let camera_aspect = || {
+            let a = self.aspect_ratio;
+            if a.is_finite() && a > 0.0 {
+                Ok(a)
+            } else {
+                Err(CameraError::BadAspectRatio(a))
+            }
+        };
+        // SGI's computeView: ADJUST_CAMERA takes the viewport's aspect (and rescales below 1);
+        // LEAVE_ALONE and CROP_* take the camera's, CROP_* on a viewport cut to match it.
+        let (aspect, adjust, viewport, frame) = match self.mapping {
+            ViewportMapping::AdjustCamera => (image_aspect, true, full, None),
+            ViewportMapping::LeaveAlone => (camera_aspect()?, false, full, None),
+            ViewportMapping::Crop(f) => {
+                let a = camera_aspect()?;
+                (a, false, cropped(width, height, a), Some(f))
             }
         };
         // `half` is the half extent of the side the angle/height applies to.
@@ -230,8 +310,12 @@ impl Camera {
             forward: -rot.z_axis,
             half_w,
             half_h,
-            width: width as f32,
-            height: height as f32,
+            vp_x0: viewport.x0 as f32,
+            vp_y0: viewport.y0 as f32,
+            width: viewport.width as f32,
+            height: viewport.height as f32,
+            viewport,
+            frame,
             orthographic,
         })
     }
@@ -461,6 +545,55 @@ mod tests {
             g.ray(1.0, 0.0).dir,
             Vec3::new(0.0, 2.0, -1.0).normalize()
         ));
+    }
+
+    #[test]
+    fn crop_viewports_keep_the_camera_aspect_centred() {
+        let vp = |x0, y0, width, height| Viewport {
+            x0,
+            y0,
+            width,
+            height,
+        };
+        assert_eq!(cropped(100, 50, 1.0), vp(25, 0, 50, 50));
+        assert_eq!(cropped(100, 50, 4.0), vp(0, 12, 100, 25));
+        assert_eq!(cropped(100, 50, 2.0), vp(0, 0, 100, 50));
+        // Extreme aspects keep at least one pixel.
+        assert_eq!(cropped(10, 10, 1e-6), vp(4, 0, 1, 10));
+        assert_eq!(cropped(10, 10, 1e6), vp(0, 4, 10, 1));
+
+        let cam = |frame| Camera {
+            mapping: ViewportMapping::Crop(frame),
+            aspect_ratio: 1.0,
+            ..persp(FRAC_PI_2)
+        };
+        let g = cam(CropFrame::Line).ray_generator(100, 50).unwrap();
+        assert_eq!(g.viewport(), vp(25, 0, 50, 50));
+        assert_eq!(g.frame(), Some(CropFrame::Line));
+        // The viewport's centre looks straight ahead; its left edge at 45° (half_w = 1).
+        assert!(close(g.ray(50.0, 25.0).dir, Vec3::NEG_Z));
+        assert!(close(
+            g.ray(25.0, 25.0).dir,
+            Vec3::new(-1.0, 0.0, -1.0).normalize()
+        ));
+        assert!(g.viewport().contains(25, 0) && g.viewport().contains(74, 49));
+        assert!(!g.viewport().contains(24, 10) && !g.viewport().contains(75, 10));
+        let ring = g.viewport();
+        assert!(ring.on_ring(24, 10) && ring.on_ring(75, 49) && ring.on_ring(24, 50));
+        assert!(!ring.on_ring(23, 10) && !ring.on_ring(25, 10) && !ring.on_ring(76, 10));
+        // The other mappings fill the image.
+        let full = persp(FRAC_PI_2).ray_generator(100, 50).unwrap();
+        assert_eq!(full.viewport(), vp(0, 0, 100, 50));
+        assert_eq!(full.frame(), None);
+        // A crop needs a usable aspect ratio.
+        let bad = Camera {
+            aspect_ratio: 0.0,
+            ..cam(CropFrame::Fill)
+        };
+        assert_eq!(
+            bad.ray_generator(10, 10),
+            Err(CameraError::BadAspectRatio(0.0))
+        );
     }
 
     #[test]

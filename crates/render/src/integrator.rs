@@ -15,7 +15,7 @@ use crate::film::{blit, check_size, tiles, try_filled, Frame, RenderError, Rende
 use crate::film::{RenderStats, Tile, TileBuffer};
 use crate::ray::{Hit, Interaction, Ray};
 use crate::sampler::{Sampler, SamplerKind};
-use crate::scene::Camera;
+use crate::scene::{Camera, CropFrame};
 use crate::shade::ShadeContext;
 
 /// Most surfaces composited along one ray; what is still visible behind the last one is the
@@ -145,30 +145,43 @@ impl FrameJob<'_> {
         let mut offsets = Vec::with_capacity(spp);
         let mut beam = Beam::default();
         let mut pixels = Vec::with_capacity((side * side) as usize);
+        let viewport = self.view.viewport();
+        let frame = self.view.frame();
         for by in (tile.y0..tile.y0 + tile.h).step_by(side as usize) {
             for bx in (tile.x0..tile.x0 + tile.w).step_by(side as usize) {
-                // One block of pixels, its samples traced as one bundle.
+                // One block of pixels, its samples traced as one bundle. Pixels outside a
+                // cropped viewport get the frame (or the background) and no rays.
                 pixels.clear();
+                beam.clear();
                 for y in by..(by + side).min(tile.y0 + tile.h) {
                     for x in bx..(bx + side).min(tile.x0 + tile.w) {
-                        pixels.push((x, y));
-                    }
-                }
-                beam.clear();
-                for &(x, y) in &pixels {
-                    self.sampler.pixel_samples(x, y, &mut offsets);
-                    for o in &offsets {
-                        beam.push(self.view.ray(x as f32 + o.x, y as f32 + o.y));
+                        let idx = ((y - tile.y0) * tile.w + (x - tile.x0)) as usize;
+                        if frame.is_some() && !viewport.contains(x, y) {
+                            let grey = Vec3::splat(CropFrame::GREY);
+                            let c = match frame {
+                                Some(CropFrame::Fill) => grey,
+                                Some(CropFrame::Line) if viewport.on_ring(x, y) => grey,
+                                _ => self.settings.background,
+                            };
+                            if let Some(px) = buf.color.get_mut(idx) {
+                                *px = c.to_array();
+                            }
+                            continue;
+                        }
+                        pixels.push((x, y, idx, beam.rays().len()));
+                        self.sampler.pixel_samples(x, y, &mut offsets);
+                        for o in &offsets {
+                            beam.push(self.view.ray(x as f32 + o.x, y as f32 + o.y));
+                        }
                     }
                 }
                 if beam.rays().len() >= BEAM_MIN_RAYS {
                     self.scene.prepare_beam::<AVX>(&mut beam);
                 }
-                for (k, &(x, y)) in pixels.iter().enumerate() {
-                    let idx = ((y - tile.y0) * tile.w + (x - tile.x0)) as usize;
+                for &(x, y, idx, first_ray) in &pixels {
                     let mut sum = Vec3::ZERO;
                     let mut centre_hit = None;
-                    for i in k * spp..(k + 1) * spp {
+                    for i in first_ray..first_ray + spp {
                         let (c, rays, first) = trace::<AVX>(
                             self.scene,
                             &beam,

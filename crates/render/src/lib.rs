@@ -17,7 +17,7 @@ mod triangle;
 
 pub use accel::{Scene, SceneError, SceneStats, SkipReason, SkippedInstance};
 pub use bvh::Aabb;
-pub use camera::{bounding_sphere, CameraError, RayGenerator};
+pub use camera::{bounding_sphere, CameraError, RayGenerator, Viewport};
 pub use film::{
     quantize, srgb_encode, Aovs, ColorMode, Frame, RenderError, RenderSettings, RenderStats,
     MAX_PIXELS,
@@ -28,6 +28,7 @@ pub use sampler::{Sampler, SamplerError, SamplerKind, MAX_SPP};
 pub use shade::{fog_factor, orient_normal, spot_factor, ShadeContext, Shading, SurfaceColor};
 
 pub use scene::{
-    Camera, Cone, Cylinder, Environment, FogKind, Instance, Light, LightKind, LightSetId, Lighting,
-    Material, MaterialId, Mesh, MeshId, Projection, SceneDesc, Shape, Sidedness, ViewportMapping,
+    Camera, Cone, CropFrame, Cylinder, Environment, FogKind, Instance, Light, LightKind,
+    LightSetId, Lighting, Material, MaterialId, Mesh, MeshId, Projection, SceneDesc, Shape,
+    Sidedness, ViewportMapping,
 };

@@ -222,6 +222,27 @@ pub enum ViewportMapping {
     AdjustCamera,
     /// Use the camera's own aspect ratio and stretch.
     LeaveAlone,
+    /// Crop the image to the largest centred rectangle of the camera's aspect ratio; the
+    /// camera's view fills that rectangle (Inventor's CROP_VIEWPORT_* mappings).
+    Crop(CropFrame),
+}
+
+/// What is drawn outside a cropped viewport ([`ViewportMapping::Crop`]): SGI's `SoCamera`
+/// draws its frame in grey 0.38.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CropFrame {
+    /// CROP_VIEWPORT_FILL_FRAME: everything outside the viewport is frame grey.
+    Fill,
+    /// CROP_VIEWPORT_LINE_FRAME: a one-pixel frame-grey rectangle just outside the viewport,
+    /// background beyond it.
+    Line,
+    /// CROP_VIEWPORT_NO_FRAME: background outside the viewport.
+    None,
+}
+
+impl CropFrame {
+    /// The frame colour of SGI's `SoCamera::drawFrame` (unlit RGB 0.38, 0.38, 0.38).
+    pub const GREY: f32 = 0.38;
 }
 
 /// A camera in world space: looks along its local −z with +y up.
@@ -231,7 +252,7 @@ pub struct Camera {
     pub orientation: Quat,
     pub projection: Projection,
     pub mapping: ViewportMapping,
-    /// Used only with [`ViewportMapping::LeaveAlone`].
+    /// Used only with [`ViewportMapping::LeaveAlone`] and [`ViewportMapping::Crop`].
     pub aspect_ratio: f32,
     pub near: f32,
     pub far: f32,

@@ -7,7 +7,7 @@
 use super::fields::View;
 use super::xform::rotation;
 use glam::{DMat4, DQuat, DVec3, Quat};
-use render::{Camera, Projection, ViewportMapping};
+use render::{Camera, CropFrame, Projection, ViewportMapping};
 
 /// The camera of a PerspectiveCamera or OrthographicCamera node under `model`, and a note
 /// when its viewport mapping is one the renderer only approximates.
@@ -45,10 +45,13 @@ pub(crate) fn camera(v: &View, model: DMat4) -> (Camera, Option<String>) {
     let (mapping, note) = match v.enum_name("viewportMapping").unwrap_or("ADJUST_CAMERA") {
         "LEAVE_ALONE" => (ViewportMapping::LeaveAlone, None),
         "ADJUST_CAMERA" => (ViewportMapping::AdjustCamera, None),
+        "CROP_VIEWPORT_FILL_FRAME" => (ViewportMapping::Crop(CropFrame::Fill), None),
+        "CROP_VIEWPORT_LINE_FRAME" => (ViewportMapping::Crop(CropFrame::Line), None),
+        "CROP_VIEWPORT_NO_FRAME" => (ViewportMapping::Crop(CropFrame::None), None),
         other => (
             ViewportMapping::AdjustCamera,
             Some(format!(
-                "camera viewportMapping {other} is rendered as ADJUST_CAMERA (no cropping or frame)"
+                "camera viewportMapping {other} is unknown; rendered as ADJUST_CAMERA"
             )),
         ),
     };
