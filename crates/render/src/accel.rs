@@ -781,46 +781,82 @@ impl Scene {
         best.found.then(|| self.finish::<UV>(ray, &best))
     }
 
-    /// Prepares `beam` for the rays it holds (a block of pixels' samples, see [`Beam::push`]): the
-    /// top-level leaves any of them can reach, nearest bound first. [`Scene::intersect_beam`]
-    /// then answers those rays without walking the top level per ray. A bundle that would
-    /// gather more than [`Beam::CAP`] leaves, rays that are not finite, or a scene of one
-    /// instance leave the beam unused: its queries then go through the tree as usual.
+    /// Prepares `beam` for the rays it holds (a block of pixels' samples, see [`Beam::push`]):
+    /// every instance any of them can reach, nearest bound first, and for each mesh instance
+    /// the leaves of its own BVH they can reach (in object space), also nearest first.
+    /// [`Scene::intersect_beam`] then answers those rays without walking either level per
+    /// ray. A bundle that would gather more than [`Beam::CAP`] top-level leaves, or rays that
+    /// are not finite, leave the beam unused (the queries walk the trees as usual); a mesh
+    /// whose leaves overflow [`Beam::CAP_MESH`] is walked per ray.
     ///
     /// With `AVX`, as for [`Scene::intersect_no_uv_inline`].
     #[inline(always)]
     pub(crate) fn prepare_beam<const AVX: bool>(&self, beam: &mut Beam) {
         beam.used = false;
-        beam.leaves.clear();
-        if self.placed.len() < 2 || !beam.rays.iter().all(valid) {
+        beam.cands.clear();
+        beam.mesh_leaves.clear();
+        if beam.rays.is_empty() || !beam.rays.iter().all(valid) {
             return;
         }
         let Some(bundle) = BeamRay::new(&beam.rays) else {
             return;
         };
-        if !self
-            .top
-            .beam_leaves::<AVX>(&bundle, &mut beam.leaves, Beam::CAP)
-        {
-            beam.leaves.clear();
+        let mut top = std::mem::take(&mut beam.scratch);
+        top.clear();
+        let fits = self.top.beam_leaves::<AVX>(&bundle, &mut top, Beam::CAP);
+        if fits {
+            for &(near, first, count) in &top {
+                for k in first..first + count {
+                    beam.cands.push(Cand {
+                        near,
+                        placed: k,
+                        leaves: NO_LEAVES,
+                    });
+                }
+            }
+        }
+        beam.scratch = top;
+        if !fits {
             return;
         }
-        // Insertion sort: a few dozen entries at most, often in order already.
-        let l = &mut beam.leaves;
-        for i in 1..l.len() {
-            let mut j = i;
-            while j > 0 && l[j - 1].0 > l[j].0 {
-                l.swap(j - 1, j);
-                j -= 1;
+        sort_by_near(&mut beam.cands, |c| c.near);
+        for c in beam.cands.iter_mut() {
+            let Some(p) = self.placed.get(c.placed as usize) else {
+                continue;
+            };
+            let Kind::Mesh(m) = p.kind else { continue };
+            // The object-space rays exactly as `intersect_placed` computes them.
+            let object = beam.rays.iter().map(|r| {
+                Ray::new(
+                    p.object_from_world.transform_point3(r.origin),
+                    p.object_from_world.transform_vector3(r.dir),
+                )
+            });
+            beam.object.clear();
+            beam.object.extend(object);
+            let Some(b) = BeamRay::new(&beam.object) else {
+                continue;
+            };
+            let start = beam.mesh_leaves.len();
+            let mesh = &self.meshes[m as usize];
+            if mesh
+                .bvh
+                .beam_leaves::<AVX>(&b, &mut beam.mesh_leaves, Beam::CAP_MESH)
+            {
+                sort_by_near(&mut beam.mesh_leaves[start..], |l| l.0);
+                c.leaves = (start as u32, beam.mesh_leaves.len() as u32);
+            } else {
+                beam.mesh_leaves.truncate(start);
             }
         }
         beam.used = true;
     }
 
-    /// [`Scene::intersect_no_uv_inline`] for ray `i` of `beam`, the same answer: the leaves
-    /// are all those the tree walk could reach for that ray, visited until one starts beyond
-    /// the closest hit so far, and each instance is tested exactly as there. Before
-    /// [`Scene::prepare_beam`] (or when it left the beam unused) the tree is walked.
+    /// [`Scene::intersect_no_uv_inline`] for ray `i` of `beam`, the same answer: the
+    /// instances and mesh leaves are all those the tree walks could reach for that ray,
+    /// visited until one starts beyond the closest hit so far, and each is tested exactly as
+    /// there (hits on exact ties are decided by [`Best::offer`], whatever the order). Before
+    /// [`Scene::prepare_beam`] (or when it left the beam unused) the trees are walked.
     ///
     /// With `AVX`, as for [`Scene::intersect_no_uv_inline`].
     #[inline(always)]
@@ -836,13 +872,33 @@ impl Scene {
             return self.intersect_no_uv_inline::<AVX>(ray, t_min, t_max);
         }
         let mut best = Best::new(t_max);
-        for &(near, first, count) in &beam.leaves {
-            if near > best.t {
+        for c in &beam.cands {
+            if c.near > best.t {
                 break;
             }
-            let (first, count) = (first as usize, count as usize);
-            for p in self.placed.get(first..first + count).unwrap_or_default() {
+            let Some(p) = self.placed.get(c.placed as usize) else {
+                continue;
+            };
+            let (Kind::Mesh(m), Some(leaves)) = (
+                p.kind,
+                beam.mesh_leaves
+                    .get(c.leaves.0 as usize..c.leaves.1 as usize),
+            ) else {
                 self.intersect_placed::<AVX>(p, ray, t_min, &mut best);
+                continue;
+            };
+            let mesh = &self.meshes[m as usize];
+            let o = p.object_from_world.transform_point3(ray.origin);
+            let d = p.object_from_world.transform_vector3(ray.dir);
+            let tr = TriRay4::new(o, d);
+            for &(near, first, count) in leaves {
+                if near > best.t {
+                    break;
+                }
+                let (first, count) = (first as usize, count as usize);
+                for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
+                    offer_packet(&tr, pk, t_min, p, &mut best);
+                }
             }
         }
         best.found.then(|| self.finish::<false>(ray, &best))
@@ -1139,22 +1195,54 @@ impl Scene {
     }
 }
 
-/// A bundle of rays (one pixel's samples) and the top-level leaves they can reach, for
-/// [`Scene::prepare_beam`] and [`Scene::intersect_beam`]. Reused from pixel to pixel so
-/// that no query allocates. Rays are taken by index, so a query cannot name a ray the
-/// leaves were not gathered for.
+/// A bundle of rays (a block of pixels' samples) and what they can reach, for
+/// [`Scene::prepare_beam`] and [`Scene::intersect_beam`]. Reused from block to block so that
+/// no query allocates. Rays are taken by index, so a query cannot name a ray the lists were
+/// not gathered for.
 #[derive(Debug, Default)]
 pub(crate) struct Beam {
     rays: Vec<Ray>,
-    /// `(lower bound of the entry distance, first instance, instances)`, sorted by the bound.
-    leaves: Vec<(f32, u32, u32)>,
-    /// Whether `leaves` was gathered for `rays`.
+    /// The instances the rays can reach, sorted by a lower bound of the entry distance.
+    cands: Vec<Cand>,
+    /// Per mesh candidate, `(lower bound, first packet, packets)` of the mesh leaves the rays
+    /// can reach, each candidate's run sorted by the bound.
+    mesh_leaves: Vec<(f32, u32, u32)>,
+    /// Scratch: top-level leaves, and the rays in one instance's object space.
+    scratch: Vec<(f32, u32, u32)>,
+    object: Vec<Ray>,
+    /// Whether `cands` was gathered for `rays`.
     used: bool,
 }
 
+/// An instance a bundle can reach.
+#[derive(Clone, Copy, Debug)]
+struct Cand {
+    near: f32,
+    /// Index into `Scene::placed`.
+    placed: u32,
+    /// Range of `Beam::mesh_leaves` ([`NO_LEAVES`]: walk the instance per ray).
+    leaves: (u32, u32),
+}
+
+/// An empty range: no gathered leaves.
+const NO_LEAVES: (u32, u32) = (u32::MAX, u32::MAX);
+
+/// Stable insertion sort by a key: the lists are a few dozen entries, often nearly sorted.
+fn sort_by_near<T: Copy>(v: &mut [T], key: impl Fn(&T) -> f32) {
+    for i in 1..v.len() {
+        let mut j = i;
+        while j > 0 && key(&v[j - 1]) > key(&v[j]) {
+            v.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+}
+
 impl Beam {
-    /// Most leaves a bundle gathers; past it single rays are cheaper.
+    /// Most top-level leaves a bundle gathers; past it single rays are cheaper.
     pub const CAP: usize = 64;
+    /// Most leaves gathered in one mesh instance's BVH.
+    pub const CAP_MESH: usize = 64;
 
     /// Removes the rays (the beam is unused until [`Scene::prepare_beam`]).
     pub fn clear(&mut self) {
@@ -1179,10 +1267,16 @@ impl Beam {
         &self.rays
     }
 
-    /// Whether the last [`Scene::prepare_beam`] gathered the leaves.
+    /// Whether the last [`Scene::prepare_beam`] gathered the instances.
     #[cfg(test)]
     pub fn used(&self) -> bool {
         self.used
+    }
+
+    /// How many mesh candidates got their own leaves (for tests).
+    #[cfg(test)]
+    pub fn meshes_gathered(&self) -> usize {
+        self.cands.iter().filter(|c| c.leaves != NO_LEAVES).count()
     }
 }
 
@@ -1618,7 +1712,7 @@ mod tests {
     fn beam_answers_equal_single_rays() {
         let avx = cfg!(target_arch = "x86_64") && std::is_x86_feature_detected!("avx");
         let mut rng = Rng(11);
-        let (mut used, mut bundles, mut hits, mut rays) = (0, 0, 0, 0);
+        let (mut used, mut bundles, mut hits, mut rays, mut meshes) = (0, 0, 0, 0, 0);
         let mut beam = Beam::default();
         for seed in 0..3 {
             let s = field(seed);
@@ -1658,6 +1752,7 @@ mod tests {
                         s.prepare_beam::<false>(&mut beam);
                     }
                     used += beam.used() as u32;
+                    meshes += beam.meshes_gathered();
                     for i in 0..beam.rays().len() {
                         let ray = beam.rays()[i];
                         for t_min in [0.0, rng.f(0.0, 25.0)] {
@@ -1689,24 +1784,29 @@ mod tests {
             "wide bundles should overflow the cap sometimes"
         );
         assert!(hits * 8 > rays, "{hits} hits of {rays} rays");
-        eprintln!("beam used in {used} of {runs} bundles; {hits} hits of {rays} rays");
+        assert!(
+            meshes > 500,
+            "only {meshes} mesh candidates got their own leaves"
+        );
+        eprintln!("beam used in {used} of {runs} bundles ({meshes} mesh leaf lists); {hits} hits of {rays} rays");
     }
 
     #[test]
-    fn beam_unused_for_one_instance_and_bad_rays() {
+    fn beam_of_one_instance_and_of_bad_rays() {
         let s = single(
             Shape::Sphere { radius: 1.0 },
             Affine3A::IDENTITY,
             Sidedness::AsIs,
         );
         let mut beam = Beam::default();
-        beam.fill([Ray::new(Vec3::Z * 5.0, -Vec3::Z); 4]);
+        beam.fill([Ray::new(Vec3::Z * 5.0, Vec3::new(1e-3, 2e-3, -1.0)); 4]);
         s.prepare_beam::<false>(&mut beam);
-        assert!(!beam.used());
+        assert!(beam.used());
+        let want = s.intersect_no_uv(&beam.rays()[0], 0.0, f32::INFINITY);
+        assert!(want.is_some());
         assert_eq!(
-            s.intersect_beam::<false>(&beam, 0, 0.0, f32::INFINITY)
-                .map(|h| h.t),
-            Some(4.0)
+            s.intersect_beam::<false>(&beam, 0, 0.0, f32::INFINITY),
+            want
         );
         // A non-finite ray in a bundle: not gathered, and that ray misses.
         let f = field(1);

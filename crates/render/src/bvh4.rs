@@ -336,9 +336,9 @@ impl BeamRay {
 impl<const Q: usize> WideBvh<Q> {
     /// Every leaf that [`WideBvh::traverse`] could visit for some ray of the bundle (with any
     /// `t_min ≥ 0` and `t_max`), appended to `out` as `(lower bound of the entry distance,
-    /// first item, items)` in no particular order. Returns false, with `out` holding an
-    /// unspecified part of them, when there would be more than `cap` (the caller then falls
-    /// back to single rays).
+    /// first item, items)` in no particular order. Returns false, with an unspecified part of
+    /// them appended, when there would be more than `cap` (the caller then falls back to
+    /// single rays).
     ///
     /// With `AVX`, only call it from code compiled with AVX (as for `traverse`).
     #[inline(always)]
@@ -353,6 +353,7 @@ impl<const Q: usize> WideBvh<Q> {
             return true;
         }
         let axes = beam.axes.get(..beam.len).unwrap_or_default();
+        let limit = out.len() + cap;
         let mut stack = Stack::<STACK_WIDE>::new();
         let mut cur = 0u32;
         loop {
@@ -424,7 +425,7 @@ impl<const Q: usize> WideBvh<Q> {
                     mask &= mask - 1;
                     let c = children[lane];
                     if c & LEAF != 0 {
-                        if out.len() >= cap {
+                        if out.len() >= limit {
                             return false;
                         }
                         out.push((d[lane], (c & !LEAF) >> 3, (c & 7) + 1));
