@@ -33,8 +33,9 @@ fn next_t_min(t_hit: f32, origin: Vec3) -> f32 {
     t_hit + CONTINUE_EPS * (t_hit.abs() + origin.abs().max_element())
 }
 
-/// Fewest samples a pixel for which the pixel's rays are traced as a bundle
-/// ([`Scene::prepare_beam`]): below it, gathering the bundle's leaves costs more than it saves.
+/// Fewest rays in a block for which they are traced as a bundle ([`Scene::prepare_beam`]):
+/// below it, gathering the bundle's leaves costs more than it saves (blocks hold about 16,
+/// fewer at the image's edges and beside a cropped viewport).
 const BEAM_MIN_RAYS: usize = 4;
 
 /// The first surface a ray met, kept so AOVs can reuse a sample through the pixel centre.
@@ -145,8 +146,6 @@ impl FrameJob<'_> {
         let mut offsets = Vec::with_capacity(spp);
         let mut beam = Beam::default();
         let mut pixels = Vec::with_capacity((side * side) as usize);
-        let viewport = self.view.viewport();
-        let frame = self.view.frame();
         for by in (tile.y0..tile.y0 + tile.h).step_by(side as usize) {
             for bx in (tile.x0..tile.x0 + tile.w).step_by(side as usize) {
                 // One block of pixels, its samples traced as one bundle. Pixels outside a
@@ -156,13 +155,7 @@ impl FrameJob<'_> {
                 for y in by..(by + side).min(tile.y0 + tile.h) {
                     for x in bx..(bx + side).min(tile.x0 + tile.w) {
                         let idx = ((y - tile.y0) * tile.w + (x - tile.x0)) as usize;
-                        if frame.is_some() && !viewport.contains(x, y) {
-                            let grey = Vec3::splat(CropFrame::GREY);
-                            let c = match frame {
-                                Some(CropFrame::Fill) => grey,
-                                Some(CropFrame::Line) if viewport.on_ring(x, y) => grey,
-                                _ => self.settings.background,
-                            };
+                        if let Some(c) = self.outside_viewport(x, y) {
                             if let Some(px) = buf.color.get_mut(idx) {
                                 *px = c.to_array();
                             }
@@ -221,6 +214,22 @@ impl FrameJob<'_> {
             }
         }
         buf
+    }
+
+    /// The colour of pixel `(x, y)` when it lies outside a cropped viewport (the frame, or the
+    /// background), `None` inside the view.
+    fn outside_viewport(&self, x: u32, y: u32) -> Option<Vec3> {
+        let frame = self.view.frame()?;
+        let viewport = self.view.viewport();
+        if viewport.contains(x, y) {
+            return None;
+        }
+        let grey = Vec3::splat(CropFrame::GREY);
+        Some(match frame {
+            CropFrame::Fill => grey,
+            CropFrame::Line if viewport.on_ring(x, y) => grey,
+            _ => self.settings.background,
+        })
     }
 
     /// Writes pixel `idx`'s AOVs from the first hit of its centre ray (a miss leaves the
