@@ -21,10 +21,10 @@
 //!   the binary reader allocates them, so documents from both encodings compare by id.
 //! - Nothing here indexes file bytes without a bound check, and no allocation is sized by a
 //!   count read from the file without bounding it by the bytes left.
-//! - Every nested node passes through [`Context::enter`], so nesting depth (children, SFNode
+//! - Every nested node passes through `Context::enter`, so nesting depth (children, SFNode
 //!   values and connection sources alike) is bounded and deep input is an error, never a stack
 //!   overflow.
-//! - Errors inside the parser are boxed [`Failure`]s (one pointer wide), so the hot paths that
+//! - Errors inside the parser are boxed `Failure`s (one pointer wide), so the hot paths that
 //!   return `Result<f32, _>` stay cheap; they become [`ParseError`]s at the boundary, where the
 //!   line and column are computed.
 

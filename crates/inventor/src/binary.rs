@@ -7,7 +7,7 @@
 //! error names the offending word's offset, what was expected there and what was found.
 //!
 //! Hostile input: every count is checked against the bytes left *before* anything is
-//! allocated for it, nesting goes through [`Context::enter`], and no index is taken on file
+//! allocated for it, nesting goes through `Context::enter`, and no index is taken on file
 //! data without a bound check.
 
 use crate::document::{Connection, Document, Extension, Field, Node, NodeId, Span, Warning};

@@ -1,7 +1,7 @@
 //! `ivray`: the command line of the ivray ray caster for Open Inventor scenes.
 //!
 //! Each subcommand lives in its own module with an `Args` struct (clap derive) and a
-//! `run(&Args) -> Result<(), Failure>`; the [`subcommands!`] list below ties them together, so a
+//! `run(&Args) -> Result<(), Failure>`; the `subcommands!` list below ties them together, so a
 //! new subcommand is one module plus one line there.
 
 mod common;
