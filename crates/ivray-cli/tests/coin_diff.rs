@@ -20,6 +20,10 @@
 //! - `IVRAY_COIN_DIFF_FILTER`: comma-separated substrings; only matching models run;
 //! - `IVRAY_COIN_DIFF_VIEWS`: comma-separated view names (see [`VIEWS`]) to run;
 //! - `IVRAY_COIN_DIFF_JOBS`: parallel models (default: available cores);
+//! - `IVRAY_COIN_DIFF_RANDOM=N[:SEED]`: N more views per model, drawn from SEED (default 1):
+//!   orbits at any azimuth, elevations within ±75°, 0.3–1.6 times the viewAll distance, field
+//!   of view 15–70°, square, portrait or landscape images — viewpoints the fixed list does not
+//!   cover, the same for every model and run with the same seed (so Coin's cache holds);
 //! - `IVRAY_COIN_DIFF_SGI=1`: run coinpick with `--sgi`, which undoes Coin's two known
 //!   departures from SGI Inventor (QuadMesh diagonals, empty IndexedFaceSet polygons); output
 //!   then goes to `target/coin-diff-sgi`;
@@ -74,6 +78,33 @@ const VIEWS: &[(&str, &str)] = &[
     ("landscape", "orbit:200:-20:160x96"),
     ("inside", "inside:30:-10:128x128:70"),
 ];
+
+/// `n` orbit views drawn from `seed` (see `IVRAY_COIN_DIFF_RANDOM`), named by their
+/// parameters.
+fn random_views(n: usize, seed: u64) -> Vec<(String, String)> {
+    let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut next = move || {
+        // xorshift64*: plenty for picking viewpoints.
+        state ^= state >> 12;
+        state ^= state << 25;
+        state ^= state >> 27;
+        (state.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let sizes = ["128x128", "96x128", "160x96", "112x112"];
+    (0..n)
+        .map(|k| {
+            let az = (next() * 360.0).round();
+            let el = (next() * 150.0 - 75.0).round();
+            let size = sizes[(next() * sizes.len() as f64) as usize % sizes.len()];
+            let dist = (30.0 + next() * 130.0).round() / 100.0;
+            let fov = (15.0 + next() * 55.0).round();
+            (
+                format!("rand{k}_az{az}_el{el}"),
+                format!("orbit:{az}:{el}:{size}:{dist}:{fov}"),
+            )
+        })
+        .collect()
+}
 
 /// A camera as coinpick reports it (`view NAME size W H eye … target … up … fov …`).
 #[derive(Clone, Debug, PartialEq)]
@@ -690,9 +721,19 @@ fn visibility_matches_coin_ray_picking() {
         assert!(!files.is_empty(), "IVRAY_COIN_DIFF_FILTER matched no model");
     }
     let view_names = env_list("IVRAY_COIN_DIFF_VIEWS");
-    let views: Vec<(&str, &str)> = VIEWS
+    let mut owned: Vec<(String, String)> = VIEWS
         .iter()
-        .copied()
+        .map(|&(n, v)| (n.to_string(), v.to_string()))
+        .collect();
+    if let Ok(spec) = std::env::var("IVRAY_COIN_DIFF_RANDOM") {
+        let (n, seed) = spec.split_once(':').unwrap_or((spec.as_str(), "1"));
+        let n: usize = n.parse().expect("IVRAY_COIN_DIFF_RANDOM=N[:SEED]");
+        let seed: u64 = seed.parse().expect("IVRAY_COIN_DIFF_RANDOM=N[:SEED]");
+        owned.extend(random_views(n, seed));
+    }
+    let views: Vec<(&str, &str)> = owned
+        .iter()
+        .map(|(n, v)| (n.as_str(), v.as_str()))
         .filter(|(n, _)| match &view_names {
             None => true,
             Some(names) => names.iter().any(|x| x == n),
