@@ -4,7 +4,8 @@ mod lower;
 pub mod output;
 mod pipeline;
 pub use lower::{
-    lower, read_env, EnvFile, LowerError, LowerOptions, LowerStats, Lowered, ShortPolygons,
+    lower, read_env, EnvFile, InstanceSource, LowerError, LowerOptions, LowerStats, Lowered,
+    ShortPolygons,
 };
 pub use pipeline::{
     prepare, prepare_file, CameraOverride, Error, PrepareOptions, Prepared, Timings,

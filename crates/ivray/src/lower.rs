@@ -34,7 +34,7 @@ mod triangulate;
 mod xform;
 
 use glam::Vec3;
-use inventor::Document;
+use inventor::{Document, NodeId};
 use render::{Camera, Light, LightKind, SceneDesc};
 
 pub use env::{read_env, EnvFile};
@@ -145,7 +145,60 @@ pub struct Lowered {
     pub camera: Option<Camera>,
     /// Each distinct warning once, in the order first met, with a count when it repeats.
     pub warnings: Vec<String>,
+    /// Counts gathered while lowering.
     pub stats: LowerStats,
+    /// Where each instance came from: entry `i` describes `desc.instances[i]` (and so the
+    /// instance index a ray hit reports). Node ids, not strings: 12 bytes an instance.
+    pub instance_sources: Vec<InstanceSource>,
+}
+
+/// The scene-graph provenance of one instance, for tools that name what a ray hit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct InstanceSource {
+    /// The shape node that was drawn (for a ShapeKit drawing its default Cube, the kit).
+    pub shape: NodeId,
+    /// The nearest node above the shape on the traversal path that has a DEF name, if any.
+    /// The path is the one this instance was reached by, so a shape `USE`d under two named
+    /// groups names a different group for each of its instances. Writer-made `+n` names do
+    /// not count ([`inventor::Node::name`]).
+    pub named_ancestor: Option<NodeId>,
+}
+
+impl InstanceSource {
+    /// A short human label: `Sphere "ball"` when the shape has a DEF name, else
+    /// `Cube in Separator "table"` with its nearest named ancestor, else just the class
+    /// (`Cone`). `None` when the ids do not belong to `doc` (a different document).
+    ///
+    /// ```
+    /// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+    /// let doc = inventor::parse(
+    ///     b"#Inventor V2.1 ascii\nDEF table Separator { Cube { } DEF ball Sphere { } } Cone { }",
+    ///     &Default::default(),
+    /// )?;
+    /// let lowered = ivray::lower(&doc, &ivray::LowerOptions::default())?;
+    /// let labels: Vec<String> = lowered
+    ///     .instance_sources
+    ///     .iter()
+    ///     .filter_map(|s| s.label(&doc))
+    ///     .collect();
+    /// assert_eq!(labels, ["Cube in Separator \"table\"", "Sphere \"ball\"", "Cone"]);
+    /// # Ok(())
+    /// # }
+    /// ```
+    pub fn label(&self, doc: &Document) -> Option<String> {
+        let shape = doc.nodes.get(self.shape.index())?;
+        if let Some(name) = shape.name() {
+            return Some(format!("{} \"{name}\"", shape.class));
+        }
+        let ancestor = match self.named_ancestor {
+            Some(id) => Some(doc.nodes.get(id.index())?),
+            None => None,
+        };
+        Some(match ancestor.and_then(|a| Some((a, a.name()?))) {
+            Some((a, name)) => format!("{} in {} \"{name}\"", shape.class, a.class),
+            None => shape.class.to_string(),
+        })
+    }
 }
 
 /// Why a scene could not be lowered.

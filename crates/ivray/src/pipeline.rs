@@ -9,7 +9,9 @@
 //! assert_eq!(frame.color.len(), 256 * 256);
 //! ```
 
-use crate::lower::{lower, read_env, EnvFile, LowerError, LowerOptions, LowerStats};
+use crate::lower::{
+    lower, read_env, EnvFile, InstanceSource, LowerError, LowerOptions, LowerStats,
+};
 use glam::Vec3;
 use inventor::{Document, ParseError, ReadOptions};
 use render::{Camera, CameraError, Projection, Scene, SceneError, Sidedness};
@@ -114,6 +116,23 @@ pub struct Prepared {
     pub warnings: Vec<String>,
     pub stats: LowerStats,
     pub timings: Timings,
+    /// Where each instance of the scene came from, indexed like the instance numbers the
+    /// renderer reports ([`crate::Lowered::instance_sources`]); see [`Prepared::instance_label`].
+    pub instance_sources: Vec<InstanceSource>,
+}
+
+impl Prepared {
+    /// Names instance `instance` (as a ray hit reports it) by its node in `doc`, the document
+    /// this scene was prepared from: `Sphere "ball"` (the shape's DEF name), `Cube in Separator
+    /// "table"` (its nearest named ancestor on the path that reached it) or `Cone` (nothing
+    /// named). An instance number out of range, or a `doc` the ids do not fit, gives
+    /// `instance N (unknown)`.
+    pub fn instance_label(&self, doc: &Document, instance: u32) -> String {
+        self.instance_sources
+            .get(instance as usize)
+            .and_then(|s| s.label(doc))
+            .unwrap_or_else(|| format!("instance {instance} (unknown)"))
+    }
 }
 
 /// Reads `path` and prepares it, for an image of aspect ratio `aspect` (width / height; the
@@ -220,6 +239,7 @@ pub fn prepare(
         warnings: lowered.warnings,
         stats: lowered.stats,
         timings,
+        instance_sources: lowered.instance_sources,
     })
 }
 
@@ -273,4 +293,94 @@ fn choose_camera(
         source = "command line";
     }
     Ok((cam, source))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn prepared(src: &str) -> (Document, Prepared) {
+        let text = format!("#Inventor V2.1 ascii\n{src}");
+        let doc = inventor::parse(text.as_bytes(), &ReadOptions::default())
+            .unwrap_or_else(|e| panic!("test scene does not parse: {e}"));
+        let p = prepare(&doc, None, &PrepareOptions::default(), 1.0)
+            .unwrap_or_else(|e| panic!("prepare failed: {e}"));
+        (doc, p)
+    }
+
+    #[test]
+    fn instance_labels_name_the_shape_or_its_nearest_named_ancestor() {
+        let (doc, p) = prepared(
+            "DEF table Separator {
+               Separator { Cube { } }
+               DEF ball Sphere { }
+               DEF leg Group { DEF inner Separator { Cylinder { } } }
+             }
+             Cone { }
+             DEF shared Separator { Translation { translation 3 0 0 } } # no shape: no instance
+             DEF left Separator { USE shared DEF piece Separator { Sphere { radius 0.5 } } }
+             DEF right Group { USE piece }
+             DEF +0 Separator { Cube { } }
+             DEF kit ShapeKit { }
+             Thing { fields [ SFNode alternateRep ] alternateRep Cone { } }",
+        );
+        let labels: Vec<String> = (0..p.instance_sources.len() as u32)
+            .map(|i| p.instance_label(&doc, i))
+            .collect();
+        assert_eq!(
+            labels,
+            [
+                "Cube in Separator \"table\"",
+                "Sphere \"ball\"",
+                "Cylinder in Separator \"inner\"",
+                "Cone",
+                "Sphere in Separator \"piece\"",
+                "Sphere in Separator \"piece\"",
+                // A writer-made `+0` is not a name.
+                "Cube",
+                "ShapeKit \"kit\"",
+                "Cone",
+            ]
+        );
+        assert_eq!(p.instance_sources.len(), p.stats.instances as usize);
+        // Through a USE the ancestor is the path's: `piece` is reached under `left` and
+        // under `right`, and both instances name `piece` (the nearest); the shape is the same
+        // node.
+        assert_eq!(p.instance_sources[4].shape, p.instance_sources[5].shape);
+        assert_eq!(p.instance_label(&doc, 9), "instance 9 (unknown)");
+        assert_eq!(
+            p.instance_label(&doc, u32::MAX),
+            "instance 4294967295 (unknown)"
+        );
+        // A document the ids do not belong to never panics.
+        assert_eq!(
+            p.instance_label(&Document::default(), 0),
+            "instance 0 (unknown)"
+        );
+    }
+
+    #[test]
+    fn the_named_ancestor_follows_the_path_of_each_use() {
+        let (doc, p) = prepared(
+            "DEF pawn Separator { Sphere { } }
+             DEF white Separator { Separator { USE pawn } }
+             DEF black Group { Separator { Cone { } } }
+             Separator { Cube { } }
+             DEF box Separator { DEF lid Cube { } }",
+        );
+        let ancestor = |i: usize| {
+            p.instance_sources[i]
+                .named_ancestor
+                .and_then(|id| doc.node(id).name())
+        };
+        assert_eq!(ancestor(0), Some("pawn"));
+        assert_eq!(ancestor(1), Some("pawn"));
+        assert_eq!(ancestor(2), Some("black"));
+        assert_eq!(ancestor(3), None);
+        assert_eq!(p.instance_label(&doc, 2), "Cone in Group \"black\"");
+        assert_eq!(doc.node(p.instance_sources[3].shape).class, "Cube");
+        // A named shape's ancestor is the named node above it, not the shape itself.
+        assert_eq!(ancestor(4), Some("box"));
+        assert_eq!(p.instance_label(&doc, 4), "Cube \"lid\"");
+    }
 }

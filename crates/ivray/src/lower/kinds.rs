@@ -28,6 +28,10 @@ pub(crate) enum Kind {
     ResetTransform,
     Units,
     Material,
+    /// ivray's `RayMaterial` extension node: mirror reflectance and index of refraction for
+    /// the recursive model. Declared with `fields [...]` in files so that SGI's and Coin's
+    /// readers accept and ignore it.
+    RayMaterial,
     BaseColor,
     PackedColor,
     MaterialBinding,
@@ -162,6 +166,9 @@ pub(crate) enum Resolved<'a> {
     Nothing,
 }
 
+/// The class name of ivray's own extension node (see [`Kind::RayMaterial`]).
+pub(crate) const RAY_MATERIAL: &str = "RayMaterial";
+
 /// Resolves a node to its class and kind (spec §2.9 for extension nodes).
 pub(crate) fn resolve(doc: &Document, id: NodeId) -> Resolved<'_> {
     let Some(node) = doc.nodes.get(id.index()) else {
@@ -169,6 +176,18 @@ pub(crate) fn resolve(doc: &Document, id: NodeId) -> Resolved<'_> {
     };
     let class = match schema::class(&node.class) {
         Some(c) => c,
+        // Recognised by name before alternateRep and isA: ivray knows what it means, and its
+        // fields are read from the node itself (there is no schema class for defaults).
+        None if node.class == RAY_MATERIAL => {
+            return Resolved::Node(
+                View {
+                    id,
+                    node,
+                    class: RAY_MATERIAL,
+                },
+                Kind::RayMaterial,
+            );
+        }
         None => {
             if let Some(Value::Node(Some(alt))) = node.value("alternateRep") {
                 return Resolved::AlternateRep(*alt);

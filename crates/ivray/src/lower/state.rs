@@ -194,6 +194,11 @@ pub(crate) struct State<'a> {
     pub normal_binding: Binding,
     pub material: MaterialState<'a>,
     pub material_binding: Binding,
+    /// The last RayMaterial's reflectiveColor (k_r), already clamped to [0, 1]; `None` (no
+    /// RayMaterial, or one that did not write it) means the specular colour, as Whitted did.
+    pub reflective: Option<[f32; 3]>,
+    /// The last RayMaterial's indexOfRefraction (η), positive and finite; `None` means 1.
+    pub ior: Option<f32>,
     pub base_color_lighting: bool,
     pub style: Style,
     pub hints: Hints,
@@ -226,6 +231,8 @@ impl State<'_> {
                 transparency_src: DEFAULT_SRC,
             },
             material_binding: Binding::Overall,
+            reflective: None,
+            ior: None,
             base_color_lighting: false,
             style: Style::Filled,
             hints: Hints {

@@ -3,12 +3,12 @@
 
 use super::budget::{self, Estimator, MAX_DEPTH};
 use super::camera::camera;
-use super::fields::{as_mfloat, as_muint, as_mvec3, View};
+use super::fields::{as_f32, as_mfloat, as_muint, as_mvec3, as_vec3, View};
 use super::kinds::{self, resolve, Kind, Resolved};
 use super::shapes::{self, Attrs, Finish, Issues, NormalSource};
 use super::state::{Binding, Coords, Diffuse, Ordering, Src, State, Style, DEFAULT_SRC};
 use super::{normals, nurbs, xform};
-use super::{LowerError, LowerOptions, LowerStats, Lowered};
+use super::{InstanceSource, LowerError, LowerOptions, LowerStats, Lowered};
 use glam::{Affine3A, DMat3, DMat4, DVec3, DVec4, Vec3};
 use inventor::{Document, NodeId, Value};
 use render::{
@@ -70,6 +70,8 @@ fn run_here(doc: &Document, opts: &LowerOptions) -> Result<Lowered, LowerError> 
         materials: HashMap::new(),
         light_sets: HashMap::new(),
         on_path: vec![false; doc.nodes.len()],
+        named_path: Vec::new(),
+        sources: Vec::new(),
         visits: 0,
         environment_set: false,
         skipped_classes: BTreeSet::new(),
@@ -183,6 +185,10 @@ struct Lowerer<'a> {
     materials: HashMap<Vec<u32>, MaterialId>,
     light_sets: HashMap<Vec<[u32; 12]>, u32>,
     on_path: Vec<bool>,
+    /// The nodes with a DEF name on the current traversal path, outermost first.
+    named_path: Vec<NodeId>,
+    /// Per emitted instance, where it came from (parallel to `desc.instances`).
+    sources: Vec<InstanceSource>,
     visits: u64,
     environment_set: bool,
     skipped_classes: BTreeSet<String>,
@@ -272,7 +278,8 @@ fn sidedness(st: &State) -> Sidedness {
 }
 
 /// The instance material: entry 0 of every list (only diffuse and transparency are indexed,
-/// spec §4.4).
+/// spec §4.4); mirror reflectance and index of refraction from the last RayMaterial, else the
+/// specular colour (Whitted's convention) and 1.
 fn base_material(st: &State, m: &super::state::MaterialState) -> Material {
     let first = |l: &[[f32; 3]], d: f32| Vec3::from(l.first().copied().unwrap_or([d; 3]));
     let d = m.entry(0);
@@ -289,6 +296,10 @@ fn base_material(st: &State, m: &super::state::MaterialState) -> Material {
         } else {
             Lighting::Phong
         },
+        reflective: st
+            .reflective
+            .map_or_else(|| first(m.specular, 0.0), Vec3::from),
+        ior: st.ior.unwrap_or(1.0),
     }
 }
 
@@ -297,6 +308,8 @@ fn material_key(m: &Material) -> Vec<u32> {
         .iter()
         .flat_map(|v| v.to_array())
         .chain([m.shininess, m.transparency])
+        .chain(m.reflective.to_array())
+        .chain([m.ior])
         .map(f32::to_bits)
         .collect();
     k.push(m.lighting as u32);
@@ -400,6 +413,10 @@ impl<'a> Lowerer<'a> {
             });
         }
         self.on_path[i] = true;
+        let named = self.doc.nodes[i].name().is_some();
+        if named {
+            self.named_path.push(id);
+        }
         let r = match resolve(self.doc, id) {
             Resolved::Nothing => {
                 let class = &self.doc.nodes[i].class;
@@ -411,6 +428,9 @@ impl<'a> Lowerer<'a> {
             Resolved::AlternateRep(alt) => self.node(alt, st, depth + 1),
             Resolved::Node(v, kind) => self.visit(v, kind, st, depth + 1),
         };
+        if named {
+            self.named_path.pop();
+        }
         self.on_path[i] = false;
         r
     }
@@ -562,6 +582,7 @@ impl<'a> Lowerer<'a> {
             | Kind::ShapeHints
             | Kind::LightModel
             | Kind::DrawStyle => property(&v, kind, st),
+            Kind::RayMaterial => self.ray_material(&v, st),
             Kind::Environment => {
                 if !self.environment_set {
                     self.desc.environment = environment(&v);
@@ -619,6 +640,65 @@ impl<'a> Lowerer<'a> {
             _ => {}
         }
         Ok(())
+    }
+
+    /// Applies a RayMaterial: each field it writes replaces the state's value, and each field
+    /// it does not write falls back (k_r to the specular colour at the shape, η to 1), so a
+    /// RayMaterial describes the whole ray material, as a Material describes the whole
+    /// material. A field with the ignore flag `~` leaves the state as it was, as for every
+    /// property node. Nonsense is repaired with a warning naming the node: k_r is clamped to
+    /// [0, 1] (NaN to 0), and η that is not positive and finite becomes 1.
+    fn ray_material(&mut self, v: &View<'a>, st: &mut State<'a>) {
+        let who = match v.node.name() {
+            Some(n) => format!("{} \"{n}\"", v.class),
+            None => v.class.to_string(),
+        };
+        if !v.ignored("reflectiveColor") {
+            st.reflective = match v.written("reflectiveColor") {
+                None => None,
+                Some(f) => match as_vec3(Some(&f.value)) {
+                    Some(c) => {
+                        let k = c.map(|x| if x.is_nan() { 0.0 } else { x.clamp(0.0, 1.0) });
+                        if k != c {
+                            let [r, g, b] = c;
+                            let [kr, kg, kb] = k;
+                            self.warn(format!(
+                                "{who}: reflectiveColor {r} {g} {b} is outside [0, 1]; \
+                                 {kr} {kg} {kb} is used"
+                            ));
+                        }
+                        Some(k)
+                    }
+                    None => {
+                        self.warn(format!(
+                            "{who}: reflectiveColor is not an SFColor; the specular colour is used"
+                        ));
+                        None
+                    }
+                },
+            };
+        }
+        if !v.ignored("indexOfRefraction") {
+            st.ior = match v.written("indexOfRefraction") {
+                None => None,
+                Some(f) => match as_f32(Some(&f.value)) {
+                    Some(eta) if eta.is_finite() && eta > 0.0 => Some(eta),
+                    Some(eta) => {
+                        self.warn(format!(
+                            "{who}: indexOfRefraction {eta} is not a positive finite number; \
+                             1 is used"
+                        ));
+                        None
+                    }
+                    None => {
+                        self.warn(format!(
+                            "{who}: indexOfRefraction is not an SFFloat; 1 is used"
+                        ));
+                        None
+                    }
+                },
+            };
+        }
     }
 
     fn switch(&mut self, v: &View<'a>, st: &mut State<'a>, depth: usize) -> Result<(), LowerError> {
@@ -1191,6 +1271,19 @@ impl<'a> Lowerer<'a> {
             self.desc.materials.push(material);
         }
         let lights = self.light_set(st);
+        // The shape node is on top of the path when it has a name itself (a ShapeKit drawing
+        // its default Cube is both): the ancestor is the next named node above it.
+        let shape_id = NodeId(key.node);
+        let named_ancestor = self
+            .named_path
+            .iter()
+            .rev()
+            .find(|&&n| n != shape_id)
+            .copied();
+        self.sources.push(InstanceSource {
+            shape: shape_id,
+            named_ancestor,
+        });
         self.desc.instances.push(Instance {
             shape,
             world_from_object: affine,
@@ -1248,6 +1341,7 @@ impl<'a> Lowerer<'a> {
             camera: self.camera,
             warnings: self.warnings.into_vec(),
             stats: self.stats,
+            instance_sources: self.sources,
         })
     }
 }
