@@ -5,6 +5,7 @@
 //! new subcommand is one module plus one line there.
 
 mod common;
+mod raytree;
 
 use clap::Parser;
 use std::process::ExitCode;
@@ -31,7 +32,8 @@ macro_rules! subcommands {
 }
 
 subcommands! {
-    /// Ray cast a scene to an image (PNG, PPM, EXR or PFM), with optional AOV images.
+    /// Ray cast or ray trace a scene to an image (PNG, PPM, EXR or PFM), with optional AOV
+    /// images, or print one pixel's ray tree.
     Render => render,
     /// Convert a scene (ASCII, binary or gzip) to canonical `#Inventor V2.1 ascii` text.
     Cat => cat,

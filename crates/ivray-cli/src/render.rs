@@ -16,8 +16,9 @@ pub struct Args {
     /// The scene file (`.iv`, ASCII, binary or gzip; VRML 1.0); `-` reads stdin.
     pub scene: PathBuf,
     /// Output image: .png (8-bit), .ppm, .exr or .pfm by extension; `-` writes PNG to stdout.
-    #[arg(short, long, value_name = "FILE")]
-    pub output: PathBuf,
+    /// Required unless --pixel is given.
+    #[arg(short, long, value_name = "FILE", required_unless_present = "pixel")]
+    pub output: Option<PathBuf>,
     /// Image size in pixels.
     #[arg(long, default_value = "512x512", value_parser = parse_size)]
     pub size: (u32, u32),
@@ -33,9 +34,24 @@ pub struct Args {
     /// Worker threads (default: one per core). The image does not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Shading model: the full Inventor lighting equation, or a diagnostic view.
+    /// Shading model: the full Inventor lighting equation (phong, p), recursive ray tracing
+    /// with shadows, mirrors and glass (raytrace, r), or a diagnostic view (flat f, normal n,
+    /// ambient a, depth d).
     #[arg(short = 's', long, value_enum, default_value_t = ShadingArg::Phong)]
     pub shading: ShadingArg,
+    /// Raytrace: the deepest reflected or transmitted ray (camera rays have depth 0).
+    #[arg(long, value_name = "N", default_value_t = RenderSettings::DEFAULT_MAX_DEPTH)]
+    pub max_depth: u32,
+    /// Raytrace: do not trace a secondary ray whose accumulated weight (product of
+    /// reflectance and transparency along its path, largest channel) is below W; 0 traces
+    /// every ray up to --max-depth.
+    #[arg(long, value_name = "W", default_value_t = RenderSettings::DEFAULT_MIN_WEIGHT, value_parser = parse_weight)]
+    pub min_weight: f32,
+    /// Print the ray tree of pixel X,Y (0,0 the top left) under -s raytrace to stdout: every
+    /// ray's kind, origin, direction, the node it hit, t, local colour, shadow transmittance
+    /// per light, k_r, τ, η and the colour it returned. Without -o nothing is rendered.
+    #[arg(long, value_name = "X,Y", value_parser = parse_pixel)]
+    pub pixel: Option<(u32, u32)>,
     /// Extra image from the ray through each pixel centre: depth, normal, id or albedo, to an
     /// .exr or .pfm file (repeatable), e.g. `--aov depth=depth.exr`.
     #[arg(long = "aov", value_name = "KIND=FILE", value_parser = parse_aov)]
@@ -95,14 +111,23 @@ pub enum SamplerArg {
     Random,
 }
 
-/// Shading models, as given on the command line.
-#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+/// Shading models, as given on the command line (each with the one-letter name of the
+/// course's `ivray -s MODEL`).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ShadingArg {
+    #[value(alias = "f")]
     Flat,
+    #[value(alias = "n")]
     Normal,
+    #[value(alias = "a")]
     Ambient,
+    #[value(alias = "p")]
     Phong,
+    #[value(alias = "d")]
     Depth,
+    /// Recursive ray tracing: shadows, reflection, refraction.
+    #[value(alias = "r")]
+    Raytrace,
 }
 
 /// Readings of a short face-set polygon, as given on the command line.
@@ -127,6 +152,21 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         return Err("width and height must be at least 1".into());
     }
     Ok((w, h))
+}
+
+fn parse_weight(s: &str) -> Result<f32, String> {
+    let w: f32 = s.trim().parse().map_err(|_| format!("bad number `{s}`"))?;
+    if !(w.is_finite() && w >= 0.0) {
+        return Err(format!("the weight must be a finite number ≥ 0, found `{s}`"));
+    }
+    Ok(w)
+}
+
+fn parse_pixel(s: &str) -> Result<(u32, u32), String> {
+    let (x, y) = s.split_once(',').ok_or_else(|| format!("expected X,Y, found `{s}`"))?;
+    let x: u32 = x.trim().parse().map_err(|_| format!("bad pixel column `{x}`"))?;
+    let y: u32 = y.trim().parse().map_err(|_| format!("bad pixel row `{y}`"))?;
+    Ok((x, y))
 }
 
 fn parse_vec3(s: &str) -> Result<Vec3, String> {
@@ -164,7 +204,9 @@ fn parse_aov(s: &str) -> Result<(Aov, PathBuf), String> {
 pub fn run(args: &Args) -> Result<(), Failure> {
     let (width, height) = args.size;
     // Output paths are checked first, so that a typo does not cost a whole render.
-    output::check_color_path(&args.output).map_err(|e| Failure(e.to_string()))?;
+    if let Some(out) = &args.output {
+        output::check_color_path(out).map_err(|e| Failure(e.to_string()))?;
+    }
     for (aov, path) in &args.aovs {
         output::aov_format(*aov, path).map_err(|e| Failure(e.to_string()))?;
     }
@@ -217,6 +259,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             ShadingArg::Ambient => Shading::Ambient,
             ShadingArg::Phong => Shading::Phong,
             ShadingArg::Depth => Shading::Depth,
+            ShadingArg::Raytrace => Shading::Raytrace,
         },
         background: args.background,
         color: match args.color {
@@ -229,6 +272,23 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             id: args.aovs.iter().any(|(a, _)| *a == Aov::Id),
             albedo: args.aovs.iter().any(|(a, _)| *a == Aov::Albedo),
         },
+        max_depth: args.max_depth,
+        min_weight: args.min_weight,
+    };
+
+    if let Some((x, y)) = args.pixel {
+        if args.shading != ShadingArg::Raytrace {
+            eprintln!("note: --pixel prints the ray tree of -s raytrace (the tree is traced with it)");
+        }
+        let traced = core::trace_pixel(&prepared.scene, &prepared.camera, &settings, x, y)
+            .map_err(|e| Failure(e.to_string()))?;
+        let text = crate::raytree::format(&traced, &settings, (x, y), &|i| {
+            prepared.instance_label(&loaded.doc, i)
+        });
+        print!("{text}");
+    }
+    let Some(output_path) = args.output.as_ref() else {
+        return Ok(());
     };
 
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
@@ -252,7 +312,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
 
     let t_write = Instant::now();
-    output::save_color(&frame, &args.output, &mut std::io::stdout().lock()).map_err(|e| Failure(e.to_string()))?;
+    output::save_color(&frame, output_path, &mut std::io::stdout().lock()).map_err(|e| Failure(e.to_string()))?;
     for (aov, path) in &args.aovs {
         output::save_aov(&frame, *aov, path).map_err(|e| Failure(e.to_string()))?;
     }
@@ -283,12 +343,22 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             st.threads,
             output::color_mode_name(st.color_mode)
         );
-        eprintln!(
-            "rays {} in {:.3} s: {:.2} Mrays/s",
-            st.rays,
-            secs,
-            if secs > 0.0 { st.rays as f64 / secs / 1e6 } else { 0.0 }
-        );
+        let rate = |n: u64| if secs > 0.0 { n as f64 / secs / 1e6 } else { 0.0 };
+        eprintln!("rays {} in {:.3} s: {:.2} Mrays/s", st.rays, secs, rate(st.rays));
+        let c = &st.ray_counts;
+        if c.shadow + c.reflected + c.transmitted > 0 {
+            eprintln!(
+                "  primary {} ({:.2} M/s), shadow {} ({:.2} M/s), reflected {} ({:.2} M/s), transmitted {} ({:.2} M/s) (rates over the whole render time)",
+                c.primary,
+                rate(c.primary),
+                c.shadow,
+                rate(c.shadow),
+                c.reflected,
+                rate(c.reflected),
+                c.transmitted,
+                rate(c.transmitted)
+            );
+        }
     }
     Ok(())
 }

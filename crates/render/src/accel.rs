@@ -16,7 +16,7 @@ use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
 use crate::bvh4::{BeamRay, BoxRay4, Bvh8, WideNode};
-use crate::ray::{Hit, Interaction, Ray};
+use crate::ray::{gamma, inverse_mapping_error, transformed_error, Hit, Interaction, Ray};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
 use crate::triangle::{self, Tri4, TriRay4};
@@ -904,6 +904,67 @@ impl Scene {
         best.found.then(|| self.finish::<false>(ray, &best))
     }
 
+    /// [`Scene::occluded`] for ray `i` of `beam`: whether anything is hit with
+    /// `t_min < t < t_max`, stopping at the first hit found. The same answer as the tree walk
+    /// (the beam holds every instance and mesh leaf the ray could reach); before
+    /// [`Scene::prepare_beam`], or when it left the beam unused, the trees are walked.
+    ///
+    /// With `AVX`, as for [`Scene::intersect_no_uv_inline`].
+    #[inline(always)]
+    pub(crate) fn occluded_beam<const AVX: bool>(
+        &self,
+        beam: &Beam,
+        i: usize,
+        t_min: f32,
+        t_max: f32,
+    ) -> bool {
+        let Some(ray) = beam.rays.get(i) else {
+            return false;
+        };
+        if !valid(ray) {
+            return false;
+        }
+        if !beam.used {
+            return self.occluded_with::<AVX>(ray, t_min, t_max);
+        }
+        for c in &beam.cands {
+            if c.near > t_max {
+                break;
+            }
+            let Some(p) = self.placed.get(c.placed as usize) else {
+                continue;
+            };
+            let (Kind::Mesh(m), Some(leaves)) = (
+                p.kind,
+                beam.mesh_leaves
+                    .get(c.leaves.0 as usize..c.leaves.1 as usize),
+            ) else {
+                if self.occluded_placed::<AVX>(p, ray, t_min, t_max) {
+                    return true;
+                }
+                continue;
+            };
+            let mesh = &self.meshes[m as usize];
+            let o = p.object_from_world.transform_point3(ray.origin);
+            let d = p.object_from_world.transform_vector3(ray.dir);
+            let tr = TriRay4::new(o, d);
+            let mut best = Best::new(t_max);
+            for &(near, first, count) in leaves {
+                if near > t_max {
+                    break;
+                }
+                let (first, count) = (first as usize, count as usize);
+                for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
+                    offer_packet(&tr, pk, t_min, p, &mut best);
+                }
+                if best.found {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     /// The winner's [`Hit`]; analytic shapes get their surface coordinates only here, and
     /// only with `UV`.
     #[inline(always)]
@@ -1076,12 +1137,15 @@ impl Scene {
         let fallback = || {
             let n = (-ray.dir).normalize_or(Vec3::Z);
             let m = crate::scene::Material::default();
+            let p = ray.at(hit.t);
             Interaction {
-                p: ray.at(hit.t),
+                p,
                 n_geom: n,
                 n_shading: n,
                 color: [m.diffuse.x, m.diffuse.y, m.diffuse.z, m.transparency],
                 instance: hit.instance,
+                // o + t·d: two roundings of each term, and the hit distance's own error.
+                p_error: gamma(4) * (ray.origin.abs() + (hit.t * ray.dir).abs()),
             }
         };
         let (Some(p), Some(inst)) = (
@@ -1101,26 +1165,33 @@ impl Scene {
         });
         match p.kind {
             Kind::Analytic(a) => {
-                let (p_world, n) = match p.fast {
+                // Points are projected onto the surface (in f64, rounded once to f32), so
+                // their error is that of the projection and of the transform back to world.
+                let (p_world, n, p_error) = match p.fast {
                     // A similarity maps the sphere's outward normals to the world sphere's:
                     // no trip through object space.
                     Fast::Sphere { centre, radius } => {
                         let n = (ray.at(hit.t) - centre).normalize_or(Vec3::Y);
-                        (centre + radius * n, n)
+                        let rn = radius * n;
+                        (centre + rn, n, gamma(5) * (centre.abs() + rn.abs()))
                     }
                     Fast::Cuboid { centre, half } => {
                         // Positive axis scales keep the faces' axes and signs.
                         let (p_rel, n) = Analytic::Cuboid { half }
                             .surface_point(ray.at(hit.t) - centre, hit.prim);
-                        (centre + p_rel, n)
+                        (centre + p_rel, n, gamma(3) * (centre.abs() + p_rel.abs()))
                     }
                     Fast::General => {
                         let o = p.object_from_world.transform_point3(ray.origin);
                         let d = p.object_from_world.transform_vector3(ray.dir);
                         let (p_obj, n_obj) = a.surface_point(o + hit.t * d, hit.prim);
+                        let m = &inst.world_from_object;
+                        let p_world = m.transform_point3(p_obj);
                         (
-                            inst.world_from_object.transform_point3(p_obj),
+                            p_world,
                             to_world_n(n_obj),
+                            transformed_error(m, p_obj, gamma(2) * p_obj.abs())
+                                + inverse_mapping_error(m, &p.object_from_world, p_world),
                         )
                     }
                 };
@@ -1136,6 +1207,7 @@ impl Scene {
                     n_shading: n,
                     color,
                     instance: hit.instance,
+                    p_error,
                 }
             }
             Kind::Mesh(_) => {
@@ -1183,12 +1255,28 @@ impl Scene {
                         }))
                     })
                     .unwrap_or(base);
+                // Barycentric interpolation: γ(7)·Σ|wᵢ·vᵢ| (pbrt-v4 §6.8.5). And the
+                // watertight test's error in t for a ray leaving p, as a distance: its
+                // vertex differences and products carry errors of a few ulps of the largest
+                // vertex offset from the origin (pbrt-v4's δt, §6.8.4), so the origin must
+                // clear the plane by more than that.
+                let reach = (a - p_obj)
+                    .abs()
+                    .max((b - p_obj).abs())
+                    .max((c - p_obj).abs())
+                    .max_element();
+                let e_obj = gamma(7) * ((w[0] * a).abs() + (w[1] * b).abs() + (w[2] * c).abs())
+                    + Vec3::splat(gamma(12) * reach);
+                let m = &inst.world_from_object;
+                let p_world = m.transform_point3(p_obj);
                 Interaction {
-                    p: inst.world_from_object.transform_point3(p_obj),
+                    p: p_world,
                     n_geom,
                     n_shading,
                     color,
                     instance: hit.instance,
+                    p_error: transformed_error(m, p_obj, e_obj)
+                        + inverse_mapping_error(m, &p.object_from_world, p_world),
                 }
             }
         }

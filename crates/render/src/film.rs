@@ -69,6 +69,19 @@ pub struct RenderSettings {
     pub background: Vec3,
     pub color: ColorMode,
     pub aovs: Aovs,
+    /// [`Shading::Raytrace`]: the deepest reflected or transmitted ray (camera rays have
+    /// depth 0; a hit on a ray of depth d spawns rays only while d + 1 ≤ `max_depth`).
+    pub max_depth: u32,
+    /// [`Shading::Raytrace`]: a secondary ray whose accumulated weight (largest channel of
+    /// the product of k_r and τ along its path) is below this is not traced; 0 traces all.
+    pub min_weight: f32,
+}
+
+impl RenderSettings {
+    /// The default [`RenderSettings::max_depth`].
+    pub const DEFAULT_MAX_DEPTH: u32 = 5;
+    /// The default [`RenderSettings::min_weight`].
+    pub const DEFAULT_MIN_WEIGHT: f32 = 0.001;
 }
 
 impl Default for RenderSettings {
@@ -85,6 +98,8 @@ impl Default for RenderSettings {
             background: Vec3::ZERO,
             color: ColorMode::Display,
             aovs: Aovs::default(),
+            max_depth: RenderSettings::DEFAULT_MAX_DEPTH,
+            min_weight: RenderSettings::DEFAULT_MIN_WEIGHT,
         }
     }
 }
@@ -92,9 +107,11 @@ impl Default for RenderSettings {
 /// Counters and timing of one render.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct RenderStats {
-    /// Rays passed to the scene's intersector: samples, transparency continuations and
-    /// AOV centre rays.
+    /// Rays passed to the scene's intersector: samples, transparency continuations, shadow,
+    /// reflected and transmitted rays, and AOV centre rays.
     pub rays: u64,
+    /// The same by kind (AOV centre rays count as primary).
+    pub ray_counts: crate::raytrace::RayCounts,
     /// Wall-clock time of the render (ray generation to assembled frame).
     pub render_time: Duration,
     /// Samples per pixel taken, and asked for (they differ when Regular rounds up).
@@ -184,6 +201,13 @@ pub enum RenderError {
     Sampler(SamplerError),
     /// The worker thread pool could not be started.
     ThreadPool(String),
+    /// A pixel asked for ([`crate::trace_pixel`]) lies outside the image.
+    PixelOutside {
+        x: u32,
+        y: u32,
+        width: u32,
+        height: u32,
+    },
 }
 
 impl fmt::Display for RenderError {
@@ -203,6 +227,15 @@ impl fmt::Display for RenderError {
             RenderError::OutOfMemory { bytes } => {
                 write!(f, "could not allocate {bytes} bytes of image buffers")
             }
+            RenderError::PixelOutside {
+                x,
+                y,
+                width,
+                height,
+            } => write!(
+                f,
+                "pixel {x},{y} is outside the {width}×{height} image (x < {width}, y < {height})"
+            ),
             RenderError::Camera(e) => write!(f, "camera: {e}"),
             RenderError::Sampler(e) => write!(f, "sampler: {e}"),
             RenderError::ThreadPool(e) => write!(f, "could not start worker threads: {e}"),
@@ -311,6 +344,7 @@ pub(crate) struct TileBuffer {
     pub id: Vec<i32>,
     pub albedo: Vec<[f32; 3]>,
     pub rays: u64,
+    pub counts: crate::raytrace::RayCounts,
 }
 
 /// Copies a tile's rows into a frame-sized buffer. Tile and buffer sizes come from

@@ -14,9 +14,10 @@ use crate::camera::RayGenerator;
 use crate::film::{blit, check_size, tiles, try_filled, Frame, RenderError, RenderSettings};
 use crate::film::{RenderStats, Tile, TileBuffer};
 use crate::ray::{Hit, Interaction, Ray};
+use crate::raytrace::{BlockScratch, RayCounts, Tracer};
 use crate::sampler::{Sampler, SamplerKind};
 use crate::scene::{Camera, CropFrame};
-use crate::shade::ShadeContext;
+use crate::shade::{ShadeContext, Shading};
 
 /// Most surfaces composited along one ray; what is still visible behind the last one is the
 /// background. Sixteen covers every sample scene (two or four layers at most) with margin.
@@ -29,14 +30,14 @@ pub const MAX_LAYERS: u32 = 16;
 const CONTINUE_EPS: f32 = 1e-4;
 
 /// The t_min for the segment after a hit at `t_hit` on a ray from `origin`.
-fn next_t_min(t_hit: f32, origin: Vec3) -> f32 {
+pub(crate) fn next_t_min(t_hit: f32, origin: Vec3) -> f32 {
     t_hit + CONTINUE_EPS * (t_hit.abs() + origin.abs().max_element())
 }
 
 /// Fewest rays in a block for which they are traced as a bundle ([`Scene::prepare_beam`]):
 /// below it, gathering the bundle's leaves costs more than it saves (blocks hold about 16,
 /// fewer at the image's edges and beside a cropped viewport).
-const BEAM_MIN_RAYS: usize = 4;
+pub(crate) const BEAM_MIN_RAYS: usize = 4;
 
 /// The first surface a ray met, kept so AOVs can reuse a sample through the pixel centre.
 #[derive(Clone, Copy)]
@@ -89,7 +90,9 @@ fn trace<const AVX: bool>(
 /// Per-frame constants shared by all tiles.
 struct FrameJob<'a> {
     scene: &'a Scene,
-    ctx: ShadeContext<'a>,
+    ctx: &'a ShadeContext<'a>,
+    /// The recursive model, when it is the one asked for.
+    tracer: Option<Tracer<'a>>,
     view: RayGenerator,
     sampler: Sampler,
     settings: &'a RenderSettings,
@@ -146,6 +149,8 @@ impl FrameJob<'_> {
         let mut offsets = Vec::with_capacity(spp);
         let mut beam = Beam::default();
         let mut pixels = Vec::with_capacity((side * side) as usize);
+        let mut traced = Vec::new();
+        let mut scratch = BlockScratch::default();
         for by in (tile.y0..tile.y0 + tile.h).step_by(side as usize) {
             for bx in (tile.x0..tile.x0 + tile.w).step_by(side as usize) {
                 // One block of pixels, its samples traced as one bundle. Pixels outside a
@@ -171,20 +176,27 @@ impl FrameJob<'_> {
                 if beam.rays().len() >= BEAM_MIN_RAYS {
                     self.scene.prepare_beam::<AVX>(&mut beam);
                 }
+                if let Some(tracer) = &self.tracer {
+                    tracer.block::<AVX>(&beam, &mut traced, &mut buf.counts, &mut scratch);
+                }
                 for &(x, y, idx, first_ray) in &pixels {
                     let mut sum = Vec3::ZERO;
                     let mut centre_hit = None;
                     for i in first_ray..first_ray + spp {
+                        if self.tracer.is_some() {
+                            sum += traced.get(i).copied().unwrap_or(self.settings.background);
+                            continue;
+                        }
                         let (c, rays, first) = trace::<AVX>(
                             self.scene,
                             &beam,
                             i,
-                            &self.ctx,
+                            self.ctx,
                             self.settings.background,
                             self.centre_is_sample && aovs.any(),
                         );
                         sum += c;
-                        buf.rays += rays;
+                        buf.counts.primary += rays;
                         if self.centre_is_sample {
                             centre_hit = beam.rays().get(i).map(|&ray| (ray, first));
                         }
@@ -197,7 +209,7 @@ impl FrameJob<'_> {
                             Some(found) => found,
                             None => {
                                 let ray = self.view.ray(x as f32 + 0.5, y as f32 + 0.5);
-                                buf.rays += 1;
+                                buf.counts.primary += 1;
                                 let first = self
                                     .scene
                                     .intersect_no_uv(&ray, 0.0, f32::INFINITY)
@@ -213,6 +225,7 @@ impl FrameJob<'_> {
                 }
             }
         }
+        buf.rays = buf.counts.total();
         buf
     }
 
@@ -306,19 +319,25 @@ pub fn render(
         .then(|| try_filled(pixels, [0.0f32; 3]))
         .transpose()?;
 
+    let ctx = ShadeContext::new(
+        scene.desc(),
+        camera,
+        &view,
+        (scene.bounds().min, scene.bounds().max),
+        settings.shading,
+    );
+    let recursive = settings.shading == Shading::Raytrace;
     let job = FrameJob {
         scene,
-        ctx: ShadeContext::new(
-            scene.desc(),
-            camera,
-            &view,
-            (scene.bounds().min, scene.bounds().max),
-            settings.shading,
-        ),
+        ctx: &ctx,
+        tracer: recursive.then(|| Tracer::new(scene, &ctx, settings)),
         view,
         sampler,
         settings,
-        centre_is_sample: sampler.kind() == SamplerKind::Regular && sampler.spp() == 1,
+        // The recursive model keeps no first hits: its AOVs trace their own centre ray.
+        centre_is_sample: !recursive
+            && sampler.kind() == SamplerKind::Regular
+            && sampler.spp() == 1,
     };
     let tile_list = tiles(width, height);
     let buffers: Vec<TileBuffer> = pool.install(|| {
@@ -333,8 +352,10 @@ pub fn render(
     });
 
     let mut rays = 0;
+    let mut ray_counts = RayCounts::default();
     for (tile, buf) in tile_list.iter().zip(&buffers) {
         rays += buf.rays;
+        ray_counts.add(&buf.counts);
         blit(&mut color, width, tile, &buf.color);
         if let Some(d) = depth.as_mut() {
             blit(d, width, tile, &buf.depth);
@@ -361,6 +382,7 @@ pub fn render(
         albedo,
         stats: RenderStats {
             rays,
+            ray_counts,
             render_time: start.elapsed(),
             spp: sampler.spp(),
             requested_spp: sampler.requested(),

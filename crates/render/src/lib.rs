@@ -8,6 +8,7 @@ mod camera;
 mod film;
 mod integrator;
 mod ray;
+mod raytrace;
 mod sampler;
 mod scene;
 mod shade;
@@ -24,8 +25,14 @@ pub use film::{
 };
 pub use integrator::{render, MAX_LAYERS};
 pub use ray::{Hit, Interaction, Ray};
+pub use raytrace::{
+    reflect, refract, trace_pixel, HitRecord, PixelTrace, RayCounts, RayKind, ShadowRecord,
+    TreeRay, MAX_SHADOW_LAYERS,
+};
 pub use sampler::{Sampler, SamplerError, SamplerKind, MAX_SPP};
-pub use shade::{fog_factor, orient_normal, spot_factor, ShadeContext, Shading, SurfaceColor};
+pub use shade::{
+    fog_factor, orient_normal, spot_factor, LightSample, ShadeContext, Shading, SurfaceColor,
+};
 
 pub use scene::{
     Camera, Cone, CropFrame, Cylinder, Environment, FogKind, Instance, Light, LightKind,

@@ -52,4 +52,90 @@ pub struct Interaction {
     /// Diffuse colour and transparency `[r, g, b, t]` after bindings.
     pub color: [f32; 4],
     pub instance: u32,
+    /// Per-axis bound of the rounding error in `p` (the exact surface point lies within
+    /// `p ± p_error`), widened by the error with which the intersection tests see a ray that
+    /// starts at `p` (the f32 trip into object space; for triangles, the watertight test's
+    /// error in t, which grows with the triangle's size): rays leaving the surface are offset
+    /// by it ([`Interaction::spawn`]), so they never hit the surface they leave.
+    pub p_error: Vec3,
+}
+
+/// γ(n) = n·u / (1 − n·u) with u = 2⁻²⁴, the f32 unit roundoff: the relative error bound of
+/// n chained floating-point operations (Higham; pbrt-v4 §6.8).
+#[inline]
+pub(crate) fn gamma(n: u32) -> f32 {
+    let nu = n as f32 * f32::EPSILON * 0.5;
+    nu / (1.0 - nu)
+}
+
+/// Error bound of `m·p + t` computed in f32 where `p` itself is off by up to `p_err`:
+/// γ(3)·(|M|·|p| + |t|) + (1 + γ(3))·|M|·p_err (pbrt-v4 §6.8.6).
+#[inline]
+pub(crate) fn transformed_error(m: &glam::Affine3A, p: Vec3, p_err: Vec3) -> Vec3 {
+    let abs = glam::Mat3A::from_cols(
+        m.matrix3.x_axis.abs(),
+        m.matrix3.y_axis.abs(),
+        m.matrix3.z_axis.abs(),
+    );
+    gamma(3) * (abs * p.abs() + Vec3::from(m.translation).abs()) + (1.0 + gamma(3)) * (abs * p_err)
+}
+
+/// The error, pulled back to world space by `world_from_object`, with which
+/// `object_from_world` (computed in f32) maps the world point `p`: what the object-space tests
+/// see of a ray origin at `p`.
+#[inline]
+pub(crate) fn inverse_mapping_error(
+    world_from_object: &glam::Affine3A,
+    object_from_world: &glam::Affine3A,
+    p: Vec3,
+) -> Vec3 {
+    let e_obj = transformed_error(object_from_world, p, Vec3::ZERO);
+    let m = &world_from_object.matrix3;
+    glam::Mat3A::from_cols(m.x_axis.abs(), m.y_axis.abs(), m.z_axis.abs()) * e_obj
+}
+
+impl Interaction {
+    /// Where a ray leaving the surface towards `dir` starts: `p` moved along the geometric
+    /// normal, to the side `dir` goes, by the projection of the error box onto the normal
+    /// (times a safety factor), then rounded away from `p`, so that it lies off the surface on
+    /// that side whatever the rounding in `p` (pbrt-v4's `OffsetRayOrigin`). The distance
+    /// scales with the magnitudes involved, so the same holds at scene scales 1e-4 and 1e4.
+    pub fn offset_origin(&self, dir: Vec3) -> Vec3 {
+        let n = self.n_geom;
+        // Twice the bound: the object-space tests see the origin again through the inverse
+        // transform, whose own rounding the bound of `p` does not include.
+        let d = 2.0 * n.abs().dot(self.p_error);
+        let mut offset = d * n;
+        if dir.dot(n) < 0.0 {
+            offset = -offset;
+        }
+        let po = self.p + offset;
+        let away = |po: f32, off: f32| {
+            if off > 0.0 {
+                po.next_up()
+            } else if off < 0.0 {
+                po.next_down()
+            } else {
+                po
+            }
+        };
+        Vec3::new(
+            away(po.x, offset.x),
+            away(po.y, offset.y),
+            away(po.z, offset.z),
+        )
+    }
+
+    /// A ray leaving the surface along `dir` (its origin from [`Interaction::offset_origin`]);
+    /// trace it from t = 0.
+    pub fn spawn(&self, dir: Vec3) -> Ray {
+        Ray::new(self.offset_origin(dir), dir)
+    }
+
+    /// A ray from the surface to the point `target`, reached at t = 1 (shadow rays towards a
+    /// point light: test 0 < t < 1 − ε).
+    pub fn spawn_to(&self, target: Vec3) -> Ray {
+        let o = self.offset_origin(target - self.p);
+        Ray::new(o, target - o)
+    }
 }

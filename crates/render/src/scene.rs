@@ -103,6 +103,13 @@ pub struct Material {
     /// `diffuse` and `transparency` everywhere.
     pub part_colors: Vec<[f32; 4]>,
     pub lighting: Lighting,
+    /// Mirror reflectance k_r per channel, used by the recursive model only
+    /// ([`crate::Shading::Raytrace`]). The `ivray` lowering sets it from a `RayMaterial`'s
+    /// reflectiveColor, or else the specular colour (Whitted's convention).
+    pub reflective: Vec3,
+    /// Index of refraction η inside the solid (1 outside); 1 bends nothing. Recursive model
+    /// only.
+    pub ior: f32,
 }
 
 impl Default for Material {
@@ -116,6 +123,8 @@ impl Default for Material {
             transparency: 0.0,
             part_colors: Vec::new(),
             lighting: Lighting::Phong,
+            reflective: Vec3::ZERO,
+            ior: 1.0,
         }
     }
 }

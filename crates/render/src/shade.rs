@@ -27,6 +27,9 @@ pub enum Shading {
     /// Grey from distance: white at the near side of the scene's bounding sphere, black at
     /// the far side.
     Depth,
+    /// Recursive (Whitted) ray tracing: the Phong colour with every light's term shadowed,
+    /// plus mirror reflection and refraction (see [`crate::render`] and the integrator).
+    Raytrace,
 }
 
 impl Shading {
@@ -39,7 +42,7 @@ impl Shading {
 
     /// Whether fog (§4.4) applies: to lit colours, as OpenGL fogs every lit fragment.
     pub fn fogs(self) -> bool {
-        matches!(self, Shading::Ambient | Shading::Phong)
+        matches!(self, Shading::Ambient | Shading::Phong | Shading::Raytrace)
     }
 }
 
@@ -181,7 +184,7 @@ impl<'a> ShadeContext<'a> {
     /// Shades one surface hit at ray parameter `t` (the ray's direction is unit length).
     pub fn shade(&self, it: &Interaction, ray: &Ray, t: f32) -> SurfaceColor {
         let kd = Vec3::new(it.color[0], it.color[1], it.color[2]);
-        let transparency = if self.model.composites() {
+        let transparency = if self.model.composites() || self.model == Shading::Raytrace {
             saturate1(it.color[3])
         } else {
             0.0
@@ -191,13 +194,15 @@ impl<'a> ShadeContext<'a> {
             Shading::Flat => saturate(kd),
             Shading::Normal => saturate(0.5 * (self.oriented_normal(it, ray) + Vec3::ONE)),
             Shading::Depth => Vec3::splat(self.depth_grey(t)),
-            Shading::Ambient | Shading::Phong if material.lighting == Lighting::BaseColor => {
+            Shading::Ambient | Shading::Phong | Shading::Raytrace
+                if material.lighting == Lighting::BaseColor =>
+            {
                 saturate(kd)
             }
             Shading::Ambient => {
                 saturate(material.emissive + material.ambient * self.desc.environment.ambient)
             }
-            Shading::Phong => self.phong(it, ray, material, kd),
+            Shading::Phong | Shading::Raytrace => self.phong(it, ray, material, kd),
         };
         let color = if self.model.fogs() {
             self.apply_fog(color, it.p)
@@ -224,10 +229,13 @@ impl<'a> ShadeContext<'a> {
             exponent: 128.0 * saturate1(material.shininess),
             attenuation: env.attenuation,
             v_prime,
+            camera_view: true,
         };
         let mut c = material.emissive + material.ambient * env.ambient;
         if let Some(light) = &self.headlight {
-            c += terms.light(light, it.p, n);
+            if let Some(l) = terms.light(light, it.p, n) {
+                c += l.color;
+            }
         }
         let set = self
             .desc
@@ -235,9 +243,88 @@ impl<'a> ShadeContext<'a> {
             .get(it.instance as usize)
             .and_then(|inst| self.light_sets.get(inst.lights.0 as usize));
         for light in set.into_iter().flatten() {
-            c += terms.light(light, it.p, n);
+            if let Some(l) = terms.light(light, it.p, n) {
+                c += l.color;
+            }
         }
         saturate(c)
+    }
+
+    /// The first part of the recursive model's local colour at a hit (§4.12): the
+    /// unshadowed emissive + ambient term, to which [`ShadeContext::light_terms`]' shadowed
+    /// light terms are added in order before clamping. Unlit (BASE_COLOR) materials: their
+    /// diffuse colour, and no light terms.
+    pub fn local_base(&self, it: &Interaction) -> Vec3 {
+        let material = self.material(it.instance);
+        if material.lighting == Lighting::BaseColor {
+            return Vec3::new(it.color[0], it.color[1], it.color[2]);
+        }
+        material.emissive + material.ambient * self.desc.environment.ambient
+    }
+
+    /// Calls `each(light, sample)` for every light whose term at the hit is not zero, in the
+    /// order the Phong sum adds them (`light` 0 is the headlight, k + 1 the k-th light of
+    /// the instance's set). [`ShadeContext::local_base`] plus these terms, each scaled by its
+    /// shadow transmittance, summed in this order and clamped, is [`ShadeContext::shade`]'s
+    /// Phong colour when nothing is shadowed.
+    ///
+    /// `secondary`: the ray is not a camera ray, so the viewer direction of the specular term
+    /// is the ray's reversed direction instead of the camera's axis.
+    pub fn light_terms(
+        &self,
+        it: &Interaction,
+        ray: &Ray,
+        secondary: bool,
+        mut each: impl FnMut(u32, LightSample),
+    ) {
+        let material = self.material(it.instance);
+        if material.lighting == Lighting::BaseColor {
+            return;
+        }
+        let kd = Vec3::new(it.color[0], it.color[1], it.color[2]);
+        let n = self.oriented_normal(it, ray);
+        let terms = PhongTerms {
+            kd,
+            ks: material.specular,
+            specular: material.specular != Vec3::ZERO,
+            exponent: 128.0 * saturate1(material.shininess),
+            attenuation: self.desc.environment.attenuation,
+            v_prime: if secondary {
+                (-ray.dir).normalize_or_zero()
+            } else {
+                self.view.backward()
+            },
+            camera_view: !secondary,
+        };
+        if let Some(light) = &self.headlight {
+            if let Some(l) = terms.light(light, it.p, n) {
+                each(0, l);
+            }
+        }
+        let set = self
+            .desc
+            .instances
+            .get(it.instance as usize)
+            .and_then(|inst| self.light_sets.get(inst.lights.0 as usize));
+        for (k, light) in set.into_iter().flatten().enumerate() {
+            if let Some(l) = terms.light(light, it.p, n) {
+                each(u32::try_from(k + 1).unwrap_or(u32::MAX), l);
+            }
+        }
+    }
+
+    /// Fog over a ray segment: primary rays by the hit's eye-space depth (as
+    /// [`ShadeContext::shade`]), secondary rays by the segment's length `distance`.
+    pub fn fog_segment(&self, color: Vec3, p: Vec3, secondary: Option<f32>) -> Vec3 {
+        let Some(fog) = self.fog else {
+            return color;
+        };
+        let z = match secondary {
+            Some(d) => d,
+            None => self.view.view_depth(p).abs(),
+        };
+        let f = fog_factor(fog.kind, z, fog.visibility);
+        f * color + (1.0 - f) * fog.color
     }
 
     /// C = f·C + (1 − f)·fog colour, with f from the eye-space depth |z_eye| (§4.4).
@@ -283,23 +370,50 @@ struct PhongTerms {
     exponent: f32,
     /// (quadratic, linear, constant).
     attenuation: Vec3,
-    /// The camera's backward axis (non-local viewer).
+    /// The viewer direction V′: the camera's backward axis (non-local viewer), or the
+    /// reversed direction of a secondary ray.
     v_prime: Vec3,
+    /// `v_prime` is the camera's axis, so directional lights' precomputed H applies.
+    camera_view: bool,
+}
+
+/// One light's unshadowed term at a surface point, and where that light is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LightSample {
+    /// att·spot·[Kd∘I·N·L + Ks∘I·(N·H)^e]: what the light adds when nothing shadows it.
+    pub color: Vec3,
+    /// Unit vector from the point towards the light.
+    pub to_light: Vec3,
+    /// Distance to the light; +∞ for directional lights.
+    pub distance: f32,
+    /// The light's position (point and spot lights); `None` for directional lights.
+    pub position: Option<Vec3>,
 }
 
 impl PhongTerms {
-    /// One light's att·spot·[diffuse + specular] at `p` with unit normal `n`.
+    /// One light's att·spot·[diffuse + specular] at `p` with unit normal `n`, and where the
+    /// light is seen from `p`; `None` where the term is zero (outside a spot's cone, or
+    /// N·L ≤ 0), so no shadow ray is needed for it.
     #[inline]
-    fn light(&self, frame_light: &FrameLight, p: Vec3, n: Vec3) -> Vec3 {
+    fn light(&self, frame_light: &FrameLight, p: Vec3, n: Vec3) -> Option<LightSample> {
         let light = &frame_light.light;
-        let (l, h, att, spot) = match (frame_light.fixed, light.kind) {
-            (Some((l, h)), _) => (l, Some(h), 1.0, 1.0),
-            (None, LightKind::Directional { direction }) => {
-                (-direction.normalize_or_zero(), None, 1.0, 1.0)
-            }
+        let fixed = if self.camera_view {
+            frame_light.fixed
+        } else {
+            frame_light.fixed.map(|(l, _)| (l, Vec3::ZERO))
+        };
+        let (l, h, att, spot, distance) = match (fixed, light.kind) {
+            (Some((l, h)), _) => (l, self.camera_view.then_some(h), 1.0, 1.0, f32::INFINITY),
+            (None, LightKind::Directional { direction }) => (
+                -direction.normalize_or_zero(),
+                None,
+                1.0,
+                1.0,
+                f32::INFINITY,
+            ),
             (None, LightKind::Point { position }) => {
                 let (l, d) = towards(position, p);
-                (l, None, self.attenuate(d), 1.0)
+                (l, None, self.attenuate(d), 1.0, d)
             }
             (
                 None,
@@ -316,24 +430,36 @@ impl PhongTerms {
                     None,
                     self.attenuate(d),
                     spot_factor(l, direction, exponent, cut_off),
+                    d,
                 )
             }
         };
         if att * spot == 0.0 {
-            return Vec3::ZERO;
+            return None;
         }
         let n_dot_l = n.dot(l);
         if n_dot_l <= 0.0 {
             // No diffuse, and OpenGL gates the specular term on N·L > 0.
-            return Vec3::ZERO;
+            return None;
         }
-        if !self.specular {
-            return att * spot * light.color * (self.kd * n_dot_l);
-        }
-        let h = h.unwrap_or_else(|| (l + self.v_prime).normalize_or_zero());
-        // powf(x, 0) is 1 even for x = 0: shininess 0 lights every N·L > 0 point, as GL does.
-        let spec = n.dot(h).max(0.0).powf(self.exponent);
-        att * spot * light.color * (self.kd * n_dot_l + self.ks * spec)
+        let color = if !self.specular {
+            att * spot * light.color * (self.kd * n_dot_l)
+        } else {
+            let h = h.unwrap_or_else(|| (l + self.v_prime).normalize_or_zero());
+            // powf(x, 0) is 1 even for x = 0: shininess 0 lights every N·L > 0 point, as GL
+            // does.
+            let spec = n.dot(h).max(0.0).powf(self.exponent);
+            att * spot * light.color * (self.kd * n_dot_l + self.ks * spec)
+        };
+        Some(LightSample {
+            color,
+            to_light: l,
+            distance,
+            position: match light.kind {
+                LightKind::Directional { .. } => None,
+                LightKind::Point { position } | LightKind::Spot { position, .. } => Some(position),
+            },
+        })
     }
 
     /// 1/(c + l·d + q·d²); a non-positive denominator (all coefficients 0) is floored so
@@ -414,12 +540,12 @@ fn resolve_fog(env: &Environment, camera_far: f32, scene_far: f32) -> Option<Fog
 }
 
 /// Clamp each channel to [0, 1]; NaN becomes 0 (f32::max returns the non-NaN operand).
-fn saturate(v: Vec3) -> Vec3 {
+pub(crate) fn saturate(v: Vec3) -> Vec3 {
     v.max(Vec3::ZERO).min(Vec3::ONE)
 }
 
 /// Clamp to [0, 1]; NaN becomes 0.
-fn saturate1(x: f32) -> f32 {
+pub(crate) fn saturate1(x: f32) -> f32 {
     if x >= 0.0 {
         x.min(1.0)
     } else {
@@ -468,6 +594,7 @@ mod tests {
             n_shading: Vec3::Z,
             color,
             instance: 0,
+            p_error: Vec3::ZERO,
         };
         (it, Ray::new(Vec3::new(0.0, 0.0, 5.0), Vec3::NEG_Z), 4.0)
     }
@@ -739,6 +866,7 @@ mod tests {
             n_shading: Vec3::NEG_Z,
             color: [0.8, 0.8, 0.8, 0.0],
             instance: 0,
+            p_error: Vec3::ZERO,
         };
         let ray = Ray::new(Vec3::ZERO, Vec3::NEG_Z);
         assert_eq!(orient_normal(&it, &ray, Sidedness::TwoSided), Vec3::Z);

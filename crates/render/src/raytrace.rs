@@ -1,0 +1,663 @@
+//! Recursive ray tracing (Whitted 1980), the `raytrace` shading model.
+//!
+//! A hit with local colour C_local, transparency τ and mirror reflectance k_r returns
+//!
+//! ```text
+//! C = clamp((1 − τ)·C_local + k_r ∘ C(reflected ray) + τ·C(transmitted ray))
+//! ```
+//!
+//! then fogged over the ray's segment. C_local is Inventor's lighting equation (§4.12) with
+//! each light's term scaled by that light's shadow transmittance S_L: the product of τ over
+//! every surface a shadow ray from the hit to the light crosses (shadow rays do not refract).
+//! Reflection mirrors the ray about the shading normal facing it; refraction follows Snell's
+//! law with the material's η inside and 1 outside (the geometric normal against the ray says
+//! which side), and on total internal reflection the transmitted share follows the mirror
+//! direction. A ray of depth d spawns children only while d + 1 ≤ `max_depth`, and only when
+//! its accumulated weight (the product of k_r and τ along the path, largest channel) stays at
+//! or above `min_weight`. Rays leave surfaces from origins offset by the hit point's rounding
+//! error bound ([`Interaction::spawn`]), never by a fixed epsilon.
+//!
+//! Camera rays and their shadow rays are traced in bundles ([`Tracer::block`]): the shadow
+//! rays of a block's samples toward one light are coherent, so they share the tree walks as
+//! camera rays do. Every answer is the one single rays give, so the recorded ray tree of a
+//! pixel ([`trace_pixel`]) is exactly what the frame computed.
+
+use glam::Vec3;
+
+use crate::accel::{Beam, Scene};
+use crate::camera::RayGenerator;
+use crate::film::{RenderError, RenderSettings};
+use crate::integrator::{next_t_min, BEAM_MIN_RAYS};
+use crate::ray::{Hit, Interaction, Ray};
+use crate::sampler::Sampler;
+use crate::scene::{Camera, SceneDesc};
+use crate::shade::{saturate, saturate1, LightSample, ShadeContext};
+
+/// Most surfaces a shadow ray is continued through (transparent ones); a ray that still
+/// meets surfaces after these is taken as blocked. Far above any sample scene's layering.
+pub const MAX_SHADOW_LAYERS: u32 = 64;
+
+/// Rays traced, by kind.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RayCounts {
+    /// Camera rays (transparency continuations of the compositing models included).
+    pub primary: u64,
+    /// Shadow-ray segments (one per light and hit, more through transparent surfaces).
+    pub shadow: u64,
+    pub reflected: u64,
+    pub transmitted: u64,
+}
+
+impl RayCounts {
+    /// All rays.
+    pub fn total(&self) -> u64 {
+        self.primary + self.shadow + self.reflected + self.transmitted
+    }
+
+    pub(crate) fn add(&mut self, o: &RayCounts) {
+        self.primary += o.primary;
+        self.shadow += o.shadow;
+        self.reflected += o.reflected;
+        self.transmitted += o.transmitted;
+    }
+}
+
+/// What a ray of the tree is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RayKind {
+    Primary,
+    Reflected,
+    Transmitted,
+}
+
+/// One light's shadow test at a hit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ShadowRecord {
+    /// 0 the headlight, k + 1 the k-th light of the hit instance's light set.
+    pub light: u32,
+    /// Unit direction toward the light and its distance (+∞ for directional lights).
+    pub to_light: Vec3,
+    pub distance: f32,
+    /// S_L: 1 unshadowed, 0 blocked by an opaque surface.
+    pub transmittance: f32,
+    /// The instance and t of the nearest surface the shadow ray met, if any.
+    pub blocker: Option<(u32, f32)>,
+}
+
+/// What a ray of the tree hit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HitRecord {
+    /// Index into [`SceneDesc::instances`].
+    pub instance: u32,
+    pub t: f32,
+    pub p: Vec3,
+    /// The shading normal facing the ray.
+    pub normal: Vec3,
+    /// C_local with the shadows applied, clamped.
+    pub local: Vec3,
+    /// Lights whose term is not zero at the hit, with their shadow transmittance.
+    pub shadows: Vec<ShadowRecord>,
+    /// k_r, τ and η of the surface.
+    pub reflective: Vec3,
+    pub transparency: f32,
+    pub ior: f32,
+    /// The ray enters the solid (it meets the surface's front).
+    pub entering: bool,
+    /// The transmitted share was totally internally reflected.
+    pub total_internal_reflection: bool,
+}
+
+/// One ray of a pixel's ray tree ([`trace_pixel`]), in the order traced (depth first).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TreeRay {
+    pub kind: RayKind,
+    /// 0 for camera rays.
+    pub depth: u32,
+    /// Index of the ray that spawned it in the same tree.
+    pub parent: Option<usize>,
+    pub origin: Vec3,
+    pub dir: Vec3,
+    /// Product of k_r and τ along the path (1 for camera rays).
+    pub weight: Vec3,
+    pub hit: Option<HitRecord>,
+    /// The colour it returned (clamped, fogged).
+    pub color: Vec3,
+}
+
+/// The ray trees of one pixel: one per sample, in sample order, and the pixel's colour (the
+/// mean of the samples, as the frame has it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PixelTrace {
+    pub samples: Vec<Vec<TreeRay>>,
+    pub color: Vec3,
+    pub counts: RayCounts,
+}
+
+/// One camera-ray hit of a block, waiting for its shadow rays.
+#[derive(Clone, Copy)]
+struct Pending {
+    hit: Hit,
+    it: Interaction,
+    /// Emissive + ambient, before the light terms are added.
+    base: Vec3,
+    /// This hit's light terms in `BlockScratch::lights`.
+    lights: (u32, u32),
+}
+
+/// A light term of a pending hit and its shadow ray.
+#[derive(Clone, Copy)]
+struct LightTerm {
+    /// (light set, light) identifies the light: shadow rays are bundled per light.
+    key: (u32, u32),
+    sample: LightSample,
+    ray: Ray,
+    t_max: f32,
+    transmittance: f32,
+}
+
+/// Buffers of [`Tracer::block`], reused from block to block.
+#[derive(Default)]
+pub(crate) struct BlockScratch {
+    pending: Vec<Option<Pending>>,
+    lights: Vec<LightTerm>,
+    order: Vec<u32>,
+    shadow_beam: Beam,
+}
+
+/// The recursive model's per-frame constants.
+pub(crate) struct Tracer<'a> {
+    scene: &'a Scene,
+    ctx: &'a ShadeContext<'a>,
+    background: Vec3,
+    max_depth: u32,
+    min_weight: f32,
+    /// Some surface may be transparent: shadow rays must look at what they cross instead of
+    /// stopping at the first hit.
+    transparent: bool,
+}
+
+/// Whether any surface of `desc` can have a transparency above 0.
+fn has_transparency(desc: &SceneDesc) -> bool {
+    desc.materials
+        .iter()
+        .any(|m| m.transparency > 0.0 || m.part_colors.iter().any(|c| c[3] > 0.0))
+        || desc
+            .meshes
+            .iter()
+            .any(|m| !m.corner_colors.is_empty() && m.colors.iter().any(|c| c[3] > 0.0))
+}
+
+/// The mirror direction of unit `d` about unit `n`.
+pub fn reflect(d: Vec3, n: Vec3) -> Vec3 {
+    d - 2.0 * d.dot(n) * n
+}
+
+/// The refracted direction of unit `d` through a surface with unit normal `n` facing the ray
+/// (d·n < 0), `eta` = η_incident / η_transmitted; `None` on total internal reflection.
+/// A ratio of exactly 1 leaves the direction unchanged.
+pub fn refract(d: Vec3, n: Vec3, eta: f32) -> Option<Vec3> {
+    if eta == 1.0 {
+        return Some(d);
+    }
+    let cos_i = -d.dot(n);
+    let sin2_t = eta * eta * (1.0 - cos_i * cos_i).max(0.0);
+    if sin2_t > 1.0 {
+        return None;
+    }
+    let cos_t = (1.0 - sin2_t).sqrt();
+    Some((eta * d + (eta * cos_i - cos_t) * n).normalize_or_zero())
+}
+
+/// Where a tree records its rays, if it does.
+type Tree<'t> = Option<&'t mut Vec<TreeRay>>;
+
+impl<'a> Tracer<'a> {
+    pub(crate) fn new(
+        scene: &'a Scene,
+        ctx: &'a ShadeContext<'a>,
+        settings: &RenderSettings,
+    ) -> Tracer<'a> {
+        Tracer {
+            scene,
+            ctx,
+            background: settings.background,
+            max_depth: settings.max_depth,
+            min_weight: if settings.min_weight.is_nan() {
+                0.0
+            } else {
+                settings.min_weight
+            },
+            transparent: has_transparency(scene.desc()),
+        }
+    }
+
+    /// The shadow ray toward `light` from the hit, and its t range's upper end.
+    fn shadow_ray(it: &Interaction, light: &LightSample) -> (Ray, f32) {
+        match light.position {
+            // The light is at t = 1; the range is open there.
+            Some(pos) => (it.spawn_to(pos), 1.0),
+            None => (it.spawn(light.to_light), f32::INFINITY),
+        }
+    }
+
+    /// The transmittance along a shadow ray, queried through `hit` (closest hit from a
+    /// t_min) and `any` (whether anything lies in a range), and with `want_blocker` the first
+    /// surface met (instance, t).
+    fn transmittance_with(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        counts: &mut RayCounts,
+        want_blocker: bool,
+        mut any: impl FnMut(f32, f32) -> bool,
+        mut hit: impl FnMut(f32, f32) -> Option<Hit>,
+    ) -> (f32, Option<(u32, f32)>) {
+        if !self.transparent && !want_blocker {
+            counts.shadow += 1;
+            return (if any(0.0, t_max) { 0.0 } else { 1.0 }, None);
+        }
+        let mut s = 1.0f32;
+        let mut t_min = 0.0f32;
+        let mut first = None;
+        for _ in 0..MAX_SHADOW_LAYERS {
+            counts.shadow += 1;
+            let Some(h) = hit(t_min, t_max) else {
+                return (s, first);
+            };
+            first = first.or(Some((h.instance, h.t)));
+            let it = self.scene.interaction(ray, &h);
+            s *= saturate1(it.color[3]);
+            if s <= 0.0 || !h.t.is_finite() {
+                return (0.0, first);
+            }
+            t_min = next_t_min(h.t, ray.origin);
+        }
+        (0.0, first)
+    }
+
+    /// S_L for a single shadow ray (and the first surface it met, when asked).
+    fn transmittance(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        counts: &mut RayCounts,
+        want_blocker: bool,
+    ) -> (f32, Option<(u32, f32)>) {
+        self.transmittance_with(
+            ray,
+            t_max,
+            counts,
+            want_blocker,
+            |a, b| self.scene.occluded(ray, a, b),
+            |a, b| self.scene.intersect_no_uv(ray, a, b),
+        )
+    }
+
+    /// The colour seen along a ray of depth `depth` with single-ray queries throughout:
+    /// secondary rays, and camera rays whose tree is recorded.
+    #[allow(clippy::too_many_arguments)]
+    fn radiance(
+        &self,
+        ray: &Ray,
+        kind: RayKind,
+        depth: u32,
+        weight: Vec3,
+        counts: &mut RayCounts,
+        mut tree: Tree<'_>,
+        parent: Option<usize>,
+    ) -> Vec3 {
+        match kind {
+            RayKind::Primary => counts.primary += 1,
+            RayKind::Reflected => counts.reflected += 1,
+            RayKind::Transmitted => counts.transmitted += 1,
+        }
+        let node = tree.as_deref_mut().map(|t| {
+            t.push(TreeRay {
+                kind,
+                depth,
+                parent,
+                origin: ray.origin,
+                dir: ray.dir,
+                weight,
+                hit: None,
+                color: self.background,
+            });
+            t.len() - 1
+        });
+        let Some(hit) = self.scene.intersect_no_uv(ray, 0.0, f32::INFINITY) else {
+            return self.background;
+        };
+        let it = self.scene.interaction(ray, &hit);
+        let secondary = kind != RayKind::Primary;
+        let mut shadows = Vec::new();
+        let mut c = self.ctx.local_base(&it);
+        self.ctx.light_terms(&it, ray, secondary, |light, ls| {
+            let (sray, t_max) = Self::shadow_ray(&it, &ls);
+            let (s, blocker) = self.transmittance(&sray, t_max, counts, tree.is_some());
+            if tree.is_some() {
+                shadows.push(ShadowRecord {
+                    light,
+                    to_light: ls.to_light,
+                    distance: ls.distance,
+                    transmittance: s,
+                    blocker,
+                });
+            }
+            c += s * ls.color;
+        });
+        let local = saturate(c);
+        if let (Some(t), Some(k)) = (tree.as_deref_mut(), node) {
+            if let Some(r) = t.get_mut(k) {
+                r.hit = Some(HitRecord {
+                    instance: hit.instance,
+                    t: hit.t,
+                    p: it.p,
+                    normal: Vec3::ZERO,
+                    local,
+                    shadows,
+                    reflective: Vec3::ZERO,
+                    transparency: 0.0,
+                    ior: 1.0,
+                    entering: true,
+                    total_internal_reflection: false,
+                });
+            }
+        }
+        self.surface(
+            ray, &hit, &it, local, kind, depth, weight, counts, tree, node,
+        )
+    }
+
+    /// The colour a ray returns from its hit, given the hit's shadowed local colour: the
+    /// reflected and transmitted rays (single-ray queries), the weighted sum, the clamp and
+    /// the fog of the segment. Fills in the hit's record and the returned colour when a tree
+    /// is recorded (`node` is the ray's entry).
+    #[allow(clippy::too_many_arguments)]
+    fn surface(
+        &self,
+        ray: &Ray,
+        hit: &Hit,
+        it: &Interaction,
+        local: Vec3,
+        kind: RayKind,
+        depth: u32,
+        weight: Vec3,
+        counts: &mut RayCounts,
+        mut tree: Tree<'_>,
+        node: Option<usize>,
+    ) -> Vec3 {
+        let material = self.ctx.material(it.instance);
+        let tau = saturate1(it.color[3]);
+        let kr = saturate(material.reflective);
+        let eta = if material.ior.is_finite() && material.ior > 0.0 {
+            material.ior
+        } else {
+            1.0
+        };
+        let d = ray.dir.normalize_or_zero();
+        // The shading normal facing the ray; the geometric one says which side we are on.
+        let n = if it.n_shading.dot(d) < 0.0 {
+            it.n_shading
+        } else {
+            -it.n_shading
+        };
+        let entering = d.dot(it.n_geom) < 0.0;
+        let mut c = (1.0 - tau) * local;
+        let mut tir = false;
+        let child_depth = depth + 1;
+        if child_depth <= self.max_depth {
+            let w = weight * kr;
+            if kr != Vec3::ZERO && w.max_element() >= self.min_weight {
+                let r = it.spawn(reflect(d, n));
+                let cr = self.radiance(
+                    &r,
+                    RayKind::Reflected,
+                    child_depth,
+                    w,
+                    counts,
+                    tree.as_deref_mut(),
+                    node,
+                );
+                c += kr * cr;
+            }
+            let w = weight * tau;
+            if tau > 0.0 && w.max_element() >= self.min_weight {
+                let ratio = if entering { 1.0 / eta } else { eta };
+                let dir = match refract(d, n, ratio) {
+                    Some(t) if t != Vec3::ZERO => t,
+                    _ => {
+                        tir = true;
+                        reflect(d, n)
+                    }
+                };
+                let tr = it.spawn(dir);
+                let ct = self.radiance(
+                    &tr,
+                    RayKind::Transmitted,
+                    child_depth,
+                    w,
+                    counts,
+                    tree.as_deref_mut(),
+                    node,
+                );
+                c += tau * ct;
+            }
+        }
+        let secondary = (kind != RayKind::Primary).then(|| hit.t * ray.dir.length());
+        let color = self.ctx.fog_segment(saturate(c), it.p, secondary);
+        if let (Some(t), Some(k)) = (tree, node) {
+            if let Some(r) = t.get_mut(k) {
+                r.color = color;
+                if let Some(h) = r.hit.as_mut() {
+                    h.normal = n;
+                    h.reflective = kr;
+                    h.transparency = tau;
+                    h.ior = eta;
+                    h.entering = entering;
+                    h.total_internal_reflection = tir;
+                }
+            }
+        }
+        color
+    }
+
+    /// The colours of a bundle's camera rays (ray `i` of `beam` into `out[i]`), the beam
+    /// prepared or not: closest hits through the beam, then every light's shadow rays of the
+    /// block as one more bundle per light, then each hit's reflected and transmitted rays one
+    /// by one. The same colours as [`Tracer::radiance`] gives each ray alone.
+    ///
+    /// With `AVX`, as for the scene's inline queries.
+    #[inline(always)]
+    pub(crate) fn block<const AVX: bool>(
+        &self,
+        beam: &Beam,
+        out: &mut Vec<Vec3>,
+        counts: &mut RayCounts,
+        scratch: &mut BlockScratch,
+    ) {
+        let n = beam.rays().len();
+        out.clear();
+        out.resize(n, self.background);
+        scratch.pending.clear();
+        scratch.lights.clear();
+        for (i, ray) in beam.rays().iter().enumerate() {
+            counts.primary += 1;
+            let Some(hit) = self
+                .scene
+                .intersect_beam::<AVX>(beam, i, 0.0, f32::INFINITY)
+            else {
+                scratch.pending.push(None);
+                continue;
+            };
+            let it = self.scene.interaction(ray, &hit);
+            let first = scratch.lights.len() as u32;
+            let set = self
+                .scene
+                .desc()
+                .instances
+                .get(hit.instance as usize)
+                .map_or(0, |inst| inst.lights.0);
+            let lights = &mut scratch.lights;
+            self.ctx.light_terms(&it, ray, false, |light, sample| {
+                let (sray, t_max) = Self::shadow_ray(&it, &sample);
+                lights.push(LightTerm {
+                    // The headlight is the same light for every set.
+                    key: if light == 0 {
+                        (u32::MAX, 0)
+                    } else {
+                        (set, light)
+                    },
+                    sample,
+                    ray: sray,
+                    t_max,
+                    transmittance: 1.0,
+                });
+            });
+            scratch.pending.push(Some(Pending {
+                hit,
+                it,
+                base: self.ctx.local_base(&it),
+                lights: (first, scratch.lights.len() as u32),
+            }));
+        }
+        self.shadows::<AVX>(scratch, counts);
+        for (i, ray) in beam.rays().iter().enumerate() {
+            let Some(Some(p)) = scratch.pending.get(i) else {
+                continue;
+            };
+            let mut c = p.base;
+            for l in scratch
+                .lights
+                .get(p.lights.0 as usize..p.lights.1 as usize)
+                .unwrap_or_default()
+            {
+                c += l.transmittance * l.sample.color;
+            }
+            let color = self.surface(
+                ray,
+                &p.hit,
+                &p.it,
+                saturate(c),
+                RayKind::Primary,
+                0,
+                Vec3::ONE,
+                counts,
+                None,
+                None,
+            );
+            if let Some(o) = out.get_mut(i) {
+                *o = color;
+            }
+        }
+    }
+
+    /// Traces the shadow rays gathered in `scratch.lights`, one bundle per light.
+    #[inline(always)]
+    fn shadows<const AVX: bool>(&self, scratch: &mut BlockScratch, counts: &mut RayCounts) {
+        let BlockScratch {
+            lights,
+            order,
+            shadow_beam,
+            ..
+        } = scratch;
+        order.clear();
+        order.extend(0..lights.len() as u32);
+        order.sort_by_key(|&k| lights.get(k as usize).map(|l| l.key));
+        let mut start = 0;
+        while start < order.len() {
+            let key = lights.get(order[start] as usize).map(|l| l.key);
+            let mut end = start + 1;
+            while end < order.len() && lights.get(order[end] as usize).map(|l| l.key) == key {
+                end += 1;
+            }
+            let group = &order[start..end];
+            shadow_beam.clear();
+            for &k in group {
+                if let Some(l) = lights.get(k as usize) {
+                    shadow_beam.push(l.ray);
+                }
+            }
+            if group.len() >= BEAM_MIN_RAYS {
+                self.scene.prepare_beam::<AVX>(shadow_beam);
+            }
+            for (j, &k) in group.iter().enumerate() {
+                let Some(l) = lights.get_mut(k as usize) else {
+                    continue;
+                };
+                let ray = l.ray;
+                let beam = &*shadow_beam;
+                (l.transmittance, _) = self.transmittance_with(
+                    &ray,
+                    l.t_max,
+                    counts,
+                    false,
+                    |a, b| self.scene.occluded_beam::<AVX>(beam, j, a, b),
+                    |a, b| self.scene.intersect_beam::<AVX>(beam, j, a, b),
+                );
+            }
+            start = end;
+        }
+    }
+}
+
+/// Traces the samples of pixel `(x, y)` as [`crate::render`] does under
+/// [`crate::Shading::Raytrace`], recording every ray: the tool for seeing why a pixel has its
+/// colour. Shadow rays are not entries of the tree; each hit lists its lights' transmittance.
+///
+/// # Errors
+/// A pixel outside the image, an unusable camera or sample count.
+pub fn trace_pixel(
+    scene: &Scene,
+    camera: &Camera,
+    settings: &RenderSettings,
+    x: u32,
+    y: u32,
+) -> Result<PixelTrace, RenderError> {
+    let view: RayGenerator = camera.ray_generator(settings.width, settings.height)?;
+    if x >= settings.width || y >= settings.height {
+        return Err(RenderError::PixelOutside {
+            x,
+            y,
+            width: settings.width,
+            height: settings.height,
+        });
+    }
+    let sampler = Sampler::new(settings.sampler, settings.spp, settings.seed)?;
+    let ctx = ShadeContext::new(
+        scene.desc(),
+        camera,
+        &view,
+        (scene.bounds().min, scene.bounds().max),
+        crate::shade::Shading::Raytrace,
+    );
+    let tracer = Tracer::new(scene, &ctx, settings);
+    let mut offsets = Vec::new();
+    sampler.pixel_samples(x, y, &mut offsets);
+    let mut counts = RayCounts::default();
+    let mut samples = Vec::with_capacity(offsets.len());
+    let mut sum = Vec3::ZERO;
+    for o in &offsets {
+        let ray = view.ray(x as f32 + o.x, y as f32 + o.y);
+        let mut tree = Vec::new();
+        let c = tracer.radiance(
+            &ray,
+            RayKind::Primary,
+            0,
+            Vec3::ONE,
+            &mut counts,
+            Some(&mut tree),
+            None,
+        );
+        if let Some(first) = tree.first_mut() {
+            first.color = c;
+        }
+        sum += c;
+        samples.push(tree);
+    }
+    let color = sum * (1.0 / offsets.len().max(1) as f32);
+    Ok(PixelTrace {
+        samples,
+        color,
+        counts,
+    })
+}
