@@ -801,6 +801,7 @@ impl Scene {
         let Some(bundle) = BeamRay::new(&beam.rays) else {
             return;
         };
+        let bundle = bundle.with_far(beam.t_far.unwrap_or(f32::INFINITY));
         let mut top = std::mem::take(&mut beam.scratch);
         top.clear();
         let fits = self.top.beam_leaves::<AVX>(&bundle, &mut top, Beam::CAP);
@@ -837,6 +838,8 @@ impl Scene {
             let Some(b) = BeamRay::new(&beam.object) else {
                 continue;
             };
+            // t is the same in object space (directions are not renormalised).
+            let b = b.with_far(beam.t_far.unwrap_or(f32::INFINITY));
             let start = beam.mesh_leaves.len();
             let mesh = &self.meshes[m as usize];
             if mesh
@@ -1133,7 +1136,23 @@ impl Scene {
     /// the CCW normal `(v1−v0)×(v2−v0)` for triangles (the side whose dot product with a
     /// front-facing ray is negative in every space). A hit that does not belong to this scene
     /// gets a record facing the ray with the default colour.
+    ///
+    /// `p_error` bounds the point's rounding error, for rays that leave the surface
+    /// ([`Interaction::spawn`]).
+    #[inline]
     pub fn interaction(&self, ray: &Ray, hit: &Hit) -> Interaction {
+        self.interaction_with::<true>(ray, hit)
+    }
+
+    /// [`Scene::interaction`] without the error bound (`p_error` is zero): for shading that
+    /// spawns no rays, which should not pay for it.
+    #[inline]
+    pub(crate) fn interaction_for_shading(&self, ray: &Ray, hit: &Hit) -> Interaction {
+        self.interaction_with::<false>(ray, hit)
+    }
+
+    #[inline(always)]
+    fn interaction_with<const ERR: bool>(&self, ray: &Ray, hit: &Hit) -> Interaction {
         let fallback = || {
             let n = (-ray.dir).normalize_or(Vec3::Z);
             let m = crate::scene::Material::default();
@@ -1145,7 +1164,11 @@ impl Scene {
                 color: [m.diffuse.x, m.diffuse.y, m.diffuse.z, m.transparency],
                 instance: hit.instance,
                 // o + t·d: two roundings of each term, and the hit distance's own error.
-                p_error: gamma(4) * (ray.origin.abs() + (hit.t * ray.dir).abs()),
+                p_error: if ERR {
+                    gamma(4) * (ray.origin.abs() + (hit.t * ray.dir).abs())
+                } else {
+                    Vec3::ZERO
+                },
             }
         };
         let (Some(p), Some(inst)) = (
@@ -1173,13 +1196,23 @@ impl Scene {
                     Fast::Sphere { centre, radius } => {
                         let n = (ray.at(hit.t) - centre).normalize_or(Vec3::Y);
                         let rn = radius * n;
-                        (centre + rn, n, gamma(5) * (centre.abs() + rn.abs()))
+                        let e = if ERR {
+                            gamma(5) * (centre.abs() + rn.abs())
+                        } else {
+                            Vec3::ZERO
+                        };
+                        (centre + rn, n, e)
                     }
                     Fast::Cuboid { centre, half } => {
                         // Positive axis scales keep the faces' axes and signs.
                         let (p_rel, n) = Analytic::Cuboid { half }
                             .surface_point(ray.at(hit.t) - centre, hit.prim);
-                        (centre + p_rel, n, gamma(3) * (centre.abs() + p_rel.abs()))
+                        let e = if ERR {
+                            gamma(3) * (centre.abs() + p_rel.abs())
+                        } else {
+                            Vec3::ZERO
+                        };
+                        (centre + p_rel, n, e)
                     }
                     Fast::General => {
                         let o = p.object_from_world.transform_point3(ray.origin);
@@ -1187,12 +1220,13 @@ impl Scene {
                         let (p_obj, n_obj) = a.surface_point(o + hit.t * d, hit.prim);
                         let m = &inst.world_from_object;
                         let p_world = m.transform_point3(p_obj);
-                        (
-                            p_world,
-                            to_world_n(n_obj),
+                        let e = if ERR {
                             transformed_error(m, p_obj, gamma(2) * p_obj.abs())
-                                + inverse_mapping_error(m, &p.object_from_world, p_world),
-                        )
+                                + inverse_mapping_error(m, &p.object_from_world, p_world)
+                        } else {
+                            Vec3::ZERO
+                        };
+                        (p_world, to_world_n(n_obj), e)
                     }
                 };
                 let color = match material {
@@ -1260,13 +1294,6 @@ impl Scene {
                 // vertex differences and products carry errors of a few ulps of the largest
                 // vertex offset from the origin (pbrt-v4's δt, §6.8.4), so the origin must
                 // clear the plane by more than that.
-                let reach = (a - p_obj)
-                    .abs()
-                    .max((b - p_obj).abs())
-                    .max((c - p_obj).abs())
-                    .max_element();
-                let e_obj = gamma(7) * ((w[0] * a).abs() + (w[1] * b).abs() + (w[2] * c).abs())
-                    + Vec3::splat(gamma(12) * reach);
                 let m = &inst.world_from_object;
                 let p_world = m.transform_point3(p_obj);
                 Interaction {
@@ -1275,8 +1302,20 @@ impl Scene {
                     n_shading,
                     color,
                     instance: hit.instance,
-                    p_error: transformed_error(m, p_obj, e_obj)
-                        + inverse_mapping_error(m, &p.object_from_world, p_world),
+                    p_error: if ERR {
+                        let reach = (a - p_obj)
+                            .abs()
+                            .max((b - p_obj).abs())
+                            .max((c - p_obj).abs())
+                            .max_element();
+                        let e_obj = gamma(7)
+                            * ((w[0] * a).abs() + (w[1] * b).abs() + (w[2] * c).abs())
+                            + Vec3::splat(gamma(12) * reach);
+                        transformed_error(m, p_obj, e_obj)
+                            + inverse_mapping_error(m, &p.object_from_world, p_world)
+                    } else {
+                        Vec3::ZERO
+                    },
                 }
             }
         }
@@ -1300,6 +1339,8 @@ pub(crate) struct Beam {
     object: Vec<Ray>,
     /// Whether `cands` was gathered for `rays`.
     used: bool,
+    /// The largest t_max any query of the rays will use (`None`: unbounded).
+    t_far: Option<f32>,
 }
 
 /// An instance a bundle can reach.
@@ -1336,6 +1377,14 @@ impl Beam {
     pub fn clear(&mut self) {
         self.used = false;
         self.rays.clear();
+        self.t_far = None;
+    }
+
+    /// No query of this beam will ask beyond `t_far` (the rays' t_max, e.g. 1 for shadow
+    /// rays toward a point light), so leaves past it need not be gathered. Queries with a
+    /// larger t_max after [`Scene::prepare_beam`] would miss hits: set it only as a promise.
+    pub fn set_far(&mut self, t_far: f32) {
+        self.t_far = Some(t_far);
     }
 
     /// Adds a ray (the beam is unused until [`Scene::prepare_beam`]).

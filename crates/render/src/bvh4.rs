@@ -270,6 +270,9 @@ pub(crate) struct BeamRay {
     axes: [BeamAxis; 3],
     /// How many entries of `axes` are used.
     len: usize,
+    /// No ray of the bundle is queried beyond this t (shadow rays toward a point light stop
+    /// at it): leaves that start further are not gathered.
+    t_far: f32,
 }
 
 #[derive(Clone, Copy, Debug, Default)]
@@ -329,13 +332,22 @@ impl BeamRay {
             };
             len += 1;
         }
-        (len > 0).then_some(BeamRay { axes, len })
+        (len > 0).then_some(BeamRay {
+            axes,
+            len,
+            t_far: f32::INFINITY,
+        })
+    }
+
+    /// The bundle with its rays queried only up to `t_far` (at least every query's t_max).
+    pub fn with_far(self, t_far: f32) -> BeamRay {
+        BeamRay { t_far, ..self }
     }
 }
 
 impl<const Q: usize> WideBvh<Q> {
     /// Every leaf that [`WideBvh::traverse`] could visit for some ray of the bundle (with any
-    /// `t_min ≥ 0` and `t_max`), appended to `out` as `(lower bound of the entry distance,
+    /// `t_min ≥ 0` and `t_max` up to the bundle's far end), appended to `out` as `(lower bound of the entry distance,
     /// first item, items)` in no particular order. Returns false, with an unspecified part of
     /// them appended, when there would be more than `cap` (the caller then falls back to
     /// single rays).
@@ -367,7 +379,7 @@ impl<const Q: usize> WideBvh<Q> {
                 if AVX && Q == 2 {
                     use crate::simd::avx::F8;
                     let mut near = F8::splat(0.0);
-                    let mut far = F8::splat(f32::INFINITY);
+                    let mut far = F8::splat(beam.t_far);
                     for ax in axes {
                         let row = |r: usize| {
                             F8::load(node.b[r].first_chunk::<2>().unwrap_or(&[[0.0; 4]; 2]))
@@ -398,7 +410,7 @@ impl<const Q: usize> WideBvh<Q> {
                     Q
                 } {
                     let mut near = F4::splat(0.0);
-                    let mut far = F4::splat(f32::INFINITY);
+                    let mut far = F4::splat(beam.t_far);
                     for ax in axes {
                         let lo = F4::load(&node.b[ax.near_row][q]);
                         let hi = F4::load(&node.b[ax.far_row][q]);

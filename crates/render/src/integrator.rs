@@ -71,7 +71,7 @@ fn trace<const AVX: bool>(
         let Some(hit) = scene.intersect_beam::<AVX>(beam, i, t_min, f32::INFINITY) else {
             return (color + throughput * background, rays, first);
         };
-        let it = scene.interaction(ray, &hit);
+        let it = scene.interaction_for_shading(ray, &hit);
         // Only when asked: copying the record costs store-forwarding stalls per sample.
         if want_first && first.is_none() {
             first = Some(FirstHit { hit, it });
@@ -215,7 +215,7 @@ impl FrameJob<'_> {
                                     .intersect_no_uv(&ray, 0.0, f32::INFINITY)
                                     .map(|hit| FirstHit {
                                         hit,
-                                        it: self.scene.interaction(&ray, &hit),
+                                        it: self.scene.interaction_for_shading(&ray, &hit),
                                     });
                                 (ray, first)
                             }

@@ -147,8 +147,9 @@ struct Pending {
 /// A light term of a pending hit and its shadow ray.
 #[derive(Clone, Copy)]
 struct LightTerm {
-    /// (light set, light) identifies the light: shadow rays are bundled per light.
-    key: (u32, u32),
+    /// Identifies the light (its set and its index in it; the headlight is the same light
+    /// in every set): shadow rays are bundled per light.
+    key: u32,
     sample: LightSample,
     ray: Ray,
     t_max: f32,
@@ -160,7 +161,8 @@ struct LightTerm {
 pub(crate) struct BlockScratch {
     pending: Vec<Option<Pending>>,
     lights: Vec<LightTerm>,
-    order: Vec<u32>,
+    /// (light key << 32 | request index), sorted: the requests grouped by light.
+    order: Vec<u64>,
     shadow_beam: Beam,
 }
 
@@ -185,6 +187,16 @@ fn has_transparency(desc: &SceneDesc) -> bool {
             .meshes
             .iter()
             .any(|m| !m.corner_colors.is_empty() && m.colors.iter().any(|c| c[3] > 0.0))
+}
+
+/// A light's bundling key: 0 for the headlight, else its set and index packed (sets and
+/// lights beyond 2^16 share keys, which only makes bundles coarser).
+fn light_key(set: u32, light: u32) -> u32 {
+    if light == 0 {
+        0
+    } else {
+        ((set & 0xffff) << 16 | (light & 0xffff)).max(1)
+    }
 }
 
 /// The mirror direction of unit `d` about unit `n`.
@@ -265,7 +277,7 @@ impl<'a> Tracer<'a> {
                 return (s, first);
             };
             first = first.or(Some((h.instance, h.t)));
-            let it = self.scene.interaction(ray, &h);
+            let it = self.scene.interaction_for_shading(ray, &h);
             s *= saturate1(it.color[3]);
             if s <= 0.0 || !h.t.is_finite() {
                 return (0.0, first);
@@ -389,6 +401,11 @@ impl<'a> Tracer<'a> {
         let material = self.ctx.material(it.instance);
         let tau = saturate1(it.color[3]);
         let kr = saturate(material.reflective);
+        let secondary = (kind != RayKind::Primary).then(|| hit.t * ray.dir.length());
+        if tau == 0.0 && kr == Vec3::ZERO && tree.is_none() {
+            // Opaque and not a mirror: the local colour is all there is.
+            return self.ctx.fog_segment(local, it.p, secondary);
+        }
         let eta = if material.ior.is_finite() && material.ior > 0.0 {
             material.ior
         } else {
@@ -443,7 +460,6 @@ impl<'a> Tracer<'a> {
                 c += tau * ct;
             }
         }
-        let secondary = (kind != RayKind::Primary).then(|| hit.t * ray.dir.length());
         let color = self.ctx.fog_segment(saturate(c), it.p, secondary);
         if let (Some(t), Some(k)) = (tree, node) {
             if let Some(r) = t.get_mut(k) {
@@ -501,12 +517,7 @@ impl<'a> Tracer<'a> {
             self.ctx.light_terms(&it, ray, false, |light, sample| {
                 let (sray, t_max) = Self::shadow_ray(&it, &sample);
                 lights.push(LightTerm {
-                    // The headlight is the same light for every set.
-                    key: if light == 0 {
-                        (u32::MAX, 0)
-                    } else {
-                        (set, light)
-                    },
+                    key: light_key(set, light),
                     sample,
                     ray: sray,
                     t_max,
@@ -560,28 +571,39 @@ impl<'a> Tracer<'a> {
             shadow_beam,
             ..
         } = scratch;
+        // Group the requests by light: sort (light, request) pairs; the request index in
+        // the key keeps each group in request order.
         order.clear();
-        order.extend(0..lights.len() as u32);
-        order.sort_by_key(|&k| lights.get(k as usize).map(|l| l.key));
+        order.extend(
+            lights
+                .iter()
+                .enumerate()
+                .map(|(k, l)| (u64::from(l.key) << 32) | k as u64),
+        );
+        order.sort_unstable();
         let mut start = 0;
         while start < order.len() {
-            let key = lights.get(order[start] as usize).map(|l| l.key);
+            let key = order[start] >> 32;
             let mut end = start + 1;
-            while end < order.len() && lights.get(order[end] as usize).map(|l| l.key) == key {
+            while end < order.len() && order[end] >> 32 == key {
                 end += 1;
             }
-            let group = &order[start..end];
+            let group = order.get(start..end).unwrap_or_default();
             shadow_beam.clear();
+            let mut far = 0.0f32;
             for &k in group {
-                if let Some(l) = lights.get(k as usize) {
+                if let Some(l) = lights.get(k as u32 as usize) {
                     shadow_beam.push(l.ray);
+                    far = far.max(l.t_max);
                 }
             }
+            // Toward a point light no query passes t = 1: leaves beyond it are not gathered.
+            shadow_beam.set_far(far);
             if group.len() >= BEAM_MIN_RAYS {
                 self.scene.prepare_beam::<AVX>(shadow_beam);
             }
             for (j, &k) in group.iter().enumerate() {
-                let Some(l) = lights.get_mut(k as usize) else {
+                let Some(l) = lights.get_mut(k as u32 as usize) else {
                     continue;
                 };
                 let ray = l.ray;

@@ -270,6 +270,7 @@ impl<'a> ShadeContext<'a> {
     ///
     /// `secondary`: the ray is not a camera ray, so the viewer direction of the specular term
     /// is the ray's reversed direction instead of the camera's axis.
+    #[inline(always)]
     pub fn light_terms(
         &self,
         it: &Interaction,
