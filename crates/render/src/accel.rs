@@ -211,6 +211,9 @@ fn fast_form(a: &Analytic, m: &Affine3A) -> Fast {
     }
 }
 
+/// No instance is skipped (see [`Scene::intersect_from`]).
+pub(crate) const NO_SKIP: u32 = u32::MAX;
+
 /// An instance as the traversal needs it.
 #[derive(Clone, Copy, Debug)]
 struct Placed {
@@ -218,6 +221,9 @@ struct Placed {
     fast: Fast,
     kind: Kind,
     cull_back: bool,
+    /// A closed convex solid (sphere, box, cone with its bottom, cylinder with both caps):
+    /// a ray leaving its surface outward cannot meet it again.
+    convex: bool,
     /// Index into [`SceneDesc::instances`].
     index: u32,
 }
@@ -589,6 +595,17 @@ impl Scene {
                 fast,
                 kind,
                 cull_back: inst.sidedness == Sidedness::CullBack,
+                convex: match inst.shape {
+                    Shape::Sphere { .. } | Shape::Cuboid { .. } => true,
+                    Shape::Cone(c) => {
+                        c.parts & (Cone::SIDES | Cone::BOTTOM) == Cone::SIDES | Cone::BOTTOM
+                    }
+                    Shape::Cylinder(c) => {
+                        let all = Cylinder::SIDES | Cylinder::TOP | Cylinder::BOTTOM;
+                        c.parts & all == all
+                    }
+                    Shape::Mesh(_) => false,
+                },
                 index: i as u32,
             });
         }
@@ -675,7 +692,7 @@ impl Scene {
     /// primitive. A ray with a NaN, infinite or zero direction hits nothing.
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        self.closest::<true>(ray, t_min, t_max)
+        self.closest::<true>(ray, t_min, t_max, NO_SKIP)
     }
 
     /// [`Scene::intersect`] without the surface coordinates of analytic shapes: their `u`
@@ -684,22 +701,22 @@ impl Scene {
     /// per hit.
     #[inline]
     pub fn intersect_no_uv(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        self.closest::<false>(ray, t_min, t_max)
+        self.closest::<false>(ray, t_min, t_max, NO_SKIP)
     }
 
     /// [`Scene::intersect`] (`UV`) or [`Scene::intersect_no_uv`]: the ray check and the
     /// choice between the AVX and the portable traversal, in one place.
     #[inline]
-    fn closest<const UV: bool>(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
+    fn closest<const UV: bool>(&self, ray: &Ray, t_min: f32, t_max: f32, skip: u32) -> Option<Hit> {
         if !valid(ray) {
             return None;
         }
         #[cfg(target_arch = "x86_64")]
         if self.avx {
             // SAFETY: `avx` is only set when `is_x86_feature_detected!("avx")` said so.
-            return unsafe { self.intersect_avx::<UV>(ray, t_min, t_max) };
+            return unsafe { self.intersect_avx::<UV>(ray, t_min, t_max, skip) };
         }
-        self.intersect_with::<false, UV>(ray, t_min, t_max)
+        self.intersect_with::<false, UV>(ray, t_min, t_max, skip)
     }
 
     /// Whether queries from an AVX-compiled caller may use [`Scene::intersect_no_uv_inline`]
@@ -726,11 +743,12 @@ impl Scene {
         ray: &Ray,
         t_min: f32,
         t_max: f32,
+        skip: u32,
     ) -> Option<Hit> {
         if !valid(ray) {
             return None;
         }
-        self.intersect_with::<AVX, false>(ray, t_min, t_max)
+        self.intersect_with::<AVX, false>(ray, t_min, t_max, skip)
     }
 
     /// [`Scene::intersect`] compiled with AVX, so that the 8-wide node tests of both levels
@@ -745,8 +763,9 @@ impl Scene {
         ray: &Ray,
         t_min: f32,
         t_max: f32,
+        skip: u32,
     ) -> Option<Hit> {
-        self.intersect_with::<true, UV>(ray, t_min, t_max)
+        self.intersect_with::<true, UV>(ray, t_min, t_max, skip)
     }
 
     #[inline(always)]
@@ -755,12 +774,13 @@ impl Scene {
         ray: &Ray,
         t_min: f32,
         t_max: f32,
+        skip: u32,
     ) -> Option<Hit> {
         let mut best = Best::new(t_max);
         if let [only] = self.placed.as_slice() {
             // One instance (a single-mesh file): its own BVH culls; the top level would only
             // repeat its root box.
-            self.intersect_placed::<AVX>(only, ray, t_min, &mut best);
+            self.intersect_placed::<AVX>(only, ray, t_min, skip, &mut best);
             return best.found.then(|| self.finish::<UV>(ray, &best));
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
@@ -772,7 +792,7 @@ impl Scene {
             #[inline(always)]
             |first, count, tm| {
                 for p in self.placed.get(first..first + count).unwrap_or_default() {
-                    self.intersect_placed::<AVX>(p, ray, t_min, &mut best);
+                    self.intersect_placed::<AVX>(p, ray, t_min, skip, &mut best);
                 }
                 *tm = best.t;
                 false
@@ -869,10 +889,11 @@ impl Scene {
         i: usize,
         t_min: f32,
         t_max: f32,
+        skip: u32,
     ) -> Option<Hit> {
         let ray = beam.rays.get(i)?;
         if !beam.used {
-            return self.intersect_no_uv_inline::<AVX>(ray, t_min, t_max);
+            return self.intersect_no_uv_inline::<AVX>(ray, t_min, t_max, skip);
         }
         let mut best = Best::new(t_max);
         for c in &beam.cands {
@@ -887,9 +908,12 @@ impl Scene {
                 beam.mesh_leaves
                     .get(c.leaves.0 as usize..c.leaves.1 as usize),
             ) else {
-                self.intersect_placed::<AVX>(p, ray, t_min, &mut best);
+                self.intersect_placed::<AVX>(p, ray, t_min, skip, &mut best);
                 continue;
             };
+            if p.index == skip {
+                continue;
+            }
             let mesh = &self.meshes[m as usize];
             let o = p.object_from_world.transform_point3(ray.origin);
             let d = p.object_from_world.transform_vector3(ray.dir);
@@ -920,6 +944,7 @@ impl Scene {
         i: usize,
         t_min: f32,
         t_max: f32,
+        skip: u32,
     ) -> bool {
         let Some(ray) = beam.rays.get(i) else {
             return false;
@@ -928,7 +953,7 @@ impl Scene {
             return false;
         }
         if !beam.used {
-            return self.occluded_with::<AVX>(ray, t_min, t_max);
+            return self.occluded_with::<AVX>(ray, t_min, t_max, skip);
         }
         for c in &beam.cands {
             if c.near > t_max {
@@ -942,11 +967,14 @@ impl Scene {
                 beam.mesh_leaves
                     .get(c.leaves.0 as usize..c.leaves.1 as usize),
             ) else {
-                if self.occluded_placed::<AVX>(p, ray, t_min, t_max) {
+                if self.occluded_placed::<AVX>(p, ray, t_min, t_max, skip) {
                     return true;
                 }
                 continue;
             };
+            if p.index == skip {
+                continue;
+            }
             let mesh = &self.meshes[m as usize];
             let o = p.object_from_world.transform_point3(ray.origin);
             let d = p.object_from_world.transform_vector3(ray.dir);
@@ -992,19 +1020,51 @@ impl Scene {
         hit
     }
 
+    /// The instance a ray leaving `it` along `dir` may skip ([`Scene::intersect_from`]): the
+    /// surface's own when it is a closed convex solid and the ray leaves it outward (the
+    /// geometric normal of analytic shapes is outward), else [`NO_SKIP`]. Exact, and it
+    /// spares the shadow and mirror rays of convex shapes one test each.
+    #[inline]
+    pub(crate) fn leaves_convex(&self, it: &Interaction, dir: Vec3) -> u32 {
+        match self.placed_of(it.instance) {
+            Some(p) if p.convex && dir.dot(it.n_geom) > 0.0 => it.instance,
+            _ => NO_SKIP,
+        }
+    }
+
     /// True when anything is hit with `t_min < t < t_max` (shadow rays). Stops at the first
     /// hit found.
     #[inline]
     pub fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+        self.occluded_from(ray, t_min, t_max, NO_SKIP)
+    }
+
+    /// [`Scene::intersect_no_uv`] for a ray that leaves instance `skip` (or [`NO_SKIP`]):
+    /// that instance is not tested. Only for a convex instance that the ray leaves outward
+    /// ([`Scene::leaves_convex`]), which the ray cannot meet again.
+    #[inline]
+    pub(crate) fn intersect_from(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        skip: u32,
+    ) -> Option<Hit> {
+        self.closest::<false>(ray, t_min, t_max, skip)
+    }
+
+    /// [`Scene::occluded`] skipping instance `skip`, as for [`Scene::intersect_from`].
+    #[inline]
+    pub(crate) fn occluded_from(&self, ray: &Ray, t_min: f32, t_max: f32, skip: u32) -> bool {
         if !valid(ray) {
             return false;
         }
         #[cfg(target_arch = "x86_64")]
         if self.avx {
             // SAFETY: as in `intersect`.
-            return unsafe { self.occluded_avx(ray, t_min, t_max) };
+            return unsafe { self.occluded_avx(ray, t_min, t_max, skip) };
         }
-        self.occluded_with::<false>(ray, t_min, t_max)
+        self.occluded_with::<false>(ray, t_min, t_max, skip)
     }
 
     /// [`Scene::occluded`] compiled with AVX.
@@ -1013,14 +1073,14 @@ impl Scene {
     /// The CPU must support AVX.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    unsafe fn occluded_avx(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
-        self.occluded_with::<true>(ray, t_min, t_max)
+    unsafe fn occluded_avx(&self, ray: &Ray, t_min: f32, t_max: f32, skip: u32) -> bool {
+        self.occluded_with::<true>(ray, t_min, t_max, skip)
     }
 
     #[inline(always)]
-    fn occluded_with<const AVX: bool>(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+    fn occluded_with<const AVX: bool>(&self, ray: &Ray, t_min: f32, t_max: f32, skip: u32) -> bool {
         if let [only] = self.placed.as_slice() {
-            return self.occluded_placed::<AVX>(only, ray, t_min, t_max);
+            return self.occluded_placed::<AVX>(only, ray, t_min, t_max, skip);
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
@@ -1032,7 +1092,7 @@ impl Scene {
             #[inline(always)]
             |first, count, _| {
                 for p in self.placed.get(first..first + count).unwrap_or_default() {
-                    if self.occluded_placed::<AVX>(p, ray, t_min, t_max) {
+                    if self.occluded_placed::<AVX>(p, ray, t_min, t_max, skip) {
                         hit = true;
                         return true;
                     }
@@ -1081,8 +1141,12 @@ impl Scene {
         p: &Placed,
         ray: &Ray,
         t_min: f32,
+        skip: u32,
         best: &mut Best,
     ) {
+        if p.index == skip {
+            return;
+        }
         if let Some(found) = intersect_fast(p, ray, t_min, best.t) {
             if let Some((t, prim)) = found {
                 best.offer(t, p.index, prim, 0.0, 0.0);
@@ -1110,7 +1174,11 @@ impl Scene {
         ray: &Ray,
         t_min: f32,
         t_max: f32,
+        skip: u32,
     ) -> bool {
+        if p.index == skip {
+            return false;
+        }
         if let Some(found) = intersect_fast(p, ray, t_min, t_max) {
             return matches!(found, Some((t, _)) if t < t_max);
         }
@@ -1439,13 +1507,10 @@ fn intersect_fast(p: &Placed, ray: &Ray, t_min: f32, t_max: f32) -> Option<Optio
             }
             Some(Analytic::Sphere { radius }.intersect(o, d, t_min, t_max, p.cull_back))
         }
-        Fast::Cuboid { centre, half } => Some(Analytic::Cuboid { half }.intersect(
-            ray.origin - centre,
-            ray.dir,
-            t_min,
-            t_max,
-            p.cull_back,
-        )),
+        Fast::Cuboid { centre, half } => {
+            let o = ray.origin - centre;
+            Some(Analytic::Cuboid { half }.intersect(o, ray.dir, t_min, t_max, p.cull_back))
+        }
     }
 }
 
@@ -1842,7 +1907,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
     unsafe fn intersect_beam_avx(s: &Scene, beam: &Beam, i: usize, t_min: f32) -> Option<Hit> {
-        s.intersect_beam::<true>(beam, i, t_min, f32::INFINITY)
+        s.intersect_beam::<true>(beam, i, t_min, f32::INFINITY, NO_SKIP)
     }
 
     #[test]
@@ -1903,7 +1968,7 @@ mod tests {
                                 #[cfg(not(target_arch = "x86_64"))]
                                 unreachable!()
                             } else {
-                                s.intersect_beam::<false>(&beam, i, t_min, f32::INFINITY)
+                                s.intersect_beam::<false>(&beam, i, t_min, f32::INFINITY, NO_SKIP)
                             };
                             assert_eq!(got, want, "seed {seed} bundle {b} ray {i} t_min {t_min}");
                             hits += want.is_some() as u32;
@@ -1942,7 +2007,7 @@ mod tests {
         let want = s.intersect_no_uv(&beam.rays()[0], 0.0, f32::INFINITY);
         assert!(want.is_some());
         assert_eq!(
-            s.intersect_beam::<false>(&beam, 0, 0.0, f32::INFINITY),
+            s.intersect_beam::<false>(&beam, 0, 0.0, f32::INFINITY, NO_SKIP),
             want
         );
         // A non-finite ray in a bundle: not gathered, and that ray misses.
@@ -1954,14 +2019,65 @@ mod tests {
         f.prepare_beam::<false>(&mut beam);
         assert!(!beam.used());
         assert_eq!(
-            f.intersect_beam::<false>(&beam, 1, 0.0, f32::INFINITY),
+            f.intersect_beam::<false>(&beam, 1, 0.0, f32::INFINITY, NO_SKIP),
             None
         );
         // An index past the rays is no ray.
         assert_eq!(
-            f.intersect_beam::<false>(&beam, 2, 0.0, f32::INFINITY),
+            f.intersect_beam::<false>(&beam, 2, 0.0, f32::INFINITY, NO_SKIP),
             None
         );
+    }
+
+    #[test]
+    fn only_closed_convex_solids_are_skipped_by_rays_leaving_them() {
+        // A ray leaving the top of each shape upward may skip it only when the shape is a
+        // closed convex solid: an open cone or cylinder can be met again from outside
+        // (through its open end), a mesh is not known to be convex.
+        let cone = |parts| {
+            Shape::Cone(Cone {
+                bottom_radius: 1.0,
+                height: 2.0,
+                parts,
+            })
+        };
+        let cyl = |parts| {
+            Shape::Cylinder(Cylinder {
+                radius: 1.0,
+                height: 2.0,
+                parts,
+            })
+        };
+        let all = Cylinder::SIDES | Cylinder::TOP | Cylinder::BOTTOM;
+        for (shape, convex) in [
+            (Shape::Sphere { radius: 1.0 }, true),
+            (Shape::Cuboid { half: Vec3::ONE }, true),
+            (cone(Cone::SIDES | Cone::BOTTOM), true),
+            (cone(Cone::SIDES), false),
+            (cyl(all), true),
+            (cyl(Cylinder::SIDES | Cylinder::TOP), false),
+        ] {
+            let s = single(
+                shape,
+                Affine3A::from_scale(Vec3::new(2.0, 1.0, 0.5)),
+                Sidedness::AsIs,
+            );
+            let ray = Ray::new(Vec3::new(0.05, 5.0, 0.02), Vec3::NEG_Y);
+            let hit = s
+                .intersect(&ray, 0.0, f32::INFINITY)
+                .expect("hit from above");
+            let it = s.interaction(&ray, &hit);
+            let out = s.leaves_convex(&it, Vec3::Y);
+            assert_eq!(out == it.instance, convex, "{shape:?}");
+            // Going back in never skips.
+            assert_eq!(s.leaves_convex(&it, Vec3::NEG_Y), NO_SKIP);
+            if convex {
+                assert!(s
+                    .intersect_from(&it.spawn(Vec3::Y), 0.0, f32::INFINITY, out)
+                    .is_none());
+                assert!(!s.occluded_from(&it.spawn(Vec3::Y), 0.0, f32::INFINITY, out));
+            }
+        }
     }
 
     #[test]

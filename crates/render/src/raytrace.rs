@@ -24,7 +24,7 @@
 
 use glam::Vec3;
 
-use crate::accel::{Beam, Scene};
+use crate::accel::{Beam, Scene, NO_SKIP};
 use crate::camera::RayGenerator;
 use crate::film::{RenderError, RenderSettings};
 use crate::integrator::{next_t_min, BEAM_MIN_RAYS};
@@ -153,6 +153,8 @@ struct LightTerm {
     sample: LightSample,
     ray: Ray,
     t_max: f32,
+    /// The instance the shadow ray leaves, when it cannot meet it again.
+    skip: u32,
     transmittance: f32,
 }
 
@@ -244,12 +246,15 @@ impl<'a> Tracer<'a> {
     }
 
     /// The shadow ray toward `light` from the hit, and its t range's upper end.
-    fn shadow_ray(it: &Interaction, light: &LightSample) -> (Ray, f32) {
-        match light.position {
+    /// The shadow ray toward `light` from the hit, its t range's upper end, and the
+    /// instance it may skip ([`Scene::leaves_convex`]).
+    fn shadow_ray(&self, it: &Interaction, light: &LightSample) -> (Ray, f32, u32) {
+        let (ray, t_max) = match light.position {
             // The light is at t = 1; the range is open there.
             Some(pos) => (it.spawn_to(pos), 1.0),
             None => (it.spawn(light.to_light), f32::INFINITY),
-        }
+        };
+        (ray, t_max, self.scene.leaves_convex(it, ray.dir))
     }
 
     /// The transmittance along a shadow ray, queried through `hit` (closest hit from a
@@ -292,6 +297,7 @@ impl<'a> Tracer<'a> {
         &self,
         ray: &Ray,
         t_max: f32,
+        skip: u32,
         counts: &mut RayCounts,
         want_blocker: bool,
     ) -> (f32, Option<(u32, f32)>) {
@@ -300,8 +306,8 @@ impl<'a> Tracer<'a> {
             t_max,
             counts,
             want_blocker,
-            |a, b| self.scene.occluded(ray, a, b),
-            |a, b| self.scene.intersect_no_uv(ray, a, b),
+            |a, b| self.scene.occluded_from(ray, a, b, skip),
+            |a, b| self.scene.intersect_from(ray, a, b, skip),
         )
     }
 
@@ -311,6 +317,7 @@ impl<'a> Tracer<'a> {
     fn radiance(
         &self,
         ray: &Ray,
+        skip: u32,
         kind: RayKind,
         depth: u32,
         weight: Vec3,
@@ -336,7 +343,7 @@ impl<'a> Tracer<'a> {
             });
             t.len() - 1
         });
-        let Some(hit) = self.scene.intersect_no_uv(ray, 0.0, f32::INFINITY) else {
+        let Some(hit) = self.scene.intersect_from(ray, 0.0, f32::INFINITY, skip) else {
             return self.background;
         };
         let it = self.scene.interaction(ray, &hit);
@@ -344,8 +351,8 @@ impl<'a> Tracer<'a> {
         let mut shadows = Vec::new();
         let mut c = self.ctx.local_base(&it);
         self.ctx.light_terms(&it, ray, secondary, |light, ls| {
-            let (sray, t_max) = Self::shadow_ray(&it, &ls);
-            let (s, blocker) = self.transmittance(&sray, t_max, counts, tree.is_some());
+            let (sray, t_max, skip) = self.shadow_ray(&it, &ls);
+            let (s, blocker) = self.transmittance(&sray, t_max, skip, counts, tree.is_some());
             if tree.is_some() {
                 shadows.push(ShadowRecord {
                     light,
@@ -428,6 +435,7 @@ impl<'a> Tracer<'a> {
                 let r = it.spawn(reflect(d, n));
                 let cr = self.radiance(
                     &r,
+                    self.scene.leaves_convex(it, r.dir),
                     RayKind::Reflected,
                     child_depth,
                     w,
@@ -450,6 +458,7 @@ impl<'a> Tracer<'a> {
                 let tr = it.spawn(dir);
                 let ct = self.radiance(
                     &tr,
+                    self.scene.leaves_convex(it, tr.dir),
                     RayKind::Transmitted,
                     child_depth,
                     w,
@@ -500,7 +509,7 @@ impl<'a> Tracer<'a> {
             counts.primary += 1;
             let Some(hit) = self
                 .scene
-                .intersect_beam::<AVX>(beam, i, 0.0, f32::INFINITY)
+                .intersect_beam::<AVX>(beam, i, 0.0, f32::INFINITY, NO_SKIP)
             else {
                 scratch.pending.push(None);
                 continue;
@@ -515,12 +524,13 @@ impl<'a> Tracer<'a> {
                 .map_or(0, |inst| inst.lights.0);
             let lights = &mut scratch.lights;
             self.ctx.light_terms(&it, ray, false, |light, sample| {
-                let (sray, t_max) = Self::shadow_ray(&it, &sample);
+                let (sray, t_max, skip) = self.shadow_ray(&it, &sample);
                 lights.push(LightTerm {
                     key: light_key(set, light),
                     sample,
                     ray: sray,
                     t_max,
+                    skip,
                     transmittance: 1.0,
                 });
             });
@@ -606,15 +616,15 @@ impl<'a> Tracer<'a> {
                 let Some(l) = lights.get_mut(k as u32 as usize) else {
                     continue;
                 };
-                let ray = l.ray;
+                let (ray, skip) = (l.ray, l.skip);
                 let beam = &*shadow_beam;
                 (l.transmittance, _) = self.transmittance_with(
                     &ray,
                     l.t_max,
                     counts,
                     false,
-                    |a, b| self.scene.occluded_beam::<AVX>(beam, j, a, b),
-                    |a, b| self.scene.intersect_beam::<AVX>(beam, j, a, b),
+                    |a, b| self.scene.occluded_beam::<AVX>(beam, j, a, b, skip),
+                    |a, b| self.scene.intersect_beam::<AVX>(beam, j, a, b, skip),
                 );
             }
             start = end;
@@ -663,6 +673,7 @@ pub fn trace_pixel(
         let mut tree = Vec::new();
         let c = tracer.radiance(
             &ray,
+            NO_SKIP,
             RayKind::Primary,
             0,
             Vec3::ONE,
