@@ -211,8 +211,30 @@ fn fast_form(a: &Analytic, m: &Affine3A) -> Fast {
     }
 }
 
-/// No instance is skipped (see [`Scene::intersect_from`]).
+/// No instance is skipped (see [`Scene::leaves_convex`]).
 pub(crate) const NO_SKIP: u32 = u32::MAX;
+
+/// Which instances a query tests: all but the one a ray leaves, when it cannot meet it
+/// again ([`Scene::leaves_convex`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Filter {
+    skip: u32,
+}
+
+impl Filter {
+    /// Every instance.
+    pub const ALL: Filter = Filter { skip: NO_SKIP };
+
+    /// Every instance but `skip` ([`NO_SKIP`]: none).
+    pub fn leaving(skip: u32) -> Filter {
+        Filter { skip }
+    }
+
+    #[inline(always)]
+    fn rejects(&self, p: &Placed) -> bool {
+        p.index == self.skip
+    }
+}
 
 /// An instance as the traversal needs it.
 #[derive(Clone, Copy, Debug)]
@@ -692,7 +714,7 @@ impl Scene {
     /// primitive. A ray with a NaN, infinite or zero direction hits nothing.
     #[inline]
     pub fn intersect(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        self.closest::<true>(ray, t_min, t_max, NO_SKIP)
+        self.closest::<true>(ray, t_min, t_max, Filter::ALL)
     }
 
     /// [`Scene::intersect`] without the surface coordinates of analytic shapes: their `u`
@@ -701,22 +723,28 @@ impl Scene {
     /// per hit.
     #[inline]
     pub fn intersect_no_uv(&self, ray: &Ray, t_min: f32, t_max: f32) -> Option<Hit> {
-        self.closest::<false>(ray, t_min, t_max, NO_SKIP)
+        self.closest::<false>(ray, t_min, t_max, Filter::ALL)
     }
 
     /// [`Scene::intersect`] (`UV`) or [`Scene::intersect_no_uv`]: the ray check and the
     /// choice between the AVX and the portable traversal, in one place.
     #[inline]
-    fn closest<const UV: bool>(&self, ray: &Ray, t_min: f32, t_max: f32, skip: u32) -> Option<Hit> {
+    fn closest<const UV: bool>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        filter: Filter,
+    ) -> Option<Hit> {
         if !valid(ray) {
             return None;
         }
         #[cfg(target_arch = "x86_64")]
         if self.avx {
             // SAFETY: `avx` is only set when `is_x86_feature_detected!("avx")` said so.
-            return unsafe { self.intersect_avx::<UV>(ray, t_min, t_max, skip) };
+            return unsafe { self.intersect_avx::<UV>(ray, t_min, t_max, filter) };
         }
-        self.intersect_with::<false, UV>(ray, t_min, t_max, skip)
+        self.intersect_with::<false, UV>(ray, t_min, t_max, filter)
     }
 
     /// Whether queries from an AVX-compiled caller may use [`Scene::intersect_no_uv_inline`]
@@ -743,12 +771,12 @@ impl Scene {
         ray: &Ray,
         t_min: f32,
         t_max: f32,
-        skip: u32,
+        filter: Filter,
     ) -> Option<Hit> {
         if !valid(ray) {
             return None;
         }
-        self.intersect_with::<AVX, false>(ray, t_min, t_max, skip)
+        self.intersect_with::<AVX, false>(ray, t_min, t_max, filter)
     }
 
     /// [`Scene::intersect`] compiled with AVX, so that the 8-wide node tests of both levels
@@ -763,9 +791,9 @@ impl Scene {
         ray: &Ray,
         t_min: f32,
         t_max: f32,
-        skip: u32,
+        filter: Filter,
     ) -> Option<Hit> {
-        self.intersect_with::<true, UV>(ray, t_min, t_max, skip)
+        self.intersect_with::<true, UV>(ray, t_min, t_max, filter)
     }
 
     #[inline(always)]
@@ -774,13 +802,13 @@ impl Scene {
         ray: &Ray,
         t_min: f32,
         t_max: f32,
-        skip: u32,
+        filter: Filter,
     ) -> Option<Hit> {
         let mut best = Best::new(t_max);
         if let [only] = self.placed.as_slice() {
             // One instance (a single-mesh file): its own BVH culls; the top level would only
             // repeat its root box.
-            self.intersect_placed::<AVX>(only, ray, t_min, skip, &mut best);
+            self.intersect_placed::<AVX>(only, ray, t_min, filter, &mut best);
             return best.found.then(|| self.finish::<UV>(ray, &best));
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
@@ -792,7 +820,7 @@ impl Scene {
             #[inline(always)]
             |first, count, tm| {
                 for p in self.placed.get(first..first + count).unwrap_or_default() {
-                    self.intersect_placed::<AVX>(p, ray, t_min, skip, &mut best);
+                    self.intersect_placed::<AVX>(p, ray, t_min, filter, &mut best);
                 }
                 *tm = best.t;
                 false
@@ -889,11 +917,11 @@ impl Scene {
         i: usize,
         t_min: f32,
         t_max: f32,
-        skip: u32,
+        filter: Filter,
     ) -> Option<Hit> {
         let ray = beam.rays.get(i)?;
         if !beam.used {
-            return self.intersect_no_uv_inline::<AVX>(ray, t_min, t_max, skip);
+            return self.intersect_no_uv_inline::<AVX>(ray, t_min, t_max, filter);
         }
         let mut best = Best::new(t_max);
         for c in &beam.cands {
@@ -908,10 +936,10 @@ impl Scene {
                 beam.mesh_leaves
                     .get(c.leaves.0 as usize..c.leaves.1 as usize),
             ) else {
-                self.intersect_placed::<AVX>(p, ray, t_min, skip, &mut best);
+                self.intersect_placed::<AVX>(p, ray, t_min, filter, &mut best);
                 continue;
             };
-            if p.index == skip {
+            if filter.rejects(p) {
                 continue;
             }
             let mesh = &self.meshes[m as usize];
@@ -944,7 +972,7 @@ impl Scene {
         i: usize,
         t_min: f32,
         t_max: f32,
-        skip: u32,
+        filter: Filter,
     ) -> bool {
         let Some(ray) = beam.rays.get(i) else {
             return false;
@@ -953,7 +981,7 @@ impl Scene {
             return false;
         }
         if !beam.used {
-            return self.occluded_with::<AVX>(ray, t_min, t_max, skip);
+            return self.occluded_with::<AVX>(ray, t_min, t_max, filter);
         }
         for c in &beam.cands {
             if c.near > t_max {
@@ -967,12 +995,12 @@ impl Scene {
                 beam.mesh_leaves
                     .get(c.leaves.0 as usize..c.leaves.1 as usize),
             ) else {
-                if self.occluded_placed::<AVX>(p, ray, t_min, t_max, skip) {
+                if self.occluded_placed::<AVX>(p, ray, t_min, t_max, filter) {
                     return true;
                 }
                 continue;
             };
-            if p.index == skip {
+            if filter.rejects(p) {
                 continue;
             }
             let mesh = &self.meshes[m as usize];
@@ -1036,7 +1064,7 @@ impl Scene {
     /// hit found.
     #[inline]
     pub fn occluded(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
-        self.occluded_from(ray, t_min, t_max, NO_SKIP)
+        self.occluded_from(ray, t_min, t_max, Filter::ALL)
     }
 
     /// [`Scene::intersect_no_uv`] for a ray that leaves instance `skip` (or [`NO_SKIP`]):
@@ -1048,23 +1076,23 @@ impl Scene {
         ray: &Ray,
         t_min: f32,
         t_max: f32,
-        skip: u32,
+        filter: Filter,
     ) -> Option<Hit> {
-        self.closest::<false>(ray, t_min, t_max, skip)
+        self.closest::<false>(ray, t_min, t_max, filter)
     }
 
     /// [`Scene::occluded`] skipping instance `skip`, as for [`Scene::intersect_from`].
     #[inline]
-    pub(crate) fn occluded_from(&self, ray: &Ray, t_min: f32, t_max: f32, skip: u32) -> bool {
+    pub(crate) fn occluded_from(&self, ray: &Ray, t_min: f32, t_max: f32, filter: Filter) -> bool {
         if !valid(ray) {
             return false;
         }
         #[cfg(target_arch = "x86_64")]
         if self.avx {
             // SAFETY: as in `intersect`.
-            return unsafe { self.occluded_avx(ray, t_min, t_max, skip) };
+            return unsafe { self.occluded_avx(ray, t_min, t_max, filter) };
         }
-        self.occluded_with::<false>(ray, t_min, t_max, skip)
+        self.occluded_with::<false>(ray, t_min, t_max, filter)
     }
 
     /// [`Scene::occluded`] compiled with AVX.
@@ -1073,14 +1101,20 @@ impl Scene {
     /// The CPU must support AVX.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    unsafe fn occluded_avx(&self, ray: &Ray, t_min: f32, t_max: f32, skip: u32) -> bool {
-        self.occluded_with::<true>(ray, t_min, t_max, skip)
+    unsafe fn occluded_avx(&self, ray: &Ray, t_min: f32, t_max: f32, filter: Filter) -> bool {
+        self.occluded_with::<true>(ray, t_min, t_max, filter)
     }
 
     #[inline(always)]
-    fn occluded_with<const AVX: bool>(&self, ray: &Ray, t_min: f32, t_max: f32, skip: u32) -> bool {
+    fn occluded_with<const AVX: bool>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        filter: Filter,
+    ) -> bool {
         if let [only] = self.placed.as_slice() {
-            return self.occluded_placed::<AVX>(only, ray, t_min, t_max, skip);
+            return self.occluded_placed::<AVX>(only, ray, t_min, t_max, filter);
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut tm = t_max;
@@ -1092,7 +1126,7 @@ impl Scene {
             #[inline(always)]
             |first, count, _| {
                 for p in self.placed.get(first..first + count).unwrap_or_default() {
-                    if self.occluded_placed::<AVX>(p, ray, t_min, t_max, skip) {
+                    if self.occluded_placed::<AVX>(p, ray, t_min, t_max, filter) {
                         hit = true;
                         return true;
                     }
@@ -1141,10 +1175,10 @@ impl Scene {
         p: &Placed,
         ray: &Ray,
         t_min: f32,
-        skip: u32,
+        filter: Filter,
         best: &mut Best,
     ) {
-        if p.index == skip {
+        if filter.rejects(p) {
             return;
         }
         if let Some(found) = intersect_fast(p, ray, t_min, best.t) {
@@ -1174,9 +1208,9 @@ impl Scene {
         ray: &Ray,
         t_min: f32,
         t_max: f32,
-        skip: u32,
+        filter: Filter,
     ) -> bool {
-        if p.index == skip {
+        if filter.rejects(p) {
             return false;
         }
         if let Some(found) = intersect_fast(p, ray, t_min, t_max) {
@@ -1907,7 +1941,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
     unsafe fn intersect_beam_avx(s: &Scene, beam: &Beam, i: usize, t_min: f32) -> Option<Hit> {
-        s.intersect_beam::<true>(beam, i, t_min, f32::INFINITY, NO_SKIP)
+        s.intersect_beam::<true>(beam, i, t_min, f32::INFINITY, Filter::ALL)
     }
 
     #[test]
@@ -1968,7 +2002,13 @@ mod tests {
                                 #[cfg(not(target_arch = "x86_64"))]
                                 unreachable!()
                             } else {
-                                s.intersect_beam::<false>(&beam, i, t_min, f32::INFINITY, NO_SKIP)
+                                s.intersect_beam::<false>(
+                                    &beam,
+                                    i,
+                                    t_min,
+                                    f32::INFINITY,
+                                    Filter::ALL,
+                                )
                             };
                             assert_eq!(got, want, "seed {seed} bundle {b} ray {i} t_min {t_min}");
                             hits += want.is_some() as u32;
@@ -2007,7 +2047,7 @@ mod tests {
         let want = s.intersect_no_uv(&beam.rays()[0], 0.0, f32::INFINITY);
         assert!(want.is_some());
         assert_eq!(
-            s.intersect_beam::<false>(&beam, 0, 0.0, f32::INFINITY, NO_SKIP),
+            s.intersect_beam::<false>(&beam, 0, 0.0, f32::INFINITY, Filter::ALL),
             want
         );
         // A non-finite ray in a bundle: not gathered, and that ray misses.
@@ -2019,12 +2059,12 @@ mod tests {
         f.prepare_beam::<false>(&mut beam);
         assert!(!beam.used());
         assert_eq!(
-            f.intersect_beam::<false>(&beam, 1, 0.0, f32::INFINITY, NO_SKIP),
+            f.intersect_beam::<false>(&beam, 1, 0.0, f32::INFINITY, Filter::ALL),
             None
         );
         // An index past the rays is no ray.
         assert_eq!(
-            f.intersect_beam::<false>(&beam, 2, 0.0, f32::INFINITY, NO_SKIP),
+            f.intersect_beam::<false>(&beam, 2, 0.0, f32::INFINITY, Filter::ALL),
             None
         );
     }
@@ -2073,9 +2113,14 @@ mod tests {
             assert_eq!(s.leaves_convex(&it, Vec3::NEG_Y), NO_SKIP);
             if convex {
                 assert!(s
-                    .intersect_from(&it.spawn(Vec3::Y), 0.0, f32::INFINITY, out)
+                    .intersect_from(&it.spawn(Vec3::Y), 0.0, f32::INFINITY, Filter::leaving(out))
                     .is_none());
-                assert!(!s.occluded_from(&it.spawn(Vec3::Y), 0.0, f32::INFINITY, out));
+                assert!(!s.occluded_from(
+                    &it.spawn(Vec3::Y),
+                    0.0,
+                    f32::INFINITY,
+                    Filter::leaving(out)
+                ));
             }
         }
     }

@@ -9,7 +9,7 @@ use std::time::Instant;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::accel::{Beam, Scene, NO_SKIP};
+use crate::accel::{Beam, Filter, Scene};
 use crate::camera::RayGenerator;
 use crate::film::{blit, check_size, tiles, try_filled, Frame, RenderError, RenderSettings};
 use crate::film::{RenderStats, Tile, TileBuffer};
@@ -68,7 +68,8 @@ fn trace<const AVX: bool>(
     let mut rays = 0;
     for _ in 0..MAX_LAYERS {
         rays += 1;
-        let Some(hit) = scene.intersect_beam::<AVX>(beam, i, t_min, f32::INFINITY, NO_SKIP) else {
+        let Some(hit) = scene.intersect_beam::<AVX>(beam, i, t_min, f32::INFINITY, Filter::ALL)
+        else {
             return (color + throughput * background, rays, first);
         };
         let it = scene.interaction_for_shading(ray, &hit);

@@ -24,7 +24,7 @@
 
 use glam::Vec3;
 
-use crate::accel::{Beam, Scene, NO_SKIP};
+use crate::accel::{Beam, Filter, Scene};
 use crate::camera::RayGenerator;
 use crate::film::{RenderError, RenderSettings};
 use crate::integrator::{next_t_min, BEAM_MIN_RAYS};
@@ -153,8 +153,8 @@ struct LightTerm {
     sample: LightSample,
     ray: Ray,
     t_max: f32,
-    /// The instance the shadow ray leaves, when it cannot meet it again.
-    skip: u32,
+    /// The instances it tests (not the one it leaves, when it cannot meet it again).
+    filter: Filter,
     transmittance: f32,
 }
 
@@ -247,38 +247,50 @@ impl<'a> Tracer<'a> {
 
     /// The shadow ray toward `light` from the hit, and its t range's upper end.
     /// The shadow ray toward `light` from the hit, its t range's upper end, and the
-    /// instance it may skip ([`Scene::leaves_convex`]).
-    fn shadow_ray(&self, it: &Interaction, light: &LightSample) -> (Ray, f32, u32) {
+    /// instances it tests ([`Scene::leaves_convex`]).
+    fn shadow_ray(&self, it: &Interaction, light: &LightSample) -> (Ray, f32, Filter) {
         let (ray, t_max) = match light.position {
             // The light is at t = 1; the range is open there.
             Some(pos) => (it.spawn_to(pos), 1.0),
             None => (it.spawn(light.to_light), f32::INFINITY),
         };
-        (ray, t_max, self.scene.leaves_convex(it, ray.dir))
+        (
+            ray,
+            t_max,
+            Filter::leaving(self.scene.leaves_convex(it, ray.dir)),
+        )
     }
 
-    /// The transmittance along a shadow ray, queried through `hit` (closest hit from a
-    /// t_min) and `any` (whether anything lies in a range), and with `want_blocker` the first
-    /// surface met (instance, t).
+    /// The transmittance along a shadow ray that tests the instances `leaving` admits,
+    /// queried through `any` (whether anything lies in a t range) and `hit` (the closest hit
+    /// past a t_min); with `want_blocker`, also the first surface met (instance, t). In a
+    /// scene without transparent surfaces one any-hit query decides; otherwise the surfaces
+    /// are walked in order, S_L the product of their τ, until an opaque one.
+    ///
+    /// (Looking for an opaque blocker first with an any-hit query, then walking only the
+    /// transparent instances, was tried: on glass.iv it costs 3 % more instructions, since
+    /// most shadow rays that are not blocked pay for both.)
+    #[inline(always)]
     fn transmittance_with(
         &self,
         ray: &Ray,
         t_max: f32,
+        leaving: Filter,
         counts: &mut RayCounts,
         want_blocker: bool,
-        mut any: impl FnMut(f32, f32) -> bool,
-        mut hit: impl FnMut(f32, f32) -> Option<Hit>,
+        mut any: impl FnMut(f32, f32, Filter) -> bool,
+        mut hit: impl FnMut(f32, f32, Filter) -> Option<Hit>,
     ) -> (f32, Option<(u32, f32)>) {
         if !self.transparent && !want_blocker {
             counts.shadow += 1;
-            return (if any(0.0, t_max) { 0.0 } else { 1.0 }, None);
+            return (if any(0.0, t_max, leaving) { 0.0 } else { 1.0 }, None);
         }
         let mut s = 1.0f32;
         let mut t_min = 0.0f32;
         let mut first = None;
         for _ in 0..MAX_SHADOW_LAYERS {
             counts.shadow += 1;
-            let Some(h) = hit(t_min, t_max) else {
+            let Some(h) = hit(t_min, t_max, leaving) else {
                 return (s, first);
             };
             first = first.or(Some((h.instance, h.t)));
@@ -297,17 +309,18 @@ impl<'a> Tracer<'a> {
         &self,
         ray: &Ray,
         t_max: f32,
-        skip: u32,
+        leaving: Filter,
         counts: &mut RayCounts,
         want_blocker: bool,
     ) -> (f32, Option<(u32, f32)>) {
         self.transmittance_with(
             ray,
             t_max,
+            leaving,
             counts,
             want_blocker,
-            |a, b| self.scene.occluded_from(ray, a, b, skip),
-            |a, b| self.scene.intersect_from(ray, a, b, skip),
+            |a, b, f| self.scene.occluded_from(ray, a, b, f),
+            |a, b, f| self.scene.intersect_from(ray, a, b, f),
         )
     }
 
@@ -317,7 +330,7 @@ impl<'a> Tracer<'a> {
     fn radiance(
         &self,
         ray: &Ray,
-        skip: u32,
+        leaving: Filter,
         kind: RayKind,
         depth: u32,
         weight: Vec3,
@@ -343,7 +356,7 @@ impl<'a> Tracer<'a> {
             });
             t.len() - 1
         });
-        let Some(hit) = self.scene.intersect_from(ray, 0.0, f32::INFINITY, skip) else {
+        let Some(hit) = self.scene.intersect_from(ray, 0.0, f32::INFINITY, leaving) else {
             return self.background;
         };
         let it = self.scene.interaction(ray, &hit);
@@ -351,8 +364,8 @@ impl<'a> Tracer<'a> {
         let mut shadows = Vec::new();
         let mut c = self.ctx.local_base(&it);
         self.ctx.light_terms(&it, ray, secondary, |light, ls| {
-            let (sray, t_max, skip) = self.shadow_ray(&it, &ls);
-            let (s, blocker) = self.transmittance(&sray, t_max, skip, counts, tree.is_some());
+            let (sray, t_max, filter) = self.shadow_ray(&it, &ls);
+            let (s, blocker) = self.transmittance(&sray, t_max, filter, counts, tree.is_some());
             if tree.is_some() {
                 shadows.push(ShadowRecord {
                     light,
@@ -435,7 +448,7 @@ impl<'a> Tracer<'a> {
                 let r = it.spawn(reflect(d, n));
                 let cr = self.radiance(
                     &r,
-                    self.scene.leaves_convex(it, r.dir),
+                    Filter::leaving(self.scene.leaves_convex(it, r.dir)),
                     RayKind::Reflected,
                     child_depth,
                     w,
@@ -458,7 +471,7 @@ impl<'a> Tracer<'a> {
                 let tr = it.spawn(dir);
                 let ct = self.radiance(
                     &tr,
-                    self.scene.leaves_convex(it, tr.dir),
+                    Filter::leaving(self.scene.leaves_convex(it, tr.dir)),
                     RayKind::Transmitted,
                     child_depth,
                     w,
@@ -507,9 +520,9 @@ impl<'a> Tracer<'a> {
         scratch.lights.clear();
         for (i, ray) in beam.rays().iter().enumerate() {
             counts.primary += 1;
-            let Some(hit) = self
-                .scene
-                .intersect_beam::<AVX>(beam, i, 0.0, f32::INFINITY, NO_SKIP)
+            let Some(hit) =
+                self.scene
+                    .intersect_beam::<AVX>(beam, i, 0.0, f32::INFINITY, Filter::ALL)
             else {
                 scratch.pending.push(None);
                 continue;
@@ -524,13 +537,13 @@ impl<'a> Tracer<'a> {
                 .map_or(0, |inst| inst.lights.0);
             let lights = &mut scratch.lights;
             self.ctx.light_terms(&it, ray, false, |light, sample| {
-                let (sray, t_max, skip) = self.shadow_ray(&it, &sample);
+                let (sray, t_max, filter) = self.shadow_ray(&it, &sample);
                 lights.push(LightTerm {
                     key: light_key(set, light),
                     sample,
                     ray: sray,
                     t_max,
-                    skip,
+                    filter,
                     transmittance: 1.0,
                 });
             });
@@ -616,15 +629,16 @@ impl<'a> Tracer<'a> {
                 let Some(l) = lights.get_mut(k as u32 as usize) else {
                     continue;
                 };
-                let (ray, skip) = (l.ray, l.skip);
+                let (ray, filter) = (l.ray, l.filter);
                 let beam = &*shadow_beam;
                 (l.transmittance, _) = self.transmittance_with(
                     &ray,
                     l.t_max,
+                    filter,
                     counts,
                     false,
-                    |a, b| self.scene.occluded_beam::<AVX>(beam, j, a, b, skip),
-                    |a, b| self.scene.intersect_beam::<AVX>(beam, j, a, b, skip),
+                    |a, b, f| self.scene.occluded_beam::<AVX>(beam, j, a, b, f),
+                    |a, b, f| self.scene.intersect_beam::<AVX>(beam, j, a, b, f),
                 );
             }
             start = end;
@@ -673,7 +687,7 @@ pub fn trace_pixel(
         let mut tree = Vec::new();
         let c = tracer.radiance(
             &ray,
-            NO_SKIP,
+            Filter::ALL,
             RayKind::Primary,
             0,
             Vec3::ONE,
