@@ -155,6 +155,9 @@ struct LightTerm {
     t_max: f32,
     /// The instances it tests (not the one it leaves, when it cannot meet it again).
     filter: Filter,
+    /// False when the light is behind the surface as the ray sees it
+    /// ([`lit_from_behind`]): no shadow ray, S = 0.
+    traced: bool,
     transmittance: f32,
 }
 
@@ -189,6 +192,15 @@ fn has_transparency(desc: &SceneDesc) -> bool {
             .meshes
             .iter()
             .any(|m| !m.corner_colors.is_empty() && m.colors.iter().any(|c| c[3] > 0.0))
+}
+
+/// Whether the light of `sample` lies on the other side of the surface than the one `ray`
+/// sees: then the surface itself stands between them (S_L = 0, no shadow ray). The lighting
+/// equation alone does not know it where normals are used as given (unknown vertex
+/// ordering, §4.9): there the side facing away is lit like the front, as OpenGL lit it, and
+/// the inside of a closed model would glow under lights outside it.
+fn lit_from_behind(it: &Interaction, ray: &Ray, sample: &LightSample) -> bool {
+    sample.to_light.dot(it.n_geom) * ray.dir.dot(it.n_geom) > 0.0
 }
 
 /// A light's bundling key: 0 for the headlight, else its set and index packed (sets and
@@ -271,6 +283,7 @@ impl<'a> Tracer<'a> {
     /// transparent instances, was tried: on glass.iv it costs 3 % more instructions, since
     /// most shadow rays that are not blocked pay for both.)
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn transmittance_with(
         &self,
         ray: &Ray,
@@ -364,8 +377,12 @@ impl<'a> Tracer<'a> {
         let mut shadows = Vec::new();
         let mut c = self.ctx.local_base(&it);
         self.ctx.light_terms(&it, ray, secondary, |light, ls| {
-            let (sray, t_max, filter) = self.shadow_ray(&it, &ls);
-            let (s, blocker) = self.transmittance(&sray, t_max, filter, counts, tree.is_some());
+            let (s, blocker) = if lit_from_behind(&it, ray, &ls) {
+                (0.0, Some((it.instance, 0.0)))
+            } else {
+                let (sray, t_max, filter) = self.shadow_ray(&it, &ls);
+                self.transmittance(&sray, t_max, filter, counts, tree.is_some())
+            };
             if tree.is_some() {
                 shadows.push(ShadowRecord {
                     light,
@@ -537,6 +554,7 @@ impl<'a> Tracer<'a> {
                 .map_or(0, |inst| inst.lights.0);
             let lights = &mut scratch.lights;
             self.ctx.light_terms(&it, ray, false, |light, sample| {
+                let behind = lit_from_behind(&it, ray, &sample);
                 let (sray, t_max, filter) = self.shadow_ray(&it, &sample);
                 lights.push(LightTerm {
                     key: light_key(set, light),
@@ -544,7 +562,8 @@ impl<'a> Tracer<'a> {
                     ray: sray,
                     t_max,
                     filter,
-                    transmittance: 1.0,
+                    traced: !behind,
+                    transmittance: if behind { 0.0 } else { 1.0 },
                 });
             });
             scratch.pending.push(Some(Pending {
@@ -601,6 +620,7 @@ impl<'a> Tracer<'a> {
             lights
                 .iter()
                 .enumerate()
+                .filter(|(_, l)| l.traced)
                 .map(|(k, l)| (u64::from(l.key) << 32) | k as u64),
         );
         order.sort_unstable();

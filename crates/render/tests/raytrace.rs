@@ -823,3 +823,48 @@ fn a_large_floor_through_the_origin_does_not_shadow_itself() {
         assert!(a.stats.ray_counts.shadow > 1000);
     }
 }
+
+#[test]
+fn a_light_behind_the_surface_does_not_light_the_side_seen() {
+    // From inside a closed box mesh whose normals are used as given (unknown ordering), the
+    // wall between the eye and a point light outside faces the light with its outward
+    // normal, so the lighting equation alone lights it (as OpenGL did). Under raytrace the
+    // wall itself stands between the light and the side seen: ambient only, 0.04, and no
+    // shadow ray is traced for it. Under Phong the wall is lit.
+    let desc = SceneDesc {
+        meshes: vec![box_mesh()],
+        materials: vec![Material::default()],
+        light_sets: vec![vec![point_light(Vec3::new(0.0, 0.0, -5.0))]],
+        instances: vec![inst(
+            Shape::Mesh(MeshId(0)),
+            Affine3A::from_scale(Vec3::splat(2.0)),
+            0,
+        )],
+        ..SceneDesc::default()
+    };
+    let scene = build(desc);
+    let cam = ortho(Vec3::ZERO, Vec3::NEG_Z, 0.5);
+    let s = settings(4, 4);
+    let f = render(&scene, &cam, &s, &no_progress).unwrap();
+    for c in &f.color {
+        close_v(Vec3::from(*c), Vec3::splat(0.04), 1e-6);
+    }
+    assert_eq!(f.stats.ray_counts.shadow, 0);
+    let t = trace_pixel(&scene, &cam, &s, 1, 1).unwrap();
+    let hit = t.samples[0][0].hit.clone().expect("the far wall");
+    assert!(!hit.entering);
+    assert_eq!(hit.shadows.len(), 1);
+    assert_eq!(hit.shadows[0].transmittance, 0.0);
+    assert_eq!(hit.shadows[0].blocker.map(|b| b.0), Some(0));
+    let phong = render(
+        &scene,
+        &cam,
+        &RenderSettings {
+            shading: Shading::Phong,
+            ..s
+        },
+        &no_progress,
+    )
+    .unwrap();
+    assert!(phong.color[5][0] > 0.5, "{:?}", phong.color[5]);
+}
