@@ -1,13 +1,25 @@
 //! Fuzz target: any bytes read as a scene, lowered, built and rendered at 12×10 pixels with
-//! 4 jittered samples (so ray bundles are used) and every AOV. Each step must return Ok or Err,
-//! never panic, hang or exhaust memory. Budgets are small so that a slow input stays under
-//! libFuzzer's per-input timeout; the CROP mappings, transparency layers, NURBS and every
-//! binding are reached through the scene text alone.
+//! 4 jittered samples (so ray bundles are used) and every AOV, under Phong or recursive ray
+//! tracing; under ray tracing one pixel's ray tree is traced too. Each step must return Ok or
+//! Err, never panic, hang or exhaust memory. Budgets are small so that a slow input stays
+//! under libFuzzer's per-input timeout; the CROP mappings, transparency layers, NURBS, every
+//! binding, mirrors and glass (RayMaterial) are reached through the scene text alone.
+//!
+//! The input's last byte chooses the settings (a parseable input's first byte is always `#`
+//! or gzip's 0x1f, but its last one is free: a trailing comment may end in any byte):
+//!   bit 0      the face-set rule for short polygons (SGI skip or Coin end)
+//!   bit 1      the shading model: Phong or ray tracing
+//!   bits 2..4  ray tracing: --max-depth, 0..=6 (the value mod 7)
+//!   bit 5      ray tracing: --min-weight 0 (trace every ray) or the default
+//!   bits 6..7  ray tracing: the traced pixel's row offset (its column comes from the length)
 #![no_main]
 
 use ivray::render::{self, Aovs, RenderSettings, SamplerKind, Shading};
 use ivray::{LowerOptions, PrepareOptions, ShortPolygons};
 use libfuzzer_sys::fuzz_target;
+
+const WIDTH: u32 = 12;
+const HEIGHT: u32 = 10;
 
 fuzz_target!(|data: &[u8]| {
     let read = inventor::ReadOptions {
@@ -18,11 +30,18 @@ fuzz_target!(|data: &[u8]| {
     let Ok(doc) = inventor::parse(data, &read) else {
         return;
     };
-    // The first byte picks the face-set rule, so both readings are fuzzed.
-    let short_polygons = if data.first().is_some_and(|b| b & 1 == 1) {
+    let choice = data.last().copied().unwrap_or(0);
+    let short_polygons = if choice & 1 == 1 {
         ShortPolygons::EndFaceSet
     } else {
         ShortPolygons::Skip
+    };
+    let raytrace = choice & 2 != 0;
+    let max_depth = u32::from((choice >> 2) & 7) % 7;
+    let min_weight = if choice & 0x20 != 0 {
+        0.0
+    } else {
+        RenderSettings::DEFAULT_MIN_WEIGHT
     };
     let opts = PrepareOptions {
         read,
@@ -36,15 +55,19 @@ fuzz_target!(|data: &[u8]| {
         },
         ..PrepareOptions::default()
     };
-    let Ok(prepared) = ivray::prepare(&doc, None, &opts, 1.2) else {
+    let Ok(prepared) = ivray::prepare(&doc, None, &opts, WIDTH as f32 / HEIGHT as f32) else {
         return;
     };
     let settings = RenderSettings {
-        width: 12,
-        height: 10,
+        width: WIDTH,
+        height: HEIGHT,
         spp: 4,
         sampler: SamplerKind::Jittered,
-        shading: Shading::Phong,
+        shading: if raytrace {
+            Shading::Raytrace
+        } else {
+            Shading::Phong
+        },
         threads: Some(1),
         aovs: Aovs {
             depth: true,
@@ -52,7 +75,15 @@ fuzz_target!(|data: &[u8]| {
             id: true,
             albedo: true,
         },
+        max_depth,
+        min_weight,
         ..RenderSettings::default()
     };
     let _ = render::render(&prepared.scene, &prepared.camera, &settings, &|_| {});
+    if raytrace {
+        // The single-ray path with its tree (the render above goes through bundles).
+        let x = (data.len() % WIDTH as usize) as u32;
+        let y = ((usize::from(choice >> 6) + data.len() / WIDTH as usize) % HEIGHT as usize) as u32;
+        let _ = render::trace_pixel(&prepared.scene, &prepared.camera, &settings, x, y);
+    }
 });
