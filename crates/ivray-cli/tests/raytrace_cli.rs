@@ -159,6 +159,8 @@ struct HitInfo {
     local: [f32; 3],
     /// Shadow transmittance per light, in the printed order.
     shadows: Vec<f32>,
+    /// How many of them are lights behind the surface (S = 0 without a shadow ray).
+    behind: usize,
     kr: [f32; 3],
     tau: f32,
     eta: f32,
@@ -262,6 +264,7 @@ fn parse_ray(lines: &[&str], i: &mut usize, indent: usize) -> TreeNode {
         .match_indices("S=")
         .map(|(at, _)| number_after(&local_line[at..], "S="))
         .collect();
+    let behind = local_line.matches("(behind the surface)").count();
     *i += 1;
     let k_line = lines[*i];
     assert!(k_line.starts_with(&format!("{inner}k_r (")), "{k_line}");
@@ -288,6 +291,7 @@ fn parse_ray(lines: &[&str], i: &mut usize, indent: usize) -> TreeNode {
             front,
             local,
             shadows,
+            behind,
             kr,
             tau,
             eta,
@@ -362,6 +366,7 @@ fn check_tree_arithmetic(t: &Traced, max_depth: u32, min_weight: f32) {
         for s in &h.shadows {
             assert!((0.0..=1.0).contains(s), "S in 0..1: {node:#?}");
         }
+        assert!(h.behind <= h.shadows.len(), "{node:#?}");
         let mut sum = h.local.map(|l| (1.0 - h.tau) * l);
         for c in &node.children {
             assert_eq!(c.depth, node.depth + 1, "{node:#?}");
@@ -392,7 +397,7 @@ fn check_tree_arithmetic(t: &Traced, max_depth: u32, min_weight: f32) {
         }
     }
     // The counts line counts the printed rays (shadow rays are counted per segment, so at
-    // least one per printed S=).
+    // least one per printed S=, except for lights behind the surface, which need none).
     let nodes = t.nodes();
     let count = |kind: &str| nodes.iter().filter(|n| n.kind == kind).count() as u64;
     assert_eq!(t.counts[0], count("primary"));
@@ -402,7 +407,7 @@ fn check_tree_arithmetic(t: &Traced, max_depth: u32, min_weight: f32) {
     let printed_shadows: usize = nodes
         .iter()
         .filter_map(|n| n.hit.as_ref())
-        .map(|h| h.shadows.len())
+        .map(|h| h.shadows.len() - h.behind)
         .sum();
     assert!(t.counts[1] >= printed_shadows as u64, "{t:#?}");
     // The pixel's colour is the mean of its samples' primary rays.
