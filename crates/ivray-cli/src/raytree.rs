@@ -83,7 +83,7 @@ fn write_ray(
         Some(h) => {
             let _ = writeln!(
                 out,
-                "{pad}  hit {} (instance {}) at t {:.6}, point {}, normal {}, {}",
+                "{pad}  hit {} (instance {}) at t {:.6}, point {}, normal facing the ray {}, {}",
                 label(h.instance),
                 h.instance,
                 h.t,
@@ -104,6 +104,9 @@ fn write_ray(
                     } else {
                         format!("light {}", s.light)
                     };
+                    if s.behind {
+                        return format!("{name} S=0 (behind the surface)");
+                    }
                     match s.blocker {
                         Some((i, t)) => format!(
                             "{name} S={:.4} (first met {} at t {:.6})",

@@ -82,6 +82,8 @@ pub struct ShadowRecord {
     pub transmittance: f32,
     /// The instance and t of the nearest surface the shadow ray met, if any.
     pub blocker: Option<(u32, f32)>,
+    /// The light is behind the surface as the ray sees it: S_L = 0 without a shadow ray.
+    pub behind: bool,
 }
 
 /// What a ray of the tree hit.
@@ -377,8 +379,9 @@ impl<'a> Tracer<'a> {
         let mut shadows = Vec::new();
         let mut c = self.ctx.local_base(&it);
         self.ctx.light_terms(&it, ray, secondary, |light, ls| {
-            let (s, blocker) = if lit_from_behind(&it, ray, &ls) {
-                (0.0, Some((it.instance, 0.0)))
+            let behind = lit_from_behind(&it, ray, &ls);
+            let (s, blocker) = if behind {
+                (0.0, None)
             } else {
                 let (sray, t_max, filter) = self.shadow_ray(&it, &ls);
                 self.transmittance(&sray, t_max, filter, counts, tree.is_some())
@@ -390,6 +393,7 @@ impl<'a> Tracer<'a> {
                     distance: ls.distance,
                     transmittance: s,
                     blocker,
+                    behind,
                 });
             }
             c += s * ls.color;

@@ -855,7 +855,7 @@ fn a_light_behind_the_surface_does_not_light_the_side_seen() {
     assert!(!hit.entering);
     assert_eq!(hit.shadows.len(), 1);
     assert_eq!(hit.shadows[0].transmittance, 0.0);
-    assert_eq!(hit.shadows[0].blocker.map(|b| b.0), Some(0));
+    assert!(hit.shadows[0].behind && hit.shadows[0].blocker.is_none());
     let phong = render(
         &scene,
         &cam,
