@@ -123,7 +123,7 @@ fn write_ray(
                 "{pad}  local {}; shadows: {}",
                 rgb(h.local),
                 if shadows.is_empty() {
-                    "none (no light reaches the front of the surface)".to_string()
+                    "none (every light's term is zero here: the light is behind the normal used, or outside its spot cone)".to_string()
                 } else {
                     shadows.join(", ")
                 }

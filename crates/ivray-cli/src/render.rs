@@ -40,12 +40,12 @@ pub struct Args {
     #[arg(short = 's', long, value_enum, default_value_t = ShadingArg::Phong)]
     pub shading: ShadingArg,
     /// Raytrace: the deepest reflected or transmitted ray (camera rays have depth 0).
-    #[arg(long, value_name = "N", default_value_t = RenderSettings::DEFAULT_MAX_DEPTH)]
+    #[arg(long, value_name = "N", default_value_t = RenderSettings::DEFAULT_MAX_DEPTH, value_parser = parse_depth, allow_hyphen_values = true)]
     pub max_depth: u32,
     /// Raytrace: do not trace a secondary ray whose accumulated weight (product of
     /// reflectance and transparency along its path, largest channel) is below W; 0 traces
     /// every ray up to --max-depth.
-    #[arg(long, value_name = "W", default_value_t = RenderSettings::DEFAULT_MIN_WEIGHT, value_parser = parse_weight)]
+    #[arg(long, value_name = "W", default_value_t = RenderSettings::DEFAULT_MIN_WEIGHT, value_parser = parse_weight, allow_hyphen_values = true)]
     pub min_weight: f32,
     /// Print the ray tree of pixel X,Y (0,0 the top left) under -s raytrace to stdout: every
     /// ray's kind, origin, direction, the node it hit, t, local colour, shadow transmittance
@@ -154,6 +154,12 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
     Ok((w, h))
 }
 
+fn parse_depth(s: &str) -> Result<u32, String> {
+    s.trim()
+        .parse()
+        .map_err(|_| format!("expected a whole number ≥ 0, found `{s}`"))
+}
+
 fn parse_weight(s: &str) -> Result<f32, String> {
     let w: f32 = s.trim().parse().map_err(|_| format!("bad number `{s}`"))?;
     if !(w.is_finite() && w >= 0.0) {
@@ -205,6 +211,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let (width, height) = args.size;
     // Output paths are checked first, so that a typo does not cost a whole render.
     if let Some(out) = &args.output {
+        if args.pixel.is_some() && common::is_dash(out) {
+            return Err(Failure(
+                "--pixel prints the ray tree to stdout, so the image cannot go there too: give -o a file name".into(),
+            ));
+        }
         output::check_color_path(out).map_err(|e| Failure(e.to_string()))?;
     }
     for (aov, path) in &args.aovs {

@@ -705,7 +705,7 @@ fn malformed_pixel_depth_and_weight_are_refused_by_the_argument_parser() {
         (&["--min-weight", "nan"], "finite number ≥ 0"),
         (&["--min-weight", "inf"], "finite number ≥ 0"),
         (&["--min-weight", "heavy"], "bad number"),
-        (&["--max-depth", "-1"], "'-1"),
+        (&["--max-depth", "-1"], "whole number ≥ 0, found `-1`"),
     ];
     for (extra, message) in cases {
         let mut args = vec!["render", &scene, "-o", "-", "--size", "8x8", "-s", "r"];
@@ -716,9 +716,17 @@ fn malformed_pixel_depth_and_weight_are_refused_by_the_argument_parser() {
         assert!(err.contains(message), "{extra:?}: `{message}` not in {err}");
         assert!(o.stdout.is_empty(), "{extra:?}: something was rendered");
     }
-    // `--min-weight -1` (a separate word) is refused too, if less clearly.
+    // `--min-weight -1` (a separate word) gets the same clear message.
     let o = ivray(&["render", &scene, "-o", "-", "--min-weight", "-1"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("finite number ≥ 0"), "{}", stderr(&o));
+    assert!(o.stdout.is_empty());
+    // The tree goes to stdout, so the image may not: refused before anything is read.
+    let o = ivray(&[
+        "render", &scene, "-o", "-", "--pixel", "1,1", "--size", "8x8",
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("give -o a file name"), "{}", stderr(&o));
     assert!(o.stdout.is_empty());
 }
 
