@@ -164,6 +164,8 @@ struct HitInfo {
     kr: [f32; 3],
     tau: f32,
     eta: f32,
+    /// Total internal reflection: the one mirror ray carries k_r + τ.
+    tir: bool,
 }
 
 #[derive(Debug)]
@@ -271,6 +273,7 @@ fn parse_ray(lines: &[&str], i: &mut usize, indent: usize) -> TreeNode {
     let kr = triple_after(k_line, "k_r ");
     let tau = number_after(k_line, "τ ");
     let eta = number_after(k_line, "η ");
+    let tir = k_line.ends_with("total internal reflection");
     *i += 1;
     let mut children = Vec::new();
     while is_ray_line(lines[*i], indent + 1) {
@@ -295,6 +298,7 @@ fn parse_ray(lines: &[&str], i: &mut usize, indent: usize) -> TreeNode {
             kr,
             tau,
             eta,
+            tir,
         }),
         returns: triple_after(ret_line, "returns "),
         children,
@@ -371,6 +375,7 @@ fn check_tree_arithmetic(t: &Traced, max_depth: u32, min_weight: f32) {
         for c in &node.children {
             assert_eq!(c.depth, node.depth + 1, "{node:#?}");
             let factor = match c.kind.as_str() {
+                "reflected" if h.tir => h.kr.map(|k| k + h.tau),
                 "reflected" => h.kr,
                 "transmitted" => [h.tau; 3],
                 other => panic!("a child ray of kind `{other}`"),

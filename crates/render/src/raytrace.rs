@@ -14,7 +14,8 @@
 //! which side), and on total internal reflection the transmitted share follows the mirror
 //! direction. A ray of depth d spawns children only while d + 1 ≤ `max_depth`, and only when
 //! its accumulated weight (the product of k_r and τ along the path, largest channel) stays at
-//! or above `min_weight`. Rays leave surfaces from origins offset by the hit point's rounding
+//! or above `min_weight`. On total internal reflection one mirror ray carries both shares, with
+//! weight k_r + τ (the two rays would be the same ray). Rays leave surfaces from origins offset by the hit point's rounding
 //! error bound ([`Interaction::spawn`]), never by a fixed epsilon.
 //!
 //! Camera rays and their shadow rays are traced in bundles ([`Tracer::block`]): the shadow
@@ -461,11 +462,20 @@ impl<'a> Tracer<'a> {
         };
         let entering = d.dot(it.n_geom) < 0.0;
         let mut c = (1.0 - tau) * local;
-        let mut tir = false;
         let child_depth = depth + 1;
+        // The transmitted direction, or None on total internal reflection, when τ > 0.
+        let refracted = (tau > 0.0).then(|| {
+            let ratio = if entering { 1.0 / eta } else { eta };
+            refract(d, n, ratio).filter(|t| *t != Vec3::ZERO)
+        });
+        let tir = matches!(refracted, Some(None));
         if child_depth <= self.max_depth {
-            let w = weight * kr;
-            if kr != Vec3::ZERO && w.max_element() >= self.min_weight {
+            // On total internal reflection the transmitted share follows the mirror ray:
+            // one ray carries both, k_r∘C + τ·C = (k_r + τ)∘C, so that a glass solid costs
+            // a ray a bounce instead of doubling them at every bounce.
+            let mirror_share = if tir { kr + Vec3::splat(tau) } else { kr };
+            let w = weight * mirror_share;
+            if mirror_share != Vec3::ZERO && w.max_element() >= self.min_weight {
                 let r = it.spawn(reflect(d, n));
                 let cr = self.radiance(
                     &r,
@@ -477,30 +487,24 @@ impl<'a> Tracer<'a> {
                     tree.as_deref_mut(),
                     node,
                 );
-                c += kr * cr;
+                c += mirror_share * cr;
             }
             let w = weight * tau;
-            if tau > 0.0 && w.max_element() >= self.min_weight {
-                let ratio = if entering { 1.0 / eta } else { eta };
-                let dir = match refract(d, n, ratio) {
-                    Some(t) if t != Vec3::ZERO => t,
-                    _ => {
-                        tir = true;
-                        reflect(d, n)
-                    }
-                };
-                let tr = it.spawn(dir);
-                let ct = self.radiance(
-                    &tr,
-                    Filter::leaving(self.scene.leaves_convex(it, tr.dir)),
-                    RayKind::Transmitted,
-                    child_depth,
-                    w,
-                    counts,
-                    tree.as_deref_mut(),
-                    node,
-                );
-                c += tau * ct;
+            if let Some(Some(dir)) = refracted {
+                if w.max_element() >= self.min_weight {
+                    let tr = it.spawn(dir);
+                    let ct = self.radiance(
+                        &tr,
+                        Filter::leaving(self.scene.leaves_convex(it, tr.dir)),
+                        RayKind::Transmitted,
+                        child_depth,
+                        w,
+                        counts,
+                        tree.as_deref_mut(),
+                        node,
+                    );
+                    c += tau * ct;
+                }
             }
         }
         let color = self.ctx.fog_segment(saturate(c), it.p, secondary);

@@ -122,12 +122,36 @@ fn total_internal_reflection_starts_at_the_critical_angle() {
     let th = 60f32.to_radians();
     let d = Vec3::new(th.sin(), th.cos(), 0.0);
     let cam = ortho(Vec3::ZERO, d, 1e-3);
-    let traced = trace_pixel(&build(desc), &cam, &settings(1, 1), 0, 0).unwrap();
+    let scene = build(desc);
+    let traced = trace_pixel(&scene, &cam, &settings(1, 1), 0, 0).unwrap();
     let tree = &traced.samples[0];
     let first = tree[0].hit.as_ref().expect("the top face");
     assert!(!first.entering && first.total_internal_reflection);
-    assert_eq!(tree[1].kind, RayKind::Transmitted);
+    assert_eq!(tree[1].kind, RayKind::Reflected);
     close_v(tree[1].dir, Vec3::new(th.sin(), -th.cos(), 0.0), 1e-5);
+
+    // With k_r 0.5 as well, the mirror and the transmitted shares are one ray of weight
+    // k_r + τ = 1.5 a bounce: inside the slab every bounce reflects totally, so the tree is
+    // a chain of max_depth rays, not 2^max_depth.
+    let mut desc = scene.desc().clone();
+    desc.materials[0].reflective = Vec3::splat(0.5);
+    let s = RenderSettings {
+        max_depth: 12,
+        min_weight: 0.0,
+        ..settings(1, 1)
+    };
+    let traced = trace_pixel(&build(desc), &cam, &s, 0, 0).unwrap();
+    let tree = &traced.samples[0];
+    assert_eq!(tree.len(), 13, "{tree:#?}");
+    for (k, r) in tree.iter().enumerate().skip(1) {
+        assert_eq!((r.kind, r.depth), (RayKind::Reflected, k as u32));
+        close_v(
+            r.weight,
+            Vec3::splat(1.5f32.powi(k as i32)),
+            1e-3 * 1.5f32.powi(k as i32),
+        );
+    }
+    assert_eq!(traced.counts.transmitted, 0);
 }
 
 #[test]
