@@ -395,7 +395,7 @@ impl PhongTerms {
     /// One light's att·spot·[diffuse + specular] at `p` with unit normal `n`, and where the
     /// light is seen from `p`; `None` where the term is zero (outside a spot's cone, or
     /// N·L ≤ 0), so no shadow ray is needed for it.
-    #[inline]
+    #[inline(always)]
     fn light(&self, frame_light: &FrameLight, p: Vec3, n: Vec3) -> Option<LightSample> {
         let light = &frame_light.light;
         let fixed = if self.camera_view {
