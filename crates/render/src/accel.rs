@@ -924,38 +924,7 @@ impl Scene {
             return self.intersect_no_uv_inline::<AVX>(ray, t_min, t_max, filter);
         }
         let mut best = Best::new(t_max);
-        for c in &beam.cands {
-            if c.near > best.t {
-                break;
-            }
-            let Some(p) = self.placed.get(c.placed as usize) else {
-                continue;
-            };
-            let (Kind::Mesh(m), Some(leaves)) = (
-                p.kind,
-                beam.mesh_leaves
-                    .get(c.leaves.0 as usize..c.leaves.1 as usize),
-            ) else {
-                self.intersect_placed::<AVX>(p, ray, t_min, filter, &mut best);
-                continue;
-            };
-            if filter.rejects(p) {
-                continue;
-            }
-            let mesh = &self.meshes[m as usize];
-            let o = p.object_from_world.transform_point3(ray.origin);
-            let d = p.object_from_world.transform_vector3(ray.dir);
-            let tr = TriRay4::new(o, d);
-            for &(near, first, count) in leaves {
-                if near > best.t {
-                    break;
-                }
-                let (first, count) = (first as usize, count as usize);
-                for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
-                    offer_packet(&tr, pk, t_min, p, &mut best);
-                }
-            }
-        }
+        self.walk_beam::<AVX, false>(beam, ray, t_min, filter, &mut best);
         best.found.then(|| self.finish::<false>(ray, &best))
     }
 
@@ -983,8 +952,26 @@ impl Scene {
         if !beam.used {
             return self.occluded_with::<AVX>(ray, t_min, t_max, filter);
         }
+        let mut best = Best::new(t_max);
+        self.walk_beam::<AVX, true>(beam, ray, t_min, filter, &mut best);
+        best.found
+    }
+
+    /// The walk of [`Scene::intersect_beam`], and with `ANY` of [`Scene::occluded_beam`]
+    /// (which stops at the first hit): the instances the beam gathered for `ray`, and each
+    /// mesh instance's gathered leaves, in order until one starts beyond the closest hit so
+    /// far (`best.t`, which is t_max until something is found).
+    #[inline(always)]
+    fn walk_beam<const AVX: bool, const ANY: bool>(
+        &self,
+        beam: &Beam,
+        ray: &Ray,
+        t_min: f32,
+        filter: Filter,
+        best: &mut Best,
+    ) {
         for c in &beam.cands {
-            if c.near > t_max {
+            if c.near > best.t {
                 break;
             }
             let Some(p) = self.placed.get(c.placed as usize) else {
@@ -995,8 +982,9 @@ impl Scene {
                 beam.mesh_leaves
                     .get(c.leaves.0 as usize..c.leaves.1 as usize),
             ) else {
-                if self.occluded_placed::<AVX>(p, ray, t_min, t_max, filter) {
-                    return true;
+                self.intersect_placed::<AVX>(p, ray, t_min, filter, best);
+                if ANY && best.found {
+                    return;
                 }
                 continue;
             };
@@ -1007,21 +995,19 @@ impl Scene {
             let o = p.object_from_world.transform_point3(ray.origin);
             let d = p.object_from_world.transform_vector3(ray.dir);
             let tr = TriRay4::new(o, d);
-            let mut best = Best::new(t_max);
             for &(near, first, count) in leaves {
-                if near > t_max {
+                if near > best.t {
                     break;
                 }
                 let (first, count) = (first as usize, count as usize);
                 for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
-                    offer_packet(&tr, pk, t_min, p, &mut best);
+                    offer_packet(&tr, pk, t_min, p, best);
                 }
-                if best.found {
-                    return true;
+                if ANY && best.found {
+                    return;
                 }
             }
         }
-        false
     }
 
     /// The winner's [`Hit`]; analytic shapes get their surface coordinates only here, and

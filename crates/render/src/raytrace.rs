@@ -474,36 +474,20 @@ impl<'a> Tracer<'a> {
             // one ray carries both, k_r∘C + τ·C = (k_r + τ)∘C, so that a glass solid costs
             // a ray a bounce instead of doubling them at every bounce.
             let mirror_share = if tir { kr + Vec3::splat(tau) } else { kr };
+            let mut child = |dir: Vec3, kind: RayKind, w: Vec3| {
+                let r = it.spawn(dir);
+                let leaving = Filter::leaving(self.scene.leaves_convex(it, r.dir));
+                let tree = tree.as_deref_mut();
+                self.radiance(&r, leaving, kind, child_depth, w, counts, tree, node)
+            };
             let w = weight * mirror_share;
             if mirror_share != Vec3::ZERO && w.max_element() >= self.min_weight {
-                let r = it.spawn(reflect(d, n));
-                let cr = self.radiance(
-                    &r,
-                    Filter::leaving(self.scene.leaves_convex(it, r.dir)),
-                    RayKind::Reflected,
-                    child_depth,
-                    w,
-                    counts,
-                    tree.as_deref_mut(),
-                    node,
-                );
-                c += mirror_share * cr;
+                c += mirror_share * child(reflect(d, n), RayKind::Reflected, w);
             }
             let w = weight * tau;
             if let Some(Some(dir)) = refracted {
                 if w.max_element() >= self.min_weight {
-                    let tr = it.spawn(dir);
-                    let ct = self.radiance(
-                        &tr,
-                        Filter::leaving(self.scene.leaves_convex(it, tr.dir)),
-                        RayKind::Transmitted,
-                        child_depth,
-                        w,
-                        counts,
-                        tree.as_deref_mut(),
-                        node,
-                    );
-                    c += tau * ct;
+                    c += tau * child(dir, RayKind::Transmitted, w);
                 }
             }
         }

@@ -49,6 +49,15 @@ fn ortho(position: Vec3, dir: Vec3, height: f32) -> Camera {
     }
 }
 
+/// The same view under the viewer's model.
+fn phong_frame(scene: &Scene, cam: &Camera, s: &RenderSettings) -> Frame {
+    let s = RenderSettings {
+        shading: Shading::Phong,
+        ..s.clone()
+    };
+    render(scene, cam, &s, &no_progress).unwrap()
+}
+
 fn settings(w: u32, h: u32) -> RenderSettings {
     RenderSettings {
         width: w,
@@ -530,16 +539,7 @@ fn convex_shapes_never_shadow_or_reflect_themselves_at_any_scale() {
                     ..settings(40, 40)
                 };
                 let traced = render(&scene, &cam, &s, &no_progress).unwrap();
-                let phong = render(
-                    &scene,
-                    &cam,
-                    &RenderSettings {
-                        shading: Shading::Phong,
-                        ..s.clone()
-                    },
-                    &no_progress,
-                )
-                .unwrap();
+                let phong = phong_frame(&scene, &cam, &s);
                 let differ = differing(&traced, &phong);
                 assert!(
                     differ.is_empty(),
@@ -770,16 +770,7 @@ fn raytrace_without_shadows_mirrors_or_glass_is_phong() {
     };
     let s = settings(32, 32);
     let a = render(&scene, &cam, &s, &no_progress).unwrap();
-    let b = render(
-        &scene,
-        &cam,
-        &RenderSettings {
-            shading: Shading::Phong,
-            ..s.clone()
-        },
-        &no_progress,
-    )
-    .unwrap();
+    let b = phong_frame(&scene, &cam, &s);
     assert_eq!(a.color, b.color);
     assert_eq!(a.stats.ray_counts.reflected, 0);
 }
@@ -827,16 +818,7 @@ fn a_large_floor_through_the_origin_does_not_shadow_itself() {
         };
         let s = settings(48, 48);
         let a = render(&scene, &cam, &s, &no_progress).unwrap();
-        let b = render(
-            &scene,
-            &cam,
-            &RenderSettings {
-                shading: Shading::Phong,
-                ..s.clone()
-            },
-            &no_progress,
-        )
-        .unwrap();
+        let b = phong_frame(&scene, &cam, &s);
         let differ = differing(&a, &b);
         assert!(
             differ.is_empty(),
@@ -880,15 +862,6 @@ fn a_light_behind_the_surface_does_not_light_the_side_seen() {
     assert_eq!(hit.shadows.len(), 1);
     assert_eq!(hit.shadows[0].transmittance, 0.0);
     assert!(hit.shadows[0].behind && hit.shadows[0].blocker.is_none());
-    let phong = render(
-        &scene,
-        &cam,
-        &RenderSettings {
-            shading: Shading::Phong,
-            ..s
-        },
-        &no_progress,
-    )
-    .unwrap();
+    let phong = phong_frame(&scene, &cam, &s);
     assert!(phong.color[5][0] > 0.5, "{:?}", phong.color[5]);
 }
