@@ -25,6 +25,8 @@
 //!   with a PerspectiveCamera at (0, 0, 5) (heightAngle π/4, tan(π/8) = 0.414214) pixel i has
 //!   x = (2(i + ½)/65 − 1)·0.414214 per unit of depth.
 
+mod common;
+use common::{compare, read_png, write_png};
 use ivray::{prepare, PrepareOptions};
 use render::{Frame, RenderSettings, SamplerKind, Shading};
 use std::fmt::Write as _;
@@ -701,71 +703,6 @@ fn check_probes(case: &Case, rgb: &[u8]) -> Vec<String> {
     errors
 }
 
-fn read_png(path: &Path) -> Result<(u32, u32, Vec<u8>), String> {
-    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let decoder = png::Decoder::new(std::io::BufReader::new(file));
-    let mut reader = decoder
-        .read_info()
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader
-        .next_frame(&mut buf)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    if info.color_type != png::ColorType::Rgb || info.bit_depth != png::BitDepth::Eight {
-        return Err(format!(
-            "{}: expected 8-bit RGB, found {:?} {:?}",
-            path.display(),
-            info.color_type,
-            info.bit_depth
-        ));
-    }
-    buf.truncate(info.buffer_size());
-    Ok((info.width, info.height, buf))
-}
-
-fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) {
-    let mut out = Vec::new();
-    ivray::output::write_png_rgb8(&mut out, width, height, rgb)
-        .unwrap_or_else(|e| panic!("{}: cannot encode: {e}", path.display()));
-    std::fs::write(path, out).unwrap_or_else(|e| panic!("{}: cannot write: {e}", path.display()));
-}
-
-/// Compares a render with its reference; `None` when within tolerance.
-fn compare(case: &Case, rgb: &[u8], reference: &[u8]) -> Option<String> {
-    let channels = rgb.len();
-    let mut over = 0usize; // pixels with some channel off by more than 2
-    let mut sum = 0u64;
-    let mut max = 0u8;
-    for (a, b) in rgb.chunks(3).zip(reference.chunks(3)) {
-        let d = a
-            .iter()
-            .zip(b)
-            .map(|(x, y)| x.abs_diff(*y))
-            .max()
-            .unwrap_or(0);
-        max = max.max(d);
-        if d > 2 {
-            over += 1;
-        }
-        sum += a
-            .iter()
-            .zip(b)
-            .map(|(x, y)| u64::from(x.abs_diff(*y)))
-            .sum::<u64>();
-    }
-    let pixels = channels / 3;
-    let mean = sum as f64 / channels as f64;
-    // At least 99.5 % of the pixels within 2/255, mean |diff| at most 0.5/255.
-    if (over as f64) <= 0.005 * pixels as f64 && mean <= 0.5 {
-        return None;
-    }
-    Some(format!(
-        "{}: differs from its reference: {over} of {pixels} pixels off by more than 2/255, \
-         mean |diff| {mean:.3}/255, max {max}/255",
-        case.name
-    ))
-}
-
 /// Saves the render and an amplified difference image of a failing case; returns their paths.
 fn save_failure(case: &Case, rgb: &[u8], reference: Option<&[u8]>) -> String {
     let dir = failure_dir();
@@ -822,7 +759,7 @@ fn golden_images() {
                 case.name, case.width, case.height
             )),
             Ok((_, _, reference)) => {
-                if let Some(e) = compare(case, &rgb, &reference) {
+                if let Some(e) = compare(case.name, &rgb, &reference) {
                     let note = save_failure(case, &rgb, Some(&reference));
                     errors.push(format!("{e}; {note}"));
                 }
