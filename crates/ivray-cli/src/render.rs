@@ -6,7 +6,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use ivray::output::{self, Aov};
 use ivray::render::{self as core, Aovs, ColorMode, RenderSettings, SamplerKind, Shading};
 use ivray::{CameraOverride, PrepareOptions, ShortPolygons};
-use std::io::IsTerminal;
+use std::io::{IsTerminal, Write as _};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -39,7 +39,8 @@ pub struct Args {
     /// ambient a, depth d).
     #[arg(short = 's', long, value_enum, default_value_t = ShadingArg::Phong)]
     pub shading: ShadingArg,
-    /// Raytrace: the deepest reflected or transmitted ray (camera rays have depth 0).
+    /// Raytrace: the deepest reflected or transmitted ray (camera rays have depth 0; at most
+    /// 256).
     #[arg(long, value_name = "N", default_value_t = RenderSettings::DEFAULT_MAX_DEPTH, value_parser = parse_depth, allow_hyphen_values = true)]
     pub max_depth: u32,
     /// Raytrace: do not trace a secondary ray whose accumulated weight (product of
@@ -155,9 +156,14 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
 }
 
 fn parse_depth(s: &str) -> Result<u32, String> {
-    s.trim()
+    let d: u32 = s
+        .trim()
         .parse()
-        .map_err(|_| format!("expected a whole number ≥ 0, found `{s}`"))
+        .map_err(|_| format!("expected a whole number ≥ 0, found `{s}`"))?;
+    if d > RenderSettings::MAX_DEPTH_LIMIT {
+        return Err(format!("at most {} (found {d})", RenderSettings::MAX_DEPTH_LIMIT));
+    }
+    Ok(d)
 }
 
 fn parse_weight(s: &str) -> Result<f32, String> {
@@ -296,7 +302,14 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         let text = crate::raytree::format(&traced, &settings, (x, y), &|i| {
             prepared.instance_label(&loaded.doc, i)
         });
-        print!("{text}");
+        let mut out = std::io::stdout().lock();
+        match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+            // `ivray render … --pixel X,Y | head` closes the pipe early: not an error.
+            Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+                return Err(Failure(format!("cannot write the ray tree to stdout: {e}")));
+            }
+            _ => {}
+        }
     }
     let Some(output_path) = args.output.as_ref() else {
         return Ok(());

@@ -700,7 +700,7 @@ fn a_pixel_outside_the_image_fails_naming_it_and_the_size() {
 #[test]
 fn malformed_pixel_depth_and_weight_are_refused_by_the_argument_parser() {
     let scene = example();
-    let cases: [(&[&str], &str); 10] = [
+    let cases: [(&[&str], &str); 11] = [
         (&["--pixel", "3"], "expected X,Y, found `3`"),
         (&["--pixel", "1,x"], "bad pixel row"),
         (&["--pixel", "x,1"], "bad pixel column"),
@@ -711,6 +711,7 @@ fn malformed_pixel_depth_and_weight_are_refused_by_the_argument_parser() {
         (&["--min-weight", "inf"], "finite number ≥ 0"),
         (&["--min-weight", "heavy"], "bad number"),
         (&["--max-depth", "-1"], "whole number ≥ 0, found `-1`"),
+        (&["--max-depth", "257"], "at most 256 (found 257)"),
     ];
     for (extra, message) in cases {
         let mut args = vec!["render", &scene, "-o", "-", "--size", "8x8", "-s", "r"];

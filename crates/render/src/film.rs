@@ -82,6 +82,26 @@ impl RenderSettings {
     pub const DEFAULT_MAX_DEPTH: u32 = 5;
     /// The default [`RenderSettings::min_weight`].
     pub const DEFAULT_MIN_WEIGHT: f32 = 0.001;
+    /// The largest [`RenderSettings::max_depth`] (POV-Ray's limit of max_trace_level too):
+    /// each level is a frame of the recursion, and the render's threads get stacks for this
+    /// many.
+    pub const MAX_DEPTH_LIMIT: u32 = 256;
+
+    /// Bytes of stack for a thread that traces recursive rays up to
+    /// [`RenderSettings::MAX_DEPTH_LIMIT`] deep (a level takes about 8–10 KiB in release
+    /// builds, more in unoptimised ones; untouched stack costs no memory).
+    pub(crate) const RECURSION_STACK: usize = 64 << 20;
+
+    /// [`RenderError::DepthTooLarge`] when `max_depth` passes the limit.
+    pub(crate) fn check_depth(&self) -> Result<(), RenderError> {
+        if self.max_depth > Self::MAX_DEPTH_LIMIT {
+            return Err(RenderError::DepthTooLarge {
+                depth: self.max_depth,
+                max: Self::MAX_DEPTH_LIMIT,
+            });
+        }
+        Ok(())
+    }
 }
 
 impl Default for RenderSettings {
@@ -201,6 +221,11 @@ pub enum RenderError {
     Sampler(SamplerError),
     /// The worker thread pool could not be started.
     ThreadPool(String),
+    /// [`RenderSettings::max_depth`] above [`RenderSettings::MAX_DEPTH_LIMIT`].
+    DepthTooLarge {
+        depth: u32,
+        max: u32,
+    },
     /// A pixel asked for ([`crate::trace_pixel`]) lies outside the image.
     PixelOutside {
         x: u32,
@@ -235,6 +260,10 @@ impl fmt::Display for RenderError {
             } => write!(
                 f,
                 "pixel {x},{y} is outside the {width}×{height} image (x < {width}, y < {height})"
+            ),
+            RenderError::DepthTooLarge { depth, max } => write!(
+                f,
+                "ray depth {depth} is too deep: at most {max} reflections or refractions a path"
             ),
             RenderError::Camera(e) => write!(f, "camera: {e}"),
             RenderError::Sampler(e) => write!(f, "sampler: {e}"),

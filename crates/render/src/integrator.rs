@@ -299,8 +299,12 @@ pub fn render(
     let pixels = check_size(width, height, &settings.aovs)?;
     let view = camera.ray_generator(width, height)?;
     let sampler = Sampler::new(settings.sampler, settings.spp, settings.seed)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(settings.threads.unwrap_or(0))
+    settings.check_depth()?;
+    let mut pool = rayon::ThreadPoolBuilder::new().num_threads(settings.threads.unwrap_or(0));
+    if settings.shading == Shading::Raytrace {
+        pool = pool.stack_size(RenderSettings::RECURSION_STACK);
+    }
+    let pool = pool
         .build()
         .map_err(|e| RenderError::ThreadPool(e.to_string()))?;
 

@@ -663,7 +663,8 @@ impl<'a> Tracer<'a> {
 /// colour. Shadow rays are not entries of the tree; each hit lists its lights' transmittance.
 ///
 /// # Errors
-/// A pixel outside the image, an unusable camera or sample count.
+/// A pixel outside the image, an unusable camera or sample count, a `max_depth` above
+/// [`RenderSettings::MAX_DEPTH_LIMIT`], or a thread that cannot start.
 pub fn trace_pixel(
     scene: &Scene,
     camera: &Camera,
@@ -681,10 +682,36 @@ pub fn trace_pixel(
         });
     }
     let sampler = Sampler::new(settings.sampler, settings.spp, settings.seed)?;
+    settings.check_depth()?;
+    // The recursion runs on a thread with the stack the render's workers get.
+    std::thread::scope(|scope| {
+        std::thread::Builder::new()
+            .name("ivray-trace-pixel".into())
+            .stack_size(RenderSettings::RECURSION_STACK)
+            .spawn_scoped(scope, || {
+                trace_samples(scene, camera, settings, &view, &sampler, x, y)
+            })
+            .map_err(|e| RenderError::ThreadPool(e.to_string()))?
+            .join()
+            .map_err(|_| RenderError::ThreadPool("the ray-tree thread panicked".into()))
+    })
+}
+
+/// [`trace_pixel`]'s work, on its own thread.
+#[allow(clippy::too_many_arguments)]
+fn trace_samples(
+    scene: &Scene,
+    camera: &Camera,
+    settings: &RenderSettings,
+    view: &RayGenerator,
+    sampler: &Sampler,
+    x: u32,
+    y: u32,
+) -> PixelTrace {
     let ctx = ShadeContext::new(
         scene.desc(),
         camera,
-        &view,
+        view,
         (scene.bounds().min, scene.bounds().max),
         crate::shade::Shading::Raytrace,
     );
@@ -714,9 +741,9 @@ pub fn trace_pixel(
         samples.push(tree);
     }
     let color = sum * (1.0 / offsets.len().max(1) as f32);
-    Ok(PixelTrace {
+    PixelTrace {
         samples,
         color,
         counts,
-    })
+    }
 }

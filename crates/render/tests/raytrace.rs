@@ -397,6 +397,30 @@ fn depth_counts_bounces_between_two_mirrors() {
     };
     let t = trace_pixel(&mirrors(0.5), &cam, &s, 0, 0).unwrap();
     assert_eq!(t.counts.reflected, 3);
+
+    // The deepest allowed path, 256 perfect reflections, runs (the recursion has the stack
+    // for it, in the frame's workers and in the ray tree's thread); one more is refused.
+    let deepest = RenderSettings {
+        max_depth: RenderSettings::MAX_DEPTH_LIMIT,
+        min_weight: 0.0,
+        ..settings(2, 1)
+    };
+    let f = render(&scene, &cam, &deepest, &no_progress).unwrap();
+    assert_eq!(f.stats.ray_counts.reflected, 2 * 256);
+    let t = trace_pixel(&scene, &cam, &deepest, 0, 0).unwrap();
+    assert_eq!(t.samples[0].len(), 257);
+    let too_deep = RenderSettings {
+        max_depth: RenderSettings::MAX_DEPTH_LIMIT + 1,
+        ..deepest
+    };
+    assert!(matches!(
+        render(&scene, &cam, &too_deep, &no_progress),
+        Err(render::RenderError::DepthTooLarge {
+            depth: 257,
+            max: 256
+        })
+    ));
+    assert!(trace_pixel(&scene, &cam, &too_deep, 0, 0).is_err());
 }
 
 #[test]
