@@ -889,3 +889,68 @@ fn a_light_behind_the_surface_does_not_light_the_side_seen() {
     let phong = phong_frame(&scene, &cam, &s);
     assert!(phong.color[5][0] > 0.5, "{:?}", phong.color[5]);
 }
+
+#[test]
+fn fog_applies_to_every_segment() {
+    // HAZE with visibility 20: f(z) = (20 − z)/20, C = f·C + (1 − f)·fog. A mirror (k_r 1,
+    // black, no ambient) at eye depth 5, tilted 45°, sends the camera ray 4 units sideways
+    // onto an emissive red sheet. Camera rays are fogged by eye depth, the others by length:
+    //   reflected segment: f(4) = 0.8 → C_r = 0.8·red + 0.2·fog
+    //   camera segment:    f(5) = 0.75 → C = 0.75·(1·C_r) + 0.25·fog
+    let fog = Vec3::new(0.0, 0.0, 1.0);
+    let red = Material {
+        ambient: Vec3::ZERO,
+        diffuse: Vec3::ZERO,
+        emissive: Vec3::X,
+        ..Material::default()
+    };
+    let mirror = Affine3A::from_translation(Vec3::new(0.0, 0.0, -5.0))
+        * Affine3A::from_rotation_y(std::f32::consts::FRAC_PI_4);
+    let desc = SceneDesc {
+        materials: vec![clear(0.0, 1.0, 1.0), red],
+        light_sets: vec![vec![]],
+        instances: vec![
+            inst(
+                Shape::Cuboid {
+                    half: Vec3::new(1.0, 1.0, 0.001),
+                },
+                mirror,
+                0,
+            ),
+            // The ray leaves the mirror along +x or −x; a sheet on each side, 4 away.
+            inst(
+                Shape::Cuboid {
+                    half: Vec3::new(0.001, 3.0, 3.0),
+                },
+                Affine3A::from_translation(Vec3::new(4.001, 0.0, -5.0)),
+                1,
+            ),
+            inst(
+                Shape::Cuboid {
+                    half: Vec3::new(0.001, 3.0, 3.0),
+                },
+                Affine3A::from_translation(Vec3::new(-4.001, 0.0, -5.0)),
+                1,
+            ),
+        ],
+        environment: render::Environment {
+            fog: render::FogKind::Haze,
+            fog_color: fog,
+            fog_visibility: 20.0,
+            ..render::Environment::default()
+        },
+        ..SceneDesc::default()
+    };
+    let cam = ortho(Vec3::ZERO, Vec3::NEG_Z, 1e-3);
+    let t = trace_pixel(&build(desc), &cam, &settings(1, 1), 0, 0).unwrap();
+    let tree = &t.samples[0];
+    assert_eq!(tree.len(), 2, "{tree:#?}");
+    let hit_t = tree[1].hit.as_ref().expect("a red sheet").t;
+    assert!((hit_t - 4.0).abs() < 1e-2, "{hit_t}");
+    let fr = (20.0 - hit_t) / 20.0;
+    let c_r = fr * Vec3::X + (1.0 - fr) * fog;
+    close_v(tree[1].color, c_r, 1e-5);
+    let f0 = (20.0 - tree[0].hit.as_ref().unwrap().t) / 20.0;
+    close_v(t.color, f0 * c_r + (1.0 - f0) * fog, 1e-5);
+    assert!((f0 - 0.75).abs() < 1e-3 && (fr - 0.8).abs() < 1e-3);
+}
