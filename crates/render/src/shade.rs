@@ -33,11 +33,14 @@ pub enum Shading {
 }
 
 impl Shading {
-    /// Whether transparent surfaces are composited over what lies behind them. The
-    /// diagnostic views (normal, depth) show the first surface only, which is what they are
-    /// for.
+    /// Whether transparent surfaces show what lies behind them (composited, or for
+    /// `Raytrace` refracted). The diagnostic views (normal, depth) show the first surface
+    /// only, which is what they are for.
     pub fn composites(self) -> bool {
-        matches!(self, Shading::Flat | Shading::Ambient | Shading::Phong)
+        matches!(
+            self,
+            Shading::Flat | Shading::Ambient | Shading::Phong | Shading::Raytrace
+        )
     }
 
     /// Whether fog (§4.4) applies: to lit colours, as OpenGL fogs every lit fragment.
@@ -184,7 +187,7 @@ impl<'a> ShadeContext<'a> {
     /// Shades one surface hit at ray parameter `t` (the ray's direction is unit length).
     pub fn shade(&self, it: &Interaction, ray: &Ray, t: f32) -> SurfaceColor {
         let kd = Vec3::new(it.color[0], it.color[1], it.color[2]);
-        let transparency = if self.model.composites() || self.model == Shading::Raytrace {
+        let transparency = if self.model.composites() {
             saturate1(it.color[3])
         } else {
             0.0
@@ -202,10 +205,10 @@ impl<'a> ShadeContext<'a> {
             Shading::Ambient => {
                 saturate(material.emissive + material.ambient * self.desc.environment.ambient)
             }
-            Shading::Phong | Shading::Raytrace => self.phong(it, ray, material, kd),
+            Shading::Phong | Shading::Raytrace => self.phong(it, ray),
         };
         let color = if self.model.fogs() {
-            self.apply_fog(color, it.p)
+            self.fog_segment(color, it.p, None)
         } else {
             color
         };
@@ -218,35 +221,9 @@ impl<'a> ShadeContext<'a> {
     /// C = Ke + Ka∘A_global + Σ att·spot·[Kd∘I·max(N·L,0) + (N·L>0 ? Ks∘I·max(N·H,0)^(128s) : 0)],
     /// H = normalize(L + V′) with V′ the camera's backward axis (SGI's non-local viewer),
     /// each channel clamped to [0, 1] (§4.12).
-    fn phong(&self, it: &Interaction, ray: &Ray, material: &Material, kd: Vec3) -> Vec3 {
-        let env = &self.desc.environment;
-        let n = self.oriented_normal(it, ray);
-        let v_prime = self.view.backward();
-        let terms = PhongTerms {
-            kd,
-            ks: material.specular,
-            specular: material.specular != Vec3::ZERO,
-            exponent: 128.0 * saturate1(material.shininess),
-            attenuation: env.attenuation,
-            v_prime,
-            camera_view: true,
-        };
-        let mut c = material.emissive + material.ambient * env.ambient;
-        if let Some(light) = &self.headlight {
-            if let Some(l) = terms.light(light, it.p, n) {
-                c += l.color;
-            }
-        }
-        let set = self
-            .desc
-            .instances
-            .get(it.instance as usize)
-            .and_then(|inst| self.light_sets.get(inst.lights.0 as usize));
-        for light in set.into_iter().flatten() {
-            if let Some(l) = terms.light(light, it.p, n) {
-                c += l.color;
-            }
-        }
+    fn phong(&self, it: &Interaction, ray: &Ray) -> Vec3 {
+        let mut c = self.local_base(it);
+        self.light_terms(it, ray, false, |_, light| c += light.color);
         saturate(c)
     }
 
@@ -314,8 +291,9 @@ impl<'a> ShadeContext<'a> {
         }
     }
 
-    /// Fog over a ray segment: primary rays by the hit's eye-space depth (as
-    /// [`ShadeContext::shade`]), secondary rays by the segment's length `distance`.
+    /// C = f·C + (1 − f)·fog colour (§4.4) over a ray segment ending at `p`: camera rays by
+    /// the hit's eye-space depth |z_eye| (`secondary` = `None`), other rays by the segment's
+    /// length.
     pub fn fog_segment(&self, color: Vec3, p: Vec3, secondary: Option<f32>) -> Vec3 {
         let Some(fog) = self.fog else {
             return color;
@@ -328,15 +306,6 @@ impl<'a> ShadeContext<'a> {
         f * color + (1.0 - f) * fog.color
     }
 
-    /// C = f·C + (1 − f)·fog colour, with f from the eye-space depth |z_eye| (§4.4).
-    fn apply_fog(&self, color: Vec3, p: Vec3) -> Vec3 {
-        let Some(fog) = self.fog else {
-            return color;
-        };
-        let z = self.view.view_depth(p).abs();
-        let f = fog_factor(fog.kind, z, fog.visibility);
-        f * color + (1.0 - f) * fog.color
-    }
 }
 
 /// A light as one frame sees it: directional lights are the same at every point, so their
@@ -398,12 +367,8 @@ impl PhongTerms {
     #[inline(always)]
     fn light(&self, frame_light: &FrameLight, p: Vec3, n: Vec3) -> Option<LightSample> {
         let light = &frame_light.light;
-        let fixed = if self.camera_view {
-            frame_light.fixed
-        } else {
-            frame_light.fixed.map(|(l, _)| (l, Vec3::ZERO))
-        };
-        let (l, h, att, spot, distance) = match (fixed, light.kind) {
+        let (l, h, att, spot, distance) = match (frame_light.fixed, light.kind) {
+            // The precomputed H assumes the camera's viewer direction.
             (Some((l, h)), _) => (l, self.camera_view.then_some(h), 1.0, 1.0, f32::INFINITY),
             (None, LightKind::Directional { direction }) => (
                 -direction.normalize_or_zero(),
