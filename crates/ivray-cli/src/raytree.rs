@@ -47,6 +47,12 @@ pub fn format(
         "rays: {} primary, {} shadow, {} reflected, {} transmitted",
         c.primary, c.shadow, c.reflected, c.transmitted
     );
+    if traced.samples.is_empty() {
+        let _ = writeln!(
+            out,
+            "outside the camera's cropped viewport: no rays are traced"
+        );
+    }
     for (s, tree) in traced.samples.iter().enumerate() {
         let _ = writeln!(out, "sample {s}");
         for (i, r) in tree.iter().enumerate() {

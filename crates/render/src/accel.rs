@@ -173,6 +173,17 @@ enum Fast {
 /// one by about this fraction of its size, far below a pixel and near f32 rounding.
 const SIMILAR_EPS: f32 = 1e-6;
 
+/// Whether any surface of `desc` can have a transparency above 0.
+fn has_transparency(desc: &SceneDesc) -> bool {
+    desc.materials
+        .iter()
+        .any(|m| m.transparency > 0.0 || m.part_colors.iter().any(|c| c[3] > 0.0))
+        || desc
+            .meshes
+            .iter()
+            .any(|m| !m.corner_colors.is_empty() && m.colors.iter().any(|c| c[3] > 0.0))
+}
+
 /// The world-space form of analytic shape `a` under `m`, where there is one.
 fn fast_form(a: &Analytic, m: &Affine3A) -> Fast {
     let c = [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis].map(Vec3::from);
@@ -279,6 +290,8 @@ pub struct Scene {
     stats: SceneStats,
     /// Union of the instances' object boxes' transformed corners.
     bounds: Aabb,
+    /// Some surface can have a transparency above 0 ([`Scene::has_transparency`]).
+    transparent: bool,
     /// The CPU has AVX: mesh traversal uses the 256-bit node test.
     #[cfg(target_arch = "x86_64")]
     avx: bool,
@@ -661,8 +674,10 @@ impl Scene {
             + placed.len() * (std::mem::size_of::<Placed>() + 4)
             + world_normal_from_object.len() * std::mem::size_of::<Mat3A>();
 
+        let transparent = has_transparency(&desc);
         Ok(Scene {
             desc,
+            transparent,
             top,
             placed,
             slot,
@@ -674,6 +689,13 @@ impl Scene {
             #[cfg(target_arch = "x86_64")]
             avx: std::is_x86_feature_detected!("avx"),
         })
+    }
+
+    /// Whether any surface can have a transparency above 0 (a material's, a part colour's or
+    /// a mesh corner colour's): shadow rays then look at what they cross instead of stopping
+    /// at the first hit.
+    pub fn has_transparency(&self) -> bool {
+        self.transparent
     }
 
     /// Chooses the 8-wide node test: with `true` (the default) 256-bit AVX where the CPU has

@@ -161,7 +161,9 @@ impl FrameJob<'_> {
                 for y in by..(by + side).min(tile.y0 + tile.h) {
                     for x in bx..(bx + side).min(tile.x0 + tile.w) {
                         let idx = ((y - tile.y0) * tile.w + (x - tile.x0)) as usize;
-                        if let Some(c) = self.outside_viewport(x, y) {
+                        if let Some(c) =
+                            outside_viewport(&self.view, self.settings.background, x, y)
+                        {
                             if let Some(px) = buf.color.get_mut(idx) {
                                 *px = c.to_array();
                             }
@@ -230,22 +232,6 @@ impl FrameJob<'_> {
         buf
     }
 
-    /// The colour of pixel `(x, y)` when it lies outside a cropped viewport (the frame, or the
-    /// background), `None` inside the view.
-    fn outside_viewport(&self, x: u32, y: u32) -> Option<Vec3> {
-        let frame = self.view.frame()?;
-        let viewport = self.view.viewport();
-        if viewport.contains(x, y) {
-            return None;
-        }
-        let grey = Vec3::splat(CropFrame::GREY);
-        Some(match frame {
-            CropFrame::Fill => grey,
-            CropFrame::Line if viewport.on_ring(x, y) => grey,
-            _ => self.settings.background,
-        })
-    }
-
     /// Writes pixel `idx`'s AOVs from the first hit of its centre ray (a miss leaves the
     /// values the buffers start with).
     fn set_aovs(&self, buf: &mut TileBuffer, idx: usize, ray: &Ray, first: Option<&FirstHit>) {
@@ -265,6 +251,27 @@ impl FrameJob<'_> {
             *a = [f.it.color[0], f.it.color[1], f.it.color[2]];
         }
     }
+}
+
+/// The colour of pixel `(x, y)` when it lies outside a cropped viewport of `view` (the frame,
+/// or the background), `None` inside the view: such pixels trace no rays.
+pub(crate) fn outside_viewport(
+    view: &RayGenerator,
+    background: Vec3,
+    x: u32,
+    y: u32,
+) -> Option<Vec3> {
+    let frame = view.frame()?;
+    let viewport = view.viewport();
+    if viewport.contains(x, y) {
+        return None;
+    }
+    let grey = Vec3::splat(CropFrame::GREY);
+    Some(match frame {
+        CropFrame::Fill => grey,
+        CropFrame::Line if viewport.on_ring(x, y) => grey,
+        _ => background,
+    })
 }
 
 /// The side of the square blocks of pixels whose samples are traced as one bundle: enough

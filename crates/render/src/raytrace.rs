@@ -15,8 +15,9 @@
 //! direction. A ray of depth d spawns children only while d + 1 ≤ `max_depth`, and only when
 //! its accumulated weight (the product of k_r and τ along the path, largest channel) stays at
 //! or above `min_weight`. On total internal reflection one mirror ray carries both shares, with
-//! weight k_r + τ (the two rays would be the same ray). Rays leave surfaces from origins offset by the hit point's rounding
-//! error bound ([`Interaction::spawn`]), never by a fixed epsilon.
+//! weight k_r + τ (the two rays would be the same ray). Rays leave surfaces from origins
+//! offset by the hit point's rounding error bound ([`Interaction::spawn`]), never by a fixed
+//! epsilon.
 //!
 //! Camera rays and their shadow rays are traced in bundles ([`Tracer::block`]): the shadow
 //! rays of a block's samples toward one light are coherent, so they share the tree walks as
@@ -28,10 +29,10 @@ use glam::Vec3;
 use crate::accel::{Beam, Filter, Scene};
 use crate::camera::RayGenerator;
 use crate::film::{RenderError, RenderSettings};
-use crate::integrator::{next_t_min, BEAM_MIN_RAYS};
+use crate::integrator::{next_t_min, outside_viewport, BEAM_MIN_RAYS};
 use crate::ray::{Hit, Interaction, Ray};
 use crate::sampler::Sampler;
-use crate::scene::{Camera, SceneDesc};
+use crate::scene::Camera;
 use crate::shade::{saturate, saturate1, LightSample, ShadeContext};
 
 /// Most surfaces a shadow ray is continued through (transparent ones); a ray that still
@@ -127,8 +128,8 @@ pub struct TreeRay {
     pub color: Vec3,
 }
 
-/// The ray trees of one pixel: one per sample, in sample order, and the pixel's colour (the
-/// mean of the samples, as the frame has it).
+/// The ray trees of one pixel: one per sample, in sample order (none outside a cropped
+/// viewport), and the pixel's colour (the mean of the samples, as the frame has it).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PixelTrace {
     pub samples: Vec<Vec<TreeRay>>,
@@ -154,13 +155,10 @@ struct LightTerm {
     /// in every set): shadow rays are bundled per light.
     key: u32,
     sample: LightSample,
-    ray: Ray,
-    t_max: f32,
-    /// The instances it tests (not the one it leaves, when it cannot meet it again).
-    filter: Filter,
-    /// False when the light is behind the surface as the ray sees it
+    /// The shadow ray, its t_max and the instances it tests ([`Tracer::shadow_ray`]);
+    /// `None` when the light is behind the surface as the ray sees it
     /// ([`lit_from_behind`]): no shadow ray, S = 0.
-    traced: bool,
+    shadow: Option<(Ray, f32, Filter)>,
     transmittance: f32,
 }
 
@@ -184,17 +182,6 @@ pub(crate) struct Tracer<'a> {
     /// Some surface may be transparent: shadow rays must look at what they cross instead of
     /// stopping at the first hit.
     transparent: bool,
-}
-
-/// Whether any surface of `desc` can have a transparency above 0.
-fn has_transparency(desc: &SceneDesc) -> bool {
-    desc.materials
-        .iter()
-        .any(|m| m.transparency > 0.0 || m.part_colors.iter().any(|c| c[3] > 0.0))
-        || desc
-            .meshes
-            .iter()
-            .any(|m| !m.corner_colors.is_empty() && m.colors.iter().any(|c| c[3] > 0.0))
 }
 
 /// Whether the light of `sample` lies on the other side of the surface than the one `ray`
@@ -256,11 +243,10 @@ impl<'a> Tracer<'a> {
             } else {
                 settings.min_weight
             },
-            transparent: has_transparency(scene.desc()),
+            transparent: scene.has_transparency(),
         }
     }
 
-    /// The shadow ray toward `light` from the hit, and its t range's upper end.
     /// The shadow ray toward `light` from the hit, its t range's upper end, and the
     /// instances it tests ([`Scene::leaves_convex`]).
     fn shadow_ray(&self, it: &Interaction, light: &LightSample) -> (Ray, f32, Filter) {
@@ -546,16 +532,14 @@ impl<'a> Tracer<'a> {
                 .map_or(0, |inst| inst.lights.0);
             let lights = &mut scratch.lights;
             self.ctx.light_terms(&it, ray, false, |light, sample| {
-                let behind = lit_from_behind(&it, ray, &sample);
-                let (sray, t_max, filter) = self.shadow_ray(&it, &sample);
+                // A light behind the surface gets S = 0 and no shadow ray.
+                let shadow =
+                    (!lit_from_behind(&it, ray, &sample)).then(|| self.shadow_ray(&it, &sample));
                 lights.push(LightTerm {
                     key: light_key(set, light),
                     sample,
-                    ray: sray,
-                    t_max,
-                    filter,
-                    traced: !behind,
-                    transmittance: if behind { 0.0 } else { 1.0 },
+                    transmittance: if shadow.is_some() { 1.0 } else { 0.0 },
+                    shadow,
                 });
             });
             scratch.pending.push(Some(Pending {
@@ -612,7 +596,7 @@ impl<'a> Tracer<'a> {
             lights
                 .iter()
                 .enumerate()
-                .filter(|(_, l)| l.traced)
+                .filter(|(_, l)| l.shadow.is_some())
                 .map(|(k, l)| (u64::from(l.key) << 32) | k as u64),
         );
         order.sort_unstable();
@@ -627,9 +611,10 @@ impl<'a> Tracer<'a> {
             shadow_beam.clear();
             let mut far = 0.0f32;
             for &k in group {
-                if let Some(l) = lights.get(k as u32 as usize) {
-                    shadow_beam.push(l.ray);
-                    far = far.max(l.t_max);
+                if let Some((ray, t_max, _)) = lights.get(k as u32 as usize).and_then(|l| l.shadow)
+                {
+                    shadow_beam.push(ray);
+                    far = far.max(t_max);
                 }
             }
             // Toward a point light no query passes t = 1: leaves beyond it are not gathered.
@@ -641,11 +626,13 @@ impl<'a> Tracer<'a> {
                 let Some(l) = lights.get_mut(k as u32 as usize) else {
                     continue;
                 };
-                let (ray, filter) = (l.ray, l.filter);
+                let Some((ray, t_max, filter)) = l.shadow else {
+                    continue;
+                };
                 let beam = &*shadow_beam;
                 (l.transmittance, _) = self.transmittance_with(
                     &ray,
-                    l.t_max,
+                    t_max,
                     filter,
                     counts,
                     false,
@@ -683,6 +670,14 @@ pub fn trace_pixel(
     }
     let sampler = Sampler::new(settings.sampler, settings.spp, settings.seed)?;
     settings.check_depth()?;
+    if let Some(color) = outside_viewport(&view, settings.background, x, y) {
+        // Outside a cropped viewport the frame traces no rays either.
+        return Ok(PixelTrace {
+            samples: Vec::new(),
+            color,
+            counts: RayCounts::default(),
+        });
+    }
     // The recursion runs on a thread with the stack the render's workers get.
     std::thread::scope(|scope| {
         std::thread::Builder::new()
@@ -734,9 +729,6 @@ fn trace_samples(
             Some(&mut tree),
             None,
         );
-        if let Some(first) = tree.first_mut() {
-            first.color = c;
-        }
         sum += c;
         samples.push(tree);
     }

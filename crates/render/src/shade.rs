@@ -305,7 +305,6 @@ impl<'a> ShadeContext<'a> {
         let f = fog_factor(fog.kind, z, fog.visibility);
         f * color + (1.0 - f) * fog.color
     }
-
 }
 
 /// A light as one frame sees it: directional lights are the same at every point, so their

@@ -954,3 +954,23 @@ fn fog_applies_to_every_segment() {
     close_v(t.color, f0 * c_r + (1.0 - f0) * fog, 1e-5);
     assert!((f0 - 0.75).abs() < 1e-3 && (fr - 0.8).abs() < 1e-3);
 }
+
+#[test]
+fn outside_a_cropped_viewport_the_tree_is_empty_and_the_colour_the_frames() {
+    // A 2:1 camera cropped into an 8×8 image (CROP_VIEWPORT_FILL_FRAME): rows 0–1 and 6–7
+    // are SGI's frame grey and trace nothing; the tree says the same.
+    let cam = Camera {
+        mapping: render::ViewportMapping::Crop(render::CropFrame::Fill),
+        aspect_ratio: 2.0,
+        ..mixed_camera()
+    };
+    let scene = mixed_scene();
+    let s = settings(8, 8);
+    let f = render(&scene, &cam, &s, &no_progress).unwrap();
+    for (x, y) in [(0, 0), (5, 7), (3, 4)] {
+        let t = trace_pixel(&scene, &cam, &s, x, y).unwrap();
+        assert_eq!(f.pixel(x, y), Some(t.color.to_array()), "pixel {x},{y}");
+        assert_eq!(t.samples.is_empty(), y != 4, "pixel {x},{y}");
+    }
+    assert_eq!(f.pixel(0, 0), Some([render::CropFrame::GREY; 3]));
+}
