@@ -222,11 +222,8 @@ fn fast_form(a: &Analytic, m: &Affine3A) -> Fast {
     }
 }
 
-/// No instance is skipped (see [`Scene::leaves_convex`]).
-pub(crate) const NO_SKIP: u32 = u32::MAX;
-
-/// Which instances a query tests: all but the one a ray leaves, when it cannot meet it
-/// again ([`Scene::leaves_convex`]).
+/// Which instances a query tests: all, or all but the one a ray leaves when it cannot meet
+/// it again ([`Scene::leaves_convex`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct Filter {
     skip: u32,
@@ -234,12 +231,7 @@ pub(crate) struct Filter {
 
 impl Filter {
     /// Every instance.
-    pub const ALL: Filter = Filter { skip: NO_SKIP };
-
-    /// Every instance but `skip` ([`NO_SKIP`]: none).
-    pub fn leaving(skip: u32) -> Filter {
-        Filter { skip }
-    }
+    pub const ALL: Filter = Filter { skip: u32::MAX };
 
     #[inline(always)]
     fn rejects(&self, p: &Placed) -> bool {
@@ -1056,15 +1048,15 @@ impl Scene {
         hit
     }
 
-    /// The instance a ray leaving `it` along `dir` may skip ([`Scene::intersect_from`]): the
-    /// surface's own when it is a closed convex solid and the ray leaves it outward (the
-    /// geometric normal of analytic shapes is outward), else [`NO_SKIP`]. Exact, and it
+    /// The instances a ray leaving `it` along `dir` must test ([`Scene::intersect_from`]):
+    /// all but the surface's own when it is a closed convex solid and the ray leaves it
+    /// outward (the geometric normal of analytic shapes is outward), else all. Exact, and it
     /// spares the shadow and mirror rays of convex shapes one test each.
     #[inline]
-    pub(crate) fn leaves_convex(&self, it: &Interaction, dir: Vec3) -> u32 {
+    pub(crate) fn leaves_convex(&self, it: &Interaction, dir: Vec3) -> Filter {
         match self.placed_of(it.instance) {
-            Some(p) if p.convex && dir.dot(it.n_geom) > 0.0 => it.instance,
-            _ => NO_SKIP,
+            Some(p) if p.convex && dir.dot(it.n_geom) > 0.0 => Filter { skip: it.instance },
+            _ => Filter::ALL,
         }
     }
 
@@ -1075,9 +1067,9 @@ impl Scene {
         self.occluded_from(ray, t_min, t_max, Filter::ALL)
     }
 
-    /// [`Scene::intersect_no_uv`] for a ray that leaves instance `skip` (or [`NO_SKIP`]):
-    /// that instance is not tested. Only for a convex instance that the ray leaves outward
-    /// ([`Scene::leaves_convex`]), which the ray cannot meet again.
+    /// [`Scene::intersect_no_uv`] testing only the instances `filter` admits (from
+    /// [`Scene::leaves_convex`]: not a convex instance the ray leaves outward, which it cannot
+    /// meet again).
     #[inline]
     pub(crate) fn intersect_from(
         &self,
@@ -1089,7 +1081,8 @@ impl Scene {
         self.closest::<false>(ray, t_min, t_max, filter)
     }
 
-    /// [`Scene::occluded`] skipping instance `skip`, as for [`Scene::intersect_from`].
+    /// [`Scene::occluded`] testing only the instances `filter` admits, as for
+    /// [`Scene::intersect_from`].
     #[inline]
     pub(crate) fn occluded_from(&self, ray: &Ray, t_min: f32, t_max: f32, filter: Filter) -> bool {
         if !valid(ray) {
@@ -2116,19 +2109,14 @@ mod tests {
                 .expect("hit from above");
             let it = s.interaction(&ray, &hit);
             let out = s.leaves_convex(&it, Vec3::Y);
-            assert_eq!(out == it.instance, convex, "{shape:?}");
+            assert_eq!(out != Filter::ALL, convex, "{shape:?}");
             // Going back in never skips.
-            assert_eq!(s.leaves_convex(&it, Vec3::NEG_Y), NO_SKIP);
+            assert_eq!(s.leaves_convex(&it, Vec3::NEG_Y), Filter::ALL);
             if convex {
                 assert!(s
-                    .intersect_from(&it.spawn(Vec3::Y), 0.0, f32::INFINITY, Filter::leaving(out))
+                    .intersect_from(&it.spawn(Vec3::Y), 0.0, f32::INFINITY, out)
                     .is_none());
-                assert!(!s.occluded_from(
-                    &it.spawn(Vec3::Y),
-                    0.0,
-                    f32::INFINITY,
-                    Filter::leaving(out)
-                ));
+                assert!(!s.occluded_from(&it.spawn(Vec3::Y), 0.0, f32::INFINITY, out));
             }
         }
     }

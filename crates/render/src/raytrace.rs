@@ -255,11 +255,7 @@ impl<'a> Tracer<'a> {
             Some(pos) => (it.spawn_to(pos), 1.0),
             None => (it.spawn(light.to_light), f32::INFINITY),
         };
-        (
-            ray,
-            t_max,
-            Filter::leaving(self.scene.leaves_convex(it, ray.dir)),
-        )
+        (ray, t_max, self.scene.leaves_convex(it, ray.dir))
     }
 
     /// The transmittance along a shadow ray that tests the instances `leaving` admits,
@@ -462,7 +458,7 @@ impl<'a> Tracer<'a> {
             let mirror_share = if tir { kr + Vec3::splat(tau) } else { kr };
             let mut child = |dir: Vec3, kind: RayKind, w: Vec3| {
                 let r = it.spawn(dir);
-                let leaving = Filter::leaving(self.scene.leaves_convex(it, r.dir));
+                let leaving = self.scene.leaves_convex(it, r.dir);
                 let tree = tree.as_deref_mut();
                 self.radiance(&r, leaving, kind, child_depth, w, counts, tree, node)
             };
