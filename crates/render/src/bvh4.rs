@@ -347,10 +347,10 @@ impl BeamRay {
 
 impl<const Q: usize> WideBvh<Q> {
     /// Every leaf that [`WideBvh::traverse`] could visit for some ray of the bundle (with any
-    /// `t_min ≥ 0` and `t_max` up to the bundle's far end), appended to `out` as `(lower bound of the entry distance,
-    /// first item, items)` in no particular order. Returns false, with an unspecified part of
-    /// them appended, when there would be more than `cap` (the caller then falls back to
-    /// single rays).
+    /// `t_min ≥ 0` and `t_max` up to the bundle's far end), appended to `out` as `(lower
+    /// bound of the entry distance, first item, items)` in no particular order. Returns
+    /// false, with an unspecified part of them appended, when there would be more than `cap`
+    /// (the caller then falls back to single rays).
     ///
     /// With `AVX`, only call it from code compiled with AVX (as for `traverse`).
     #[inline(always)]

@@ -72,11 +72,7 @@ pub(crate) fn gamma(n: u32) -> f32 {
 /// γ(3)·(|M|·|p| + |t|) + (1 + γ(3))·|M|·p_err (pbrt-v4 §6.8.6).
 #[inline]
 pub(crate) fn transformed_error(m: &glam::Affine3A, p: Vec3, p_err: Vec3) -> Vec3 {
-    let abs = glam::Mat3A::from_cols(
-        m.matrix3.x_axis.abs(),
-        m.matrix3.y_axis.abs(),
-        m.matrix3.z_axis.abs(),
-    );
+    let abs = abs_linear(m);
     gamma(3) * (abs * p.abs() + Vec3::from(m.translation).abs()) + (1.0 + gamma(3)) * (abs * p_err)
 }
 
@@ -89,9 +85,14 @@ pub(crate) fn inverse_mapping_error(
     object_from_world: &glam::Affine3A,
     p: Vec3,
 ) -> Vec3 {
-    let e_obj = transformed_error(object_from_world, p, Vec3::ZERO);
-    let m = &world_from_object.matrix3;
-    glam::Mat3A::from_cols(m.x_axis.abs(), m.y_axis.abs(), m.z_axis.abs()) * e_obj
+    abs_linear(world_from_object) * transformed_error(object_from_world, p, Vec3::ZERO)
+}
+
+/// |M| element by element, of the linear part of `m`.
+#[inline]
+fn abs_linear(m: &glam::Affine3A) -> glam::Mat3A {
+    let c = &m.matrix3;
+    glam::Mat3A::from_cols(c.x_axis.abs(), c.y_axis.abs(), c.z_axis.abs())
 }
 
 impl Interaction {
@@ -102,8 +103,8 @@ impl Interaction {
     /// scales with the magnitudes involved, so the same holds at scene scales 1e-4 and 1e4.
     pub fn offset_origin(&self, dir: Vec3) -> Vec3 {
         let n = self.n_geom;
-        // Twice the bound: the object-space tests see the origin again through the inverse
-        // transform, whose own rounding the bound of `p` does not include.
+        // Twice the bound, as a margin: the bounds of the tests' own arithmetic (the inverse
+        // transform, the watertight test's t) are estimates of a few ulps each.
         let d = 2.0 * n.abs().dot(self.p_error);
         let mut offset = d * n;
         if dir.dot(n) < 0.0 {
