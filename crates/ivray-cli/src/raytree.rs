@@ -55,10 +55,17 @@ pub fn format(
     }
     for (s, tree) in traced.samples.iter().enumerate() {
         let _ = writeln!(out, "sample {s}");
+        // Each ray's children, in the order traced (the tree lists parents, not children).
+        let mut children = vec![Vec::new(); tree.len()];
+        let mut roots = Vec::new();
         for (i, r) in tree.iter().enumerate() {
-            if r.parent.is_none() {
-                write_ray(&mut out, tree, i, 1, label);
+            match r.parent.and_then(|p| children.get_mut(p)) {
+                Some(list) => list.push(i),
+                None => roots.push(i),
             }
+        }
+        for i in roots {
+            write_ray(&mut out, tree, &children, i, 1, label);
         }
     }
     out
@@ -67,6 +74,7 @@ pub fn format(
 fn write_ray(
     out: &mut String,
     tree: &[TreeRay],
+    children: &[Vec<usize>],
     i: usize,
     indent: usize,
     label: &dyn Fn(u32) -> String,
@@ -146,10 +154,8 @@ fn write_ray(
                     ""
                 }
             );
-            for (j, child) in tree.iter().enumerate() {
-                if child.parent == Some(i) {
-                    write_ray(out, tree, j, indent + 1, label);
-                }
+            for &j in children.get(i).into_iter().flatten() {
+                write_ray(out, tree, children, j, indent + 1, label);
             }
             let _ = writeln!(out, "{pad}  returns {}", rgb(r.color));
         }
