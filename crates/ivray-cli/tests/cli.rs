@@ -1,62 +1,13 @@
 //! End-to-end tests of the `ivray` binary: `render`, `cat` and `info`, files and stdin, and errors.
 
 use ivray::inventor;
-use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
 
-const BIN: &str = env!("CARGO_BIN_EXE_ivray");
+mod common;
+use common::{ivray, ivray_stdin, stderr, Scratch};
 
 fn lecture() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/lecture.iv")
-}
-
-fn ivray(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().expect("run ivray")
-}
-
-fn ivray_stdin(args: &[&str], input: &[u8]) -> Output {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("run ivray");
-    child
-        .stdin
-        .take()
-        .expect("stdin is piped")
-        .write_all(input)
-        .expect("write stdin");
-    child.wait_with_output().expect("ivray finishes")
-}
-
-/// A scratch folder for one test, removed when the test passes (kept for a look otherwise).
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("ivray-cli-{}-{name}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("create a scratch folder");
-        Scratch(dir)
-    }
-
-    fn join(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 #[test]
@@ -82,7 +33,7 @@ fn cat_reads_stdin_and_writes_a_file() {
     assert!(from_stdin.status.success(), "{}", stderr(&from_stdin));
     assert_eq!(from_stdin.stdout, from_file.stdout);
 
-    let scratch = Scratch::new("cat");
+    let scratch = Scratch::new("cli", "cat");
     let out_path = scratch.join("out.iv");
     let out_arg = out_path.to_str().expect("utf-8 path");
     let to_file = ivray_stdin(&["cat", "-", "-o", out_arg], &bytes);
@@ -157,7 +108,7 @@ fn info_json_on_a_binary_sample() {
 
 #[test]
 fn a_broken_file_fails_with_its_location_and_a_caret() {
-    let scratch = Scratch::new("broken");
+    let scratch = Scratch::new("cli", "broken");
     let path = scratch.join("broken.iv");
     std::fs::write(
         &path,
@@ -203,7 +154,7 @@ fn a_missing_file_fails() {
 
 #[test]
 fn render_writes_a_png_of_the_asked_size() {
-    let dir = Scratch::new("render-png");
+    let dir = Scratch::new("cli", "render-png");
     let out = dir.join("lecture.png");
     let o = ivray(&[
         "render",
@@ -304,7 +255,7 @@ fn short_polygons_flag_chooses_sgi_or_coin_reading() {
         Material { diffuseColor 1 0 0 }
         IndexedFaceSet { coordIndex [ -1, -1, 0, 1, 2, 3, -1 ] }
         Translation { translation 100 0 0 } Sphere {}";
-    let dir = Scratch::new("short-polygons");
+    let dir = Scratch::new("cli", "short-polygons");
     let run = |rule: &str| {
         let out = dir.join(&format!("{rule}.ppm"));
         let o = ivray_stdin(

@@ -4,11 +4,11 @@
 //! Most tests use `examples/raytrace.iv` (a mirror, a glass ball, a glass cube, an opaque cone
 //! and a gold sphere) at 32×24 pixels, where pixel 10,10 sees the glass ball.
 
-use std::io::Write;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::path::Path;
+use std::process::{Command, Output};
 
-const BIN: &str = env!("CARGO_BIN_EXE_ivray");
+mod common;
+use common::{ivray, ivray_stdin, stderr, Scratch, BIN};
 
 /// The glass ball's pixel at 32×24: its tree refracts through the ball, meets the ball's back
 /// side, and reaches the mirror (a `Cube`) and the floor.
@@ -20,10 +20,6 @@ fn example() -> String {
     path.to_str().expect("utf-8 path").to_string()
 }
 
-fn ivray(args: &[&str]) -> Output {
-    Command::new(BIN).args(args).output().expect("run ivray")
-}
-
 fn ivray_in(dir: &Path, args: &[&str]) -> Output {
     Command::new(BIN)
         .args(args)
@@ -32,65 +28,8 @@ fn ivray_in(dir: &Path, args: &[&str]) -> Output {
         .expect("run ivray")
 }
 
-fn ivray_stdin(args: &[&str], input: &[u8]) -> Output {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("run ivray");
-    child
-        .stdin
-        .take()
-        .expect("stdin is piped")
-        .write_all(input)
-        .expect("write stdin");
-    child.wait_with_output().expect("ivray finishes")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
 fn stdout(o: &Output) -> String {
     String::from_utf8(o.stdout.clone()).expect("UTF-8 text on stdout")
-}
-
-/// A scratch folder for one test, removed when the test passes (kept for a look otherwise).
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Scratch {
-        let dir = std::env::temp_dir().join(format!("ivray-rt-{}-{name}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("create a scratch folder");
-        Scratch(dir)
-    }
-
-    fn join(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-
-    fn entries(&self) -> Vec<String> {
-        std::fs::read_dir(&self.0)
-            .expect("list the scratch folder")
-            .map(|e| {
-                e.expect("a folder entry")
-                    .file_name()
-                    .to_string_lossy()
-                    .into_owned()
-            })
-            .collect()
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        if !std::thread::panicking() {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
-    }
 }
 
 /// Renders `scene` at 32×24 as a PNG on stdout with the extra arguments.
@@ -591,7 +530,7 @@ fn min_weight_prunes_light_rays_from_the_tree() {
 
 #[test]
 fn pixel_without_output_prints_the_tree_and_writes_no_file() {
-    let dir = Scratch::new("pixel-only");
+    let dir = Scratch::new("rt", "pixel-only");
     // --stats is printed after a render; without -o there is none.
     let o = ivray_in(
         &dir.0,
@@ -631,7 +570,7 @@ fn pixel_without_output_prints_the_tree_and_writes_no_file() {
 
 #[test]
 fn pixel_with_output_also_renders_and_the_tree_colour_is_that_pixel() {
-    let dir = Scratch::new("pixel-and-image");
+    let dir = Scratch::new("rt", "pixel-and-image");
     let scene = example();
     let image = dir.join("rt.ppm");
     let common = [
