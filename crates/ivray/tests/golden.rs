@@ -26,7 +26,7 @@
 //!   x = (2(i + ½)/65 − 1)·0.414214 per unit of depth.
 
 mod common;
-use common::{compare, read_png, write_png};
+use common::{blessing, compare, read_png, stale_references, write_png};
 use ivray::{prepare, PrepareOptions};
 use render::{Frame, RenderSettings, SamplerKind, Shading};
 use std::fmt::Write as _;
@@ -727,7 +727,7 @@ fn save_failure(case: &Case, rgb: &[u8], reference: Option<&[u8]>) -> String {
 
 #[test]
 fn golden_images() {
-    let bless = std::env::var_os("IVRAY_BLESS").is_some_and(|v| v == "1");
+    let bless = blessing();
     let cases = cases();
     let dir = golden_dir();
     if bless {
@@ -778,21 +778,12 @@ fn golden_images() {
 /// file behind that nothing checks.
 #[test]
 fn no_stale_references() {
-    if std::env::var_os("IVRAY_BLESS").is_some_and(|v| v == "1") {
+    if blessing() {
         // Blessing runs beside this test and may still be writing the folder.
         return;
     }
     let names: Vec<String> = cases().iter().map(|c| format!("{}.png", c.name)).collect();
-    let dir = golden_dir();
-    let entries = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e} (run with IVRAY_BLESS=1 first)", dir.display()));
-    let mut stale = Vec::new();
-    for entry in entries.flatten() {
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if name.ends_with(".png") && !names.contains(&name) {
-            stale.push(name);
-        }
-    }
+    let stale = stale_references(&golden_dir(), &names);
     assert!(stale.is_empty(), "references without a case: {stale:?}");
 }
 

@@ -46,7 +46,7 @@
 //!   on the lit side of the wall it sits on.
 
 mod common;
-use common::{compare, read_png, write_png};
+use common::{blessing, compare, read_png, stale_references, write_png};
 use ivray::render::{self, Frame, RayCounts, RenderSettings, SamplerKind, Shading};
 use ivray::PrepareOptions;
 use std::path::{Path, PathBuf};
@@ -326,10 +326,6 @@ fn output_dir() -> PathBuf {
     Path::new(env!("CARGO_TARGET_TMPDIR")).join("raytrace-golden")
 }
 
-fn bless() -> bool {
-    std::env::var_os("IVRAY_BLESS").is_some_and(|v| v == "1")
-}
-
 fn prepare_case(case: &Case) -> ivray::Prepared {
     let aspect = case.width as f32 / case.height as f32;
     let mut opts = PrepareOptions::default();
@@ -554,7 +550,7 @@ fn run(name: &str) {
 
     let dir = golden_dir();
     let path = dir.join(format!("{name}.png"));
-    if bless() {
+    if blessing() {
         std::fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
         write_png(&path, w, h, &rt8);
         return;
@@ -630,20 +626,11 @@ fn every_case_has_a_test() {
 /// file behind that nothing checks.
 #[test]
 fn no_stale_references() {
-    if bless() {
+    if blessing() {
         // Blessing runs beside this test and may still be writing the folder.
         return;
     }
     let names: Vec<String> = cases().iter().map(|c| format!("{}.png", c.name)).collect();
-    let dir = golden_dir();
-    let entries = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e} (run with IVRAY_BLESS=1 first)", dir.display()));
-    let mut stale = Vec::new();
-    for entry in entries.flatten() {
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if name.ends_with(".png") && !names.contains(&name) {
-            stale.push(name);
-        }
-    }
+    let stale = stale_references(&golden_dir(), &names);
     assert!(stale.is_empty(), "references without a case: {stale:?}");
 }

@@ -4,6 +4,23 @@
 
 use std::path::Path;
 
+/// `IVRAY_BLESS=1`: rewrite the reference images instead of comparing against them.
+pub fn blessing() -> bool {
+    std::env::var_os("IVRAY_BLESS").is_some_and(|v| v == "1")
+}
+
+/// The `.png` files in `dir` that are none of `names`: references no case checks. Panics
+/// when `dir` cannot be read.
+pub fn stale_references(dir: &Path, names: &[String]) -> Vec<String> {
+    let entries = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{}: {e} (run with IVRAY_BLESS=1 first)", dir.display()));
+    entries
+        .flatten()
+        .map(|entry| entry.file_name().to_string_lossy().into_owned())
+        .filter(|name| name.ends_with(".png") && !names.contains(name))
+        .collect()
+}
+
 /// Reads an 8-bit RGB PNG: (width, height, pixels).
 pub fn read_png(path: &Path) -> Result<(u32, u32, Vec<u8>), String> {
     let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
