@@ -258,9 +258,8 @@ impl<'a> Tracer<'a> {
         (ray, t_max, self.scene.leaves_convex(it, ray.dir))
     }
 
-    /// The transmittance along a shadow ray that tests the instances `leaving` admits,
-    /// queried through `any` (whether anything lies in a t range) and `hit` (the closest hit
-    /// past a t_min); with `want_blocker`, also the first surface met (instance, t). In a
+    /// The transmittance along a shadow ray, queried through `any` (whether anything lies in
+    /// a t range) and `hit` (the closest hit in one); with `want_blocker`, also the first surface met (instance, t). In a
     /// scene without transparent surfaces one any-hit query decides; otherwise the surfaces
     /// are walked in order, S_L the product of their τ, until an opaque one.
     ///
@@ -268,27 +267,25 @@ impl<'a> Tracer<'a> {
     /// transparent instances, was tried: on glass.iv it costs 3 % more instructions, since
     /// most shadow rays that are not blocked pay for both.)
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn transmittance_with(
         &self,
         ray: &Ray,
         t_max: f32,
-        leaving: Filter,
         counts: &mut RayCounts,
         want_blocker: bool,
-        mut any: impl FnMut(f32, f32, Filter) -> bool,
-        mut hit: impl FnMut(f32, f32, Filter) -> Option<Hit>,
+        mut any: impl FnMut(f32, f32) -> bool,
+        mut hit: impl FnMut(f32, f32) -> Option<Hit>,
     ) -> (f32, Option<(u32, f32)>) {
         if !self.transparent && !want_blocker {
             counts.shadow += 1;
-            return (if any(0.0, t_max, leaving) { 0.0 } else { 1.0 }, None);
+            return (if any(0.0, t_max) { 0.0 } else { 1.0 }, None);
         }
         let mut s = 1.0f32;
         let mut t_min = 0.0f32;
         let mut first = None;
         for _ in 0..MAX_SHADOW_LAYERS {
             counts.shadow += 1;
-            let Some(h) = hit(t_min, t_max, leaving) else {
+            let Some(h) = hit(t_min, t_max) else {
                 return (s, first);
             };
             first = first.or(Some((h.instance, h.t)));
@@ -314,11 +311,10 @@ impl<'a> Tracer<'a> {
         self.transmittance_with(
             ray,
             t_max,
-            leaving,
             counts,
             want_blocker,
-            |a, b, f| self.scene.occluded_from(ray, a, b, f),
-            |a, b, f| self.scene.intersect_from(ray, a, b, f),
+            |a, b| self.scene.occluded_from(ray, a, b, leaving),
+            |a, b| self.scene.intersect_from(ray, a, b, leaving),
         )
     }
 
@@ -629,11 +625,10 @@ impl<'a> Tracer<'a> {
                 (l.transmittance, _) = self.transmittance_with(
                     &ray,
                     t_max,
-                    filter,
                     counts,
                     false,
-                    |a, b, f| self.scene.occluded_beam::<AVX>(beam, j, a, b, f),
-                    |a, b, f| self.scene.intersect_beam::<AVX>(beam, j, a, b, f),
+                    |a, b| self.scene.occluded_beam::<AVX>(beam, j, a, b, filter),
+                    |a, b| self.scene.intersect_beam::<AVX>(beam, j, a, b, filter),
                 );
             }
             start = end;
