@@ -35,7 +35,7 @@ pub use shade::{
 };
 
 pub use scene::{
-    Camera, Cone, CropFrame, Cylinder, Environment, FogKind, Instance, Light, LightKind,
-    LightSetId, Lighting, Material, MaterialId, Mesh, MeshId, Projection, SceneDesc, Shape,
-    Sidedness, ViewportMapping,
+    Camera, Cone, CropFrame, Cylinder, Environment, FogKind, Instance, Label, Light, LightKind,
+    LightSetId, Lighting, LineSegment, Material, MaterialId, Mesh, MeshId, Overlay, OverlayPoint,
+    OverlayVertex, Projection, SceneDesc, Shape, Sidedness, ViewportMapping,
 };

@@ -278,4 +278,78 @@ pub struct SceneDesc {
     pub environment: Environment,
     /// The viewer's headlight, its direction in camera space; lights every instance.
     pub headlight: Option<Light>,
+    /// Screen-space primitives drawn over the cast image on camera samples only: lines, points
+    /// and labels (see [`Overlay`]).
+    pub overlay: Overlay,
+}
+
+/// Screen-space primitives: GL-style lines and points of pixel width, and text labels. They are
+/// depth-tested against the surface a camera sample sees and drawn on camera samples only (they
+/// are in no BVH, so they cast no shadows and appear in no reflection).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Overlay {
+    /// Line segments in world space.
+    pub lines: Vec<LineSegment>,
+    /// Points in world space.
+    pub points: Vec<OverlayPoint>,
+    /// Anchored screen-space triangles (Text2).
+    pub labels: Vec<Label>,
+}
+
+impl Overlay {
+    /// Nothing to draw.
+    pub fn is_empty(&self) -> bool {
+        self.lines.is_empty() && self.points.is_empty() && self.labels.is_empty()
+    }
+}
+
+/// One end of a line segment or a point, with what GL's per-vertex lighting needs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OverlayVertex {
+    /// World space.
+    pub position: Vec3,
+    /// World-space normal (not necessarily unit length); `None`: unlit, drawn in its diffuse
+    /// colour (SGI turns lighting off for lines and points without normals).
+    pub normal: Option<Vec3>,
+    /// Diffuse colour and transparency `[r, g, b, t]` at this vertex.
+    pub color: [f32; 4],
+}
+
+/// A GL line segment: `width` in pixels (≥ 1 after clamping), colour interpolated between the
+/// ends (per-vertex lighting, as GL's smooth shading).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LineSegment {
+    pub ends: [OverlayVertex; 2],
+    /// Width in pixels.
+    pub width: f32,
+    /// Ambient, specular, emissive and shininess (the diffuse is per vertex).
+    pub material: MaterialId,
+    pub lights: LightSetId,
+    /// World-space distance by which the segment may lie behind the surface it was tessellated
+    /// from and still count as on it (the chord sagitta of an analytic shape's GL tessellation,
+    /// which ivray casts exactly); 0 for edges of meshes.
+    pub depth_slack: f32,
+}
+
+/// A GL point: a `size` × `size` pixel square centred on the vertex's projection.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OverlayPoint {
+    pub vertex: OverlayVertex,
+    /// Side of the square in pixels.
+    pub size: f32,
+    pub material: MaterialId,
+    pub lights: LightSetId,
+    /// As [`LineSegment::depth_slack`].
+    pub depth_slack: f32,
+}
+
+/// Screen-aligned triangles anchored at a world point (Text2): drawn unlit in `color`,
+/// depth-tested at the anchor's depth, on camera samples only.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Label {
+    /// World space.
+    pub anchor: Vec3,
+    /// Pixel offsets from the anchor's projection, +x right, +y up.
+    pub triangles: Vec<[[f32; 2]; 3]>,
+    pub color: Vec3,
 }
