@@ -11,12 +11,13 @@
 
 use std::fmt;
 
-use glam::{Affine3A, Mat3A, Vec3};
+use glam::{Affine3A, Mat3A, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
 use crate::bvh4::{BeamRay, BoxRay4, Bvh8, WideNode};
 use crate::ray::{gamma, inverse_mapping_error, transformed_error, Hit, Interaction, Ray};
+use crate::texture::{self, TexCoord};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
 use crate::triangle::{self, Tri4, TriRay4};
@@ -173,11 +174,13 @@ enum Fast {
 /// one by about this fraction of its size, far below a pixel and near f32 rounding.
 const SIMILAR_EPS: f32 = 1e-6;
 
-/// Whether any surface of `desc` can have a transparency above 0.
+/// Whether any surface of `desc` can have a transparency above 0 (texture alpha included).
 fn has_transparency(desc: &SceneDesc) -> bool {
-    desc.materials
-        .iter()
-        .any(|m| m.transparency > 0.0 || m.part_colors.iter().any(|c| c[3] > 0.0))
+    desc.materials.iter().any(|m| {
+        m.transparency > 0.0
+            || m.part_colors.iter().any(|c| c[3] > 0.0)
+            || m.texture.is_some_and(|t| texture::may_be_translucent(desc, &t))
+    })
         || desc
             .meshes
             .iter()
@@ -385,6 +388,7 @@ fn check_mesh(id: usize, mesh: &Mesh) -> Result<(), SceneError> {
     for (attribute, len) in [
         ("corner_normals", mesh.corner_normals.len()),
         ("corner_colors", mesh.corner_colors.len()),
+        ("corner_uvs", mesh.corner_uvs.len()),
     ] {
         if len != 0 && len != n {
             return Err(SceneError::AttributeCount {
@@ -1229,6 +1233,40 @@ impl Scene {
         }
     }
 
+    /// The largest curvature (1/world length) of the surface at a hit, for the spread of the
+    /// ray cones it reflects: a sphere's or a cone's or cylinder's side 1/radius (under the
+    /// instance's smallest scale), flat parts and meshes 0 (a mesh's interpolated normals
+    /// are not looked at).
+    pub(crate) fn curvature(&self, hit: &Hit) -> f32 {
+        let (Some(p), Some(inst)) = (
+            self.placed_of(hit.instance),
+            self.desc.instances.get(hit.instance as usize),
+        ) else {
+            return 0.0;
+        };
+        let Kind::Analytic(a) = p.kind else {
+            return 0.0;
+        };
+        let m = &inst.world_from_object.matrix3;
+        let scale = m
+            .x_axis
+            .length()
+            .min(m.y_axis.length())
+            .min(m.z_axis.length());
+        let radius = match a {
+            Analytic::Sphere { radius } => radius,
+            Analytic::Cylinder(c) if hit.prim == 0 => c.radius,
+            Analytic::Cone(c) if hit.prim == 0 => c.bottom_radius,
+            _ => return 0.0,
+        };
+        let r = radius * scale;
+        if r > 0.0 && r.is_finite() {
+            1.0 / r
+        } else {
+            0.0
+        }
+    }
+
     /// The full surface record of a hit returned by [`Scene::intersect`] for `ray`: world
     /// point, unit geometric and shading normals (object-space normals mapped by the inverse
     /// transpose of `world_from_object`, then normalised), and the colour after bindings:
@@ -1272,6 +1310,8 @@ impl Scene {
                 } else {
                     Vec3::ZERO
                 },
+                uv: Vec2::ZERO,
+                duv: [Vec3::ZERO; 2],
             }
         };
         let (Some(p), Some(inst)) = (
@@ -1338,6 +1378,14 @@ impl Scene {
                     }
                     _ => base,
                 };
+                let tex = match material.and_then(|m| m.texture.as_ref()) {
+                    None => TexCoord::default(),
+                    Some(map) => {
+                        let p_obj = p.object_from_world.transform_point3(p_world);
+                        let normal_m = &self.world_normal_from_object[hit.instance as usize];
+                        texture::analytic_coords(map, &a, p_obj, hit.prim, normal_m, n)
+                    }
+                };
                 Interaction {
                     p: p_world,
                     n_geom: n,
@@ -1345,6 +1393,8 @@ impl Scene {
                     color,
                     instance: hit.instance,
                     p_error,
+                    uv: tex.uv,
+                    duv: tex.duv,
                 }
             }
             Kind::Mesh(_) => {
@@ -1399,12 +1449,24 @@ impl Scene {
                 // clear the plane by more than that.
                 let m = &inst.world_from_object;
                 let p_world = m.transform_point3(p_obj);
+                let tex = match material.and_then(|mat| mat.texture.as_ref()) {
+                    None => TexCoord::default(),
+                    Some(map) => {
+                        let world = [a, b, c].map(|q| m.transform_point3(q));
+                        let normal_m = &self.world_normal_from_object[hit.instance as usize];
+                        texture::mesh_coords(
+                            map, mesh, hit.prim, w, p_obj, world, normal_m, n_geom,
+                        )
+                    }
+                };
                 Interaction {
                     p: p_world,
                     n_geom,
                     n_shading,
                     color,
                     instance: hit.instance,
+                    uv: tex.uv,
+                    duv: tex.duv,
                     p_error: if ERR {
                         let reach = (a - p_obj)
                             .abs()

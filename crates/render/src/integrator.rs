@@ -18,6 +18,7 @@ use crate::raytrace::{BlockScratch, RayCounts, Tracer};
 use crate::sampler::{Sampler, SamplerKind};
 use crate::scene::{Camera, CropFrame};
 use crate::shade::{ShadeContext, Shading};
+use crate::texture::RayCone;
 
 /// Most surfaces composited along one ray; what is still visible behind the last one is the
 /// background. Sixteen covers every sample scene (two or four layers at most) with margin.
@@ -57,6 +58,7 @@ fn trace<const AVX: bool>(
     ctx: &ShadeContext<'_>,
     background: Vec3,
     want_first: bool,
+    cone: RayCone,
 ) -> (Vec3, u64, Option<FirstHit>) {
     let Some(ray) = beam.rays().get(i) else {
         return (background, 0, None);
@@ -77,7 +79,7 @@ fn trace<const AVX: bool>(
         if want_first && first.is_none() {
             first = Some(FirstHit { hit, it });
         }
-        let surface = ctx.shade(&it, ray, hit.t);
+        let surface = ctx.shade_with(&it, ray, hit.t, cone);
         color += throughput * (1.0 - surface.transparency) * surface.color;
         throughput *= surface.transparency;
         if throughput <= 0.0 || !hit.t.is_finite() {
@@ -99,6 +101,8 @@ struct FrameJob<'a> {
     settings: &'a RenderSettings,
     /// Regular with one sample: the sample ray is the centre ray, so AOVs reuse it.
     centre_is_sample: bool,
+    /// The camera rays' footprint (texture filtering).
+    cone: RayCone,
 }
 
 impl FrameJob<'_> {
@@ -197,6 +201,7 @@ impl FrameJob<'_> {
                             self.ctx,
                             self.settings.background,
                             self.centre_is_sample && aovs.any(),
+                            self.cone,
                         );
                         sum += c;
                         buf.counts.primary += rays;
@@ -347,6 +352,7 @@ pub fn render(
         sampler,
         settings,
         // The recursive model keeps no first hits: its AOVs trace their own centre ray.
+        cone: RayCone::for_view(&view, sampler.spp()),
         centre_is_sample: !recursive
             && sampler.kind() == SamplerKind::Regular
             && sampler.spp() == 1,

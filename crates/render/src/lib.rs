@@ -14,6 +14,7 @@ mod scene;
 mod shade;
 mod shapes;
 mod simd;
+pub mod texture;
 mod triangle;
 
 pub use accel::{Scene, SceneError, SceneStats, SkipReason, SkippedInstance};
@@ -33,6 +34,8 @@ pub use sampler::{Sampler, SamplerError, SamplerKind, MAX_SPP};
 pub use shade::{
     fog_factor, orient_normal, spot_factor, LightSample, ShadeContext, Shading, SurfaceColor,
 };
+
+pub use texture::{RayCone, TexGen, Texture, TextureError, TextureId, TextureMap, TextureModel, Wrap};
 
 pub use scene::{
     Camera, Cone, CropFrame, Cylinder, Environment, FogKind, Instance, Label, Light, LightKind,

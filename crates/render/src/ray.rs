@@ -1,7 +1,7 @@
 //! Rays and the two records of the two-phase intersection: a small [`Hit`] found by traversal,
 //! and the full [`Interaction`] built once for the closest hit.
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
 /// A ray `origin + t·dir`. `dir` need not be unit length: `t` is measured in units of `dir`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -58,6 +58,12 @@ pub struct Interaction {
     /// error in t, which grows with the triangle's size): rays leaving the surface are offset
     /// by it ([`Interaction::spawn`]), so they never hit the surface they leave.
     pub p_error: Vec3,
+    /// Texture coordinates (s, t) after the texture matrix, for instances whose material has
+    /// a texture (zero otherwise; a sphere map's are computed in shading).
+    pub uv: Vec2,
+    /// World-space gradients ∇s, ∇t along the surface (zero where untextured): what the
+    /// footprint of a ray maps through to choose a mip level.
+    pub duv: [Vec3; 2],
 }
 
 /// γ(n) = n·u / (1 − n·u) with u = 2⁻²⁴, the f32 unit roundoff: the relative error bound of

@@ -34,6 +34,7 @@ use crate::ray::{Hit, Interaction, Ray};
 use crate::sampler::Sampler;
 use crate::scene::Camera;
 use crate::shade::{saturate, saturate1, LightSample, ShadeContext};
+use crate::texture::RayCone;
 
 /// Most surfaces a shadow ray is continued through (transparent ones); a ray that still
 /// meets surfaces after these is taken as blocked. Far above any sample scene's layering.
@@ -182,6 +183,10 @@ pub(crate) struct Tracer<'a> {
     /// Some surface may be transparent: shadow rays must look at what they cross instead of
     /// stopping at the first hit.
     transparent: bool,
+    /// The scene has textures: hits look their texel up, and rays carry footprints.
+    textured: bool,
+    /// The camera rays' footprint.
+    cone: RayCone,
 }
 
 /// Whether the light of `sample` lies on the other side of the surface than the one `ray`
@@ -244,7 +249,34 @@ impl<'a> Tracer<'a> {
                 settings.min_weight
             },
             transparent: scene.has_transparency(),
+            textured: !scene.desc().textures.is_empty(),
+            cone: RayCone::for_view(ctx.view(), settings.spp),
         }
+    }
+
+    /// Applies the hit's texture, if its material has one, to the local colour: returns the
+    /// textured colour and writes the textured transparency into `it.color[3]`. `dist` is the
+    /// hit's distance along the ray, whose footprint is `cone`.
+    fn apply_texture(
+        &self,
+        it: &mut Interaction,
+        ray: &Ray,
+        dist: f32,
+        cone: RayCone,
+        local: Vec3,
+    ) -> Vec3 {
+        if !self.textured {
+            return local;
+        }
+        let Some(map) = self.ctx.material(it.instance).texture else {
+            return local;
+        };
+        let tau = saturate1(it.color[3]);
+        let (c, tau) = self
+            .ctx
+            .textured(&map, it, ray, cone.width_at(dist), local, tau);
+        it.color[3] = tau;
+        c
     }
 
     /// The shadow ray toward `light` from the hit, its t range's upper end, and the
@@ -290,7 +322,11 @@ impl<'a> Tracer<'a> {
             };
             first = first.or(Some((h.instance, h.t)));
             let it = self.scene.interaction_for_shading(ray, &h);
-            s *= saturate1(it.color[3]);
+            s *= if self.textured {
+                self.ctx.shadow_transparency(&it, ray)
+            } else {
+                saturate1(it.color[3])
+            };
             if s <= 0.0 || !h.t.is_finite() {
                 return (0.0, first);
             }
@@ -331,6 +367,7 @@ impl<'a> Tracer<'a> {
         counts: &mut RayCounts,
         mut tree: Tree<'_>,
         parent: Option<usize>,
+        cone: RayCone,
     ) -> Vec3 {
         match kind {
             RayKind::Primary => counts.primary += 1,
@@ -353,7 +390,7 @@ impl<'a> Tracer<'a> {
         let Some(hit) = self.scene.intersect_from(ray, 0.0, f32::INFINITY, leaving) else {
             return self.background;
         };
-        let it = self.scene.interaction(ray, &hit);
+        let mut it = self.scene.interaction(ray, &hit);
         let secondary = kind != RayKind::Primary;
         let mut shadows = Vec::new();
         let mut c = self.ctx.local_base(&it);
@@ -377,7 +414,8 @@ impl<'a> Tracer<'a> {
             }
             c += s * ls.color;
         });
-        let local = saturate(c);
+        let dist = hit.t * ray.dir.length();
+        let local = self.apply_texture(&mut it, ray, dist, cone, saturate(c));
         if let (Some(t), Some(k)) = (tree.as_deref_mut(), node) {
             if let Some(r) = t.get_mut(k) {
                 r.hit = Some(HitRecord {
@@ -396,7 +434,7 @@ impl<'a> Tracer<'a> {
             }
         }
         self.surface(
-            ray, &hit, &it, local, kind, depth, weight, counts, tree, node,
+            ray, &hit, &it, local, kind, depth, weight, counts, tree, node, cone,
         )
     }
 
@@ -417,6 +455,7 @@ impl<'a> Tracer<'a> {
         counts: &mut RayCounts,
         mut tree: Tree<'_>,
         node: Option<usize>,
+        cone: RayCone,
     ) -> Vec3 {
         let material = self.ctx.material(it.instance);
         let tau = saturate1(it.color[3]);
@@ -452,11 +491,24 @@ impl<'a> Tracer<'a> {
             // one ray carries both, k_r∘C + τ·C = (k_r + τ)∘C, so that a glass solid costs
             // a ray a bounce instead of doubling them at every bounce.
             let mirror_share = if tir { kr + Vec3::splat(tau) } else { kr };
+            // Children's footprints (only textures look at them): as wide as this ray's at
+            // the hit, a reflection spreading by the surface's curvature.
+            let dist = hit.t * ray.dir.length();
+            let curvature = if self.textured {
+                self.scene.curvature(hit)
+            } else {
+                0.0
+            };
             let mut child = |dir: Vec3, kind: RayKind, w: Vec3| {
                 let r = it.spawn(dir);
                 let leaving = self.scene.leaves_convex(it, r.dir);
                 let tree = tree.as_deref_mut();
-                self.radiance(&r, leaving, kind, child_depth, w, counts, tree, node)
+                let cone = if kind == RayKind::Reflected {
+                    cone.reflected(dist, curvature)
+                } else {
+                    cone.transmitted(dist)
+                };
+                self.radiance(&r, leaving, kind, child_depth, w, counts, tree, node, cone)
             };
             let w = weight * mirror_share;
             if mirror_share != Vec3::ZERO && w.max_element() >= self.min_weight {
@@ -547,6 +599,8 @@ impl<'a> Tracer<'a> {
                 continue;
             };
             let mut c = p.base;
+            let mut textured_it;
+            let mut it = &p.it;
             for l in scratch
                 .lights
                 .get(p.lights.0 as usize..p.lights.1 as usize)
@@ -554,17 +608,24 @@ impl<'a> Tracer<'a> {
             {
                 c += l.transmittance * l.sample.color;
             }
+            let mut local = saturate(c);
+            if self.textured {
+                textured_it = p.it;
+                local = self.apply_texture(&mut textured_it, ray, p.hit.t, self.cone, local);
+                it = &textured_it;
+            }
             let color = self.surface(
                 ray,
                 &p.hit,
-                &p.it,
-                saturate(c),
+                it,
+                local,
                 RayKind::Primary,
                 0,
                 Vec3::ONE,
                 counts,
                 None,
                 None,
+                self.cone,
             );
             if let Some(o) = out.get_mut(i) {
                 *o = color;
@@ -719,6 +780,7 @@ fn trace_samples(
             &mut counts,
             Some(&mut tree),
             None,
+            tracer.cone,
         );
         sum += c;
         samples.push(tree);

@@ -6,6 +6,8 @@
 
 use glam::{Affine3A, Quat, Vec3};
 
+use crate::texture::{Texture, TextureMap};
+
 /// Index of a [`Mesh`] in [`SceneDesc::meshes`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct MeshId(pub u32);
@@ -76,6 +78,11 @@ pub struct Mesh {
     pub colors: Vec<[f32; 4]>,
     /// Per triangle, the index into `colors` of each corner. Empty: the material's diffuse.
     pub corner_colors: Vec<[u32; 3]>,
+    /// Texture coordinates (s, t), before the texture matrix.
+    pub uvs: Vec<[f32; 2]>,
+    /// Per triangle, the index into `uvs` of each corner. Empty: (0, 0) everywhere (the
+    /// lowering fills them for every mesh drawn with a texture).
+    pub corner_uvs: Vec<[u32; 3]>,
 }
 
 /// How a surface is lit.
@@ -110,6 +117,8 @@ pub struct Material {
     /// Index of refraction η inside the solid (1 outside); 1 bends nothing. Recursive model
     /// only.
     pub ior: f32,
+    /// The texture applied to the lit colour, if any (see [`crate::texture`]).
+    pub texture: Option<TextureMap>,
 }
 
 impl Default for Material {
@@ -125,6 +134,7 @@ impl Default for Material {
             lighting: Lighting::Phong,
             reflective: Vec3::ZERO,
             ior: 1.0,
+            texture: None,
         }
     }
 }
@@ -281,6 +291,8 @@ pub struct SceneDesc {
     /// Screen-space primitives drawn over the cast image on camera samples only: lines, points
     /// and labels (see [`Overlay`]).
     pub overlay: Overlay,
+    /// Images that materials name by [`crate::TextureId`].
+    pub textures: Vec<Texture>,
 }
 
 /// Screen-space primitives: GL-style lines and points of pixel width, and text labels. They are

@@ -8,6 +8,7 @@ use glam::Vec3;
 
 use crate::camera::{bounding_sphere, RayGenerator};
 use crate::ray::{Interaction, Ray};
+use crate::texture::{footprint_texels, sphere_map, texture_env, RayCone, TexGen, TextureMap};
 use crate::scene::{
     Camera, Environment, FogKind, Light, LightKind, Lighting, Material, SceneDesc, Sidedness,
 };
@@ -152,6 +153,11 @@ impl<'a> ShadeContext<'a> {
         }
     }
 
+    /// The camera's ray generator.
+    pub(crate) fn view(&self) -> &RayGenerator {
+        &self.view
+    }
+
     /// The shading model.
     pub fn model(&self) -> Shading {
         self.model
@@ -184,8 +190,15 @@ impl<'a> ShadeContext<'a> {
         g.clamp(0.0, 1.0)
     }
 
-    /// Shades one surface hit at ray parameter `t` (the ray's direction is unit length).
+    /// Shades one surface hit at ray parameter `t` (the ray's direction is unit length),
+    /// textures at their finest level ([`ShadeContext::shade_with`] with a point cone).
     pub fn shade(&self, it: &Interaction, ray: &Ray, t: f32) -> SurfaceColor {
+        self.shade_with(it, ray, t, RayCone::POINT)
+    }
+
+    /// Shades one surface hit at ray parameter `t` (the ray's direction is unit length) of a
+    /// ray with footprint `cone`, which chooses the texture's mip level.
+    pub fn shade_with(&self, it: &Interaction, ray: &Ray, t: f32, cone: RayCone) -> SurfaceColor {
         let kd = Vec3::new(it.color[0], it.color[1], it.color[2]);
         let transparency = if self.model.composites() {
             saturate1(it.color[3])
@@ -207,6 +220,13 @@ impl<'a> ShadeContext<'a> {
             }
             Shading::Phong | Shading::Raytrace => self.phong(it, ray),
         };
+        let (color, transparency) = match material.texture {
+            Some(map) if !matches!(self.model, Shading::Normal | Shading::Depth) => {
+                let (c, tau) = self.textured(&map, it, ray, cone.width_at(t), color, transparency);
+                (c, if self.model.composites() { tau } else { 0.0 })
+            }
+            _ => (color, transparency),
+        };
         let color = if self.model.fogs() {
             self.fog_segment(color, it.p, None)
         } else {
@@ -225,6 +245,75 @@ impl<'a> ShadeContext<'a> {
         let mut c = self.local_base(it);
         self.light_terms(it, ray, false, |_, light| c += light.color);
         saturate(c)
+    }
+
+    /// The texel of `map` at a hit seen along `ray` with footprint width `width` there, applied
+    /// to the fragment colour `cf` of transparency `tau` by the texture environment
+    /// (OpenGL applies it to the lit, clamped colour, before fog). Returns the colour and the
+    /// transparency 1 − A. A texture id the scene lacks leaves the fragment as it is.
+    pub(crate) fn textured(
+        &self,
+        map: &TextureMap,
+        it: &Interaction,
+        ray: &Ray,
+        width: f32,
+        cf: Vec3,
+        tau: f32,
+    ) -> (Vec3, f32) {
+        let Some(tex) = self.desc.textures.get(map.texture.0 as usize) else {
+            return (cf, tau);
+        };
+        let size = tex.size();
+        let d = ray.dir.normalize_or_zero();
+        let (uv, rho) = match map.coords {
+            TexGen::SphereMap => {
+                // Eye space: the view ray and the normal facing it, by the camera's rotation.
+                let eye = self.view.world_from_camera().transpose();
+                let n = self.oriented_normal(it, ray);
+                let n = if n.dot(d) > 0.0 { -n } else { n };
+                let uv = map
+                    .matrix
+                    .transform_point2(sphere_map(eye * d, (eye * n).normalize_or_zero()));
+                // Near the map's centre s moves by 1/4 per radian of view direction; the
+                // surface's curvature is not counted (see ARCHITECTURE.md).
+                (uv, 0.25 * size.0.max(size.1) as f32 * self.sphere_map_angle(width, it))
+            }
+            _ => (
+                it.uv,
+                footprint_texels(it.duv, d, it.n_geom, width, size),
+            ),
+        };
+        let texel = tex.sample(uv, tex.level_for(rho));
+        let (c, a) = texture_env(
+            map.model,
+            map.blend_color,
+            tex.components(),
+            texel,
+            cf,
+            1.0 - tau,
+        );
+        (saturate(c), saturate1(1.0 - a))
+    }
+
+    /// The angle a footprint of width `width` at a hit subtends from the eye: the cone's
+    /// spread, which is what moves a sphere map's coordinate on a flat mirror.
+    fn sphere_map_angle(&self, width: f32, it: &Interaction) -> f32 {
+        let dist = (it.p - self.view.position()).length();
+        if dist > 0.0 && dist.is_finite() {
+            width / dist
+        } else {
+            0.0
+        }
+    }
+
+    /// The transparency of a hit as a shadow ray sees it: τ of the colour, with a texture's
+    /// alpha (finest level) where the material has one.
+    pub(crate) fn shadow_transparency(&self, it: &Interaction, ray: &Ray) -> f32 {
+        let tau = saturate1(it.color[3]);
+        match self.material(it.instance).texture {
+            Some(map) => self.textured(&map, it, ray, 0.0, Vec3::ZERO, tau).1,
+            None => tau,
+        }
     }
 
     /// The first part of the recursive model's local colour at a hit (§4.12): the
@@ -560,6 +649,8 @@ mod tests {
             color,
             instance: 0,
             p_error: Vec3::ZERO,
+            uv: glam::Vec2::ZERO,
+            duv: [Vec3::ZERO; 2],
         };
         (it, Ray::new(Vec3::new(0.0, 0.0, 5.0), Vec3::NEG_Z), 4.0)
     }
@@ -832,6 +923,8 @@ mod tests {
             color: [0.8, 0.8, 0.8, 0.0],
             instance: 0,
             p_error: Vec3::ZERO,
+            uv: glam::Vec2::ZERO,
+            duv: [Vec3::ZERO; 2],
         };
         let ray = Ray::new(Vec3::ZERO, Vec3::NEG_Z);
         assert_eq!(orient_normal(&it, &ray, Sidedness::TwoSided), Vec3::Z);

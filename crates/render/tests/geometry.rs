@@ -1047,6 +1047,7 @@ fn interaction_interpolates_normals_and_colours() {
             [0.0, 0.0, 1.0, 1.0],
         ],
         corner_colors: vec![[0, 1, 2]],
+        ..Mesh::default()
     };
     let m = Affine3A::from_scale(Vec3::new(2.0, 1.0, 1.0));
     let s = Scene::build(desc(vec![mesh], vec![inst(Shape::Mesh(MeshId(0)), m)])).unwrap();

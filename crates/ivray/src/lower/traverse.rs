@@ -300,6 +300,7 @@ fn base_material(st: &State, m: &super::state::MaterialState) -> Material {
             .reflective
             .map_or_else(|| first(m.specular, 0.0), Vec3::from),
         ior: st.ior.unwrap_or(1.0),
+        texture: None,
     }
 }
 
