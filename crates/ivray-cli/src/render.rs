@@ -357,6 +357,19 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             "instances {} ({} analytic, {} mesh), meshes {}, triangles {} unique / {} placed, {} degenerate skipped",
             s.instances, s.analytic_instances, s.mesh_instances, s.meshes, s.triangles_unique, s.triangles_instanced, s.degenerate_triangles
         );
+        let (lo, hi) = prepared.scene_box;
+        eprintln!(
+            "scene box ({}, {}, {}) to ({}, {}, {}), size {} × {} × {} (what view-all frames)",
+            lo.x,
+            lo.y,
+            lo.z,
+            hi.x,
+            hi.y,
+            hi.z,
+            hi.x - lo.x,
+            hi.y - lo.y,
+            hi.z - lo.z
+        );
         eprintln!(
             "camera: {}; {}×{} px, {} spp ({:?}), {} threads; colour {}",
             prepared.camera_source,

@@ -20,6 +20,7 @@
 //! # }
 //! ```
 
+mod bbox;
 mod budget;
 mod camera;
 mod env;
@@ -150,6 +151,11 @@ pub struct Lowered {
     /// Where each instance came from: entry `i` describes `desc.instances[i]` (and so the
     /// instance index a ray hit reports). Node ids, not strings: 12 bytes an instance.
     pub instance_sources: Vec<InstanceSource>,
+    /// The scene's box as Inventor's SoGetBoundingBoxAction computes it (`[min, max]` in
+    /// world space): every shape's own box kept in its space and merged the way SGI and Coin
+    /// merge them, drawn or not. This is what the viewer's view-all frames; it is larger
+    /// than the box of the triangles when parts are rotated. `None` when no shape has a box.
+    pub view_box: Option<(Vec3, Vec3)>,
 }
 
 /// The scene-graph provenance of one instance, for tools that name what a ray hit.

@@ -119,6 +119,9 @@ pub struct Prepared {
     /// Where each instance of the scene came from, indexed like the instance numbers the
     /// renderer reports ([`crate::Lowered::instance_sources`]); see [`Prepared::instance_label`].
     pub instance_sources: Vec<InstanceSource>,
+    /// The scene box `[min, max]` the view-all frames ([`crate::Lowered::view_box`], or the
+    /// BVH's box when the lowering has none).
+    pub scene_box: (Vec3, Vec3),
 }
 
 impl Prepared {
@@ -191,6 +194,9 @@ pub fn prepare(
         error,
     })?;
     let mut desc = lowered.desc;
+    // Texture files are read the way includes are, after the (I/O-free) lowering.
+    let texture_warnings =
+        crate::lower::load_texture_files(&mut desc, &lowered.texture_files, doc, &opts.read);
     if let Some(EnvFile {
         environment,
         lights,
@@ -223,23 +229,29 @@ pub fn prepare(
     let scene = Scene::build(desc)?;
     timings.build = start.elapsed();
 
+    // The viewer frames the box of the bounding-box action; the BVH's box is the fallback.
     let bounds = scene.bounds();
+    let (min, max) = lowered
+        .view_box
+        .filter(|(lo, hi)| lo.is_finite() && hi.is_finite())
+        .unwrap_or((bounds.min, bounds.max));
     let (camera, camera_source) = choose_camera(
         env.as_ref().and_then(|e| e.camera),
         lowered.camera,
         &opts.camera,
-        bounds.min,
-        bounds.max,
+        min,
+        max,
         aspect,
     )?;
     Ok(Prepared {
         scene,
         camera,
         camera_source,
-        warnings: lowered.warnings,
+        warnings: lowered.warnings.into_iter().chain(texture_warnings).collect(),
         stats: lowered.stats,
         timings,
         instance_sources: lowered.instance_sources,
+        scene_box: (min, max),
     })
 }
 

@@ -113,6 +113,17 @@ pub(crate) struct MaterialState<'a> {
     pub transparency_src: Src,
 }
 
+/// A material colour channel or transparency as OpenGL 1.x takes it: clamped to [0, 1] when
+/// it is specified, before any lighting (so `diffuseColor 1.7` lights like 1, as SGI's and
+/// Coin's viewers show it: toys/legoDog.iv). NaN becomes 0.
+pub(crate) fn unit(x: f32) -> f32 {
+    if x.is_nan() {
+        0.0
+    } else {
+        x.clamp(0.0, 1.0)
+    }
+}
+
 /// Unpacks 0xRRGGBBAA into colour and transparency (1 − alpha).
 pub(crate) fn unpack(c: u32) -> [f32; 4] {
     let ch = |s: u32| ((c >> s) & 0xff) as f32 / 255.0;
@@ -130,7 +141,8 @@ impl MaterialState<'_> {
 
     /// Diffuse colour and transparency of entry `i` (in range of [`MaterialState::len`], or 0
     /// on an empty list). Transparency is per entry only when its list is at least as long as
-    /// the diffuse list; otherwise entry 0 applies to all (SGI `packColors`).
+    /// the diffuse list; otherwise entry 0 applies to all (SGI `packColors`). Channels are
+    /// clamped to [0, 1] ([`unit`]).
     pub fn entry(&self, i: usize) -> [f32; 4] {
         match self.diffuse {
             Diffuse::Packed(c) => c
@@ -147,7 +159,7 @@ impl MaterialState<'_> {
                 .or(self.transparency.first())
                 .copied()
                 .unwrap_or(0.0);
-                [rgb[0], rgb[1], rgb[2], t]
+                [rgb[0], rgb[1], rgb[2], t].map(unit)
             }
         }
     }

@@ -1,6 +1,7 @@
 //! The traversal: a depth-first walk with a state stack, emitting instances, materials, light
 //! sets and the first camera (spec §4.1–§4.11).
 
+use super::bbox;
 use super::budget::{self, Estimator, MAX_DEPTH};
 use super::camera::camera;
 use super::fields::{as_f32, as_mfloat, as_muint, as_mvec3, as_vec3, View};
@@ -75,6 +76,8 @@ fn run_here(doc: &Document, opts: &LowerOptions) -> Result<Lowered, LowerError> 
         visits: 0,
         environment_set: false,
         skipped_classes: BTreeSet::new(),
+        bbox: bbox::Accumulator::default(),
+        object_boxes: HashMap::new(),
     };
     let mut st = State::new();
     // The top-level nodes are the children of an implicit Separator.
@@ -192,6 +195,10 @@ struct Lowerer<'a> {
     visits: u64,
     environment_set: bool,
     skipped_classes: BTreeSet<String>,
+    /// The scene box as SoGetBoundingBoxAction computes it (the viewer frames it).
+    bbox: bbox::Accumulator,
+    /// Object-space boxes of vertex shapes already met: (node, coordinate source).
+    object_boxes: HashMap<(u32, Src), bbox::ObjectBox>,
 }
 
 fn dvec3(v: [f32; 3]) -> DVec3 {
@@ -281,7 +288,9 @@ fn sidedness(st: &State) -> Sidedness {
 /// spec §4.4); mirror reflectance and index of refraction from the last RayMaterial, else the
 /// specular colour (Whitted's convention) and 1.
 fn base_material(st: &State, m: &super::state::MaterialState) -> Material {
-    let first = |l: &[[f32; 3]], d: f32| Vec3::from(l.first().copied().unwrap_or([d; 3]));
+    let first = |l: &[[f32; 3]], d: f32| {
+        Vec3::from(l.first().copied().unwrap_or([d; 3]).map(super::state::unit))
+    };
     let d = m.entry(0);
     Material {
         ambient: first(m.ambient, 0.2),
@@ -491,7 +500,10 @@ impl<'a> Lowerer<'a> {
         match kind {
             Kind::Separator => {
                 let mut inner = st.clone();
-                self.children(children, &mut inner, depth)?;
+                self.bbox.open();
+                let r = self.children(children, &mut inner, depth);
+                self.bbox.close();
+                r?;
             }
             Kind::TransformSeparator => {
                 let saved = st.model;
@@ -526,25 +538,17 @@ impl<'a> Lowerer<'a> {
             }
             Kind::ShapeKit => {
                 let mut inner = st.clone();
-                self.parts(&v, kinds::SHAPE_KIT_PARTS, &mut inner, depth)?;
-                let mut shape_state = inner.clone();
-                if let Some(s) = kinds::kit_shape(&v) {
-                    self.node(s, &mut shape_state, depth)?;
-                } else if kinds::kit_default_cube(&v) {
-                    self.stats.shape_visits += 1;
-                    if self.drawable(&shape_state) {
-                        self.analytic(
-                            v.id,
-                            Shape::Cuboid { half: Vec3::ONE },
-                            Parts::Cube,
-                            &mut shape_state,
-                        )?;
-                    }
-                }
+                self.bbox.open();
+                let r = self.shape_kit(&v, &mut inner, depth);
+                self.bbox.close();
+                r?;
             }
             Kind::SeparatorKit | Kind::WrapperKit | Kind::SceneKit => {
                 let mut inner = st.clone();
-                self.parts(&v, kinds::kit_parts(kind), &mut inner, depth)?;
+                self.bbox.open();
+                let r = self.parts(&v, kinds::kit_parts(kind), &mut inner, depth);
+                self.bbox.close();
+                r?;
             }
             Kind::LightKit | Kind::CameraKit => {
                 let saved = st.model;
@@ -627,6 +631,7 @@ impl<'a> Lowerer<'a> {
             }
             Kind::NonSurface => {
                 self.stats.non_surface_skipped += 1;
+                self.bound(&v, kind, st);
                 self.skipped_classes.insert(v.class.to_string());
                 let what = if v.class.contains("Text") {
                     "text is"
@@ -641,6 +646,49 @@ impl<'a> Lowerer<'a> {
             _ => {}
         }
         Ok(())
+    }
+
+    /// A ShapeKit's parts in their fixed order, then its shape (a Cube when it has none).
+    fn shape_kit(
+        &mut self,
+        v: &View<'a>,
+        inner: &mut State<'a>,
+        depth: usize,
+    ) -> Result<(), LowerError> {
+        self.parts(v, kinds::SHAPE_KIT_PARTS, inner, depth)?;
+        let mut shape_state = inner.clone();
+        if let Some(s) = kinds::kit_shape(v) {
+            self.node(s, &mut shape_state, depth)?;
+        } else if kinds::kit_default_cube(v) {
+            self.stats.shape_visits += 1;
+            self.bbox.shape(-DVec3::ONE, DVec3::ONE, shape_state.model);
+            if self.drawable(&shape_state) {
+                self.analytic(
+                    v.id,
+                    Shape::Cuboid { half: Vec3::ONE },
+                    Parts::Cube,
+                    &mut shape_state,
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds a shape's box to the scene box, whether or not it is drawn.
+    fn bound(&mut self, v: &View<'a>, kind: Kind, st: &State<'a>) {
+        let analytic = matches!(kind, Kind::Sphere | Kind::Cube | Kind::Cone | Kind::Cylinder);
+        let b = if analytic {
+            bbox::object_box(v, kind, &st.coords)
+        } else {
+            let sa = self.shape_attrs(v, st);
+            *self
+                .object_boxes
+                .entry((v.id.0, sa.coords_src))
+                .or_insert_with(|| bbox::object_box(v, kind, &sa.attrs.coords))
+        };
+        if let bbox::ObjectBox::Box(min, max) = b {
+            self.bbox.shape(min, max, st.model);
+        }
     }
 
     /// Applies a RayMaterial: each field it writes replaces the state's value, and each field
@@ -777,6 +825,7 @@ impl<'a> Lowerer<'a> {
 
     fn shape(&mut self, v: &View<'a>, kind: Kind, st: &mut State<'a>) -> Result<(), LowerError> {
         self.stats.shape_visits += 1;
+        self.bound(v, kind, st);
         if !self.drawable(st) {
             return Ok(());
         }
@@ -1343,6 +1392,7 @@ impl<'a> Lowerer<'a> {
             warnings: self.warnings.into_vec(),
             stats: self.stats,
             instance_sources: self.sources,
+            view_box: self.bbox.finish().map(|b| (b.min.as_vec3(), b.max.as_vec3())),
         })
     }
 }
