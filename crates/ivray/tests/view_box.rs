@@ -11,7 +11,10 @@ const MODELS: &str = "/usr/share/inventor/data/models";
 const KNOWN: &[(&str, &str)] = &[
     ("simple/text.iv", "Text2 has no box until text is drawn"),
     ("simple/text3.iv", "Text3 has no box until text is drawn"),
-    ("toys/jackInTheBox.iv", "Text3 has no box until text is drawn"),
+    (
+        "toys/jackInTheBox.iv",
+        "Text3 has no box until text is drawn",
+    ),
 ];
 
 fn coin_table() -> Vec<(String, Option<[f64; 6]>)> {
@@ -35,8 +38,8 @@ fn view_box(path: &Path) -> Option<[f64; 6]> {
         allow_outside_includes: true,
         ..Default::default()
     };
-    let doc = inventor::read_file(path, &read)
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let doc =
+        inventor::read_file(path, &read).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let lowered = ivray::lower(&doc, &ivray::LowerOptions::default())
         .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let (lo, hi) = lowered.view_box?;
@@ -45,8 +48,15 @@ fn view_box(path: &Path) -> Option<[f64; 6]> {
 
 /// Largest corner difference relative to the box's diagonal.
 fn relative_difference(a: &[f64; 6], b: &[f64; 6]) -> f64 {
-    let diag = (0..3).map(|i| (b[i + 3] - b[i]).powi(2)).sum::<f64>().sqrt();
-    let d = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let diag = (0..3)
+        .map(|i| (b[i + 3] - b[i]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    let d = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
     d / diag.max(f64::MIN_POSITIVE)
 }
 

@@ -61,7 +61,11 @@ pub(crate) fn object_box(v: &View, kind: Kind, coords: &Coords) -> ObjectBox {
         if list.is_empty() || list.contains(&-1) {
             return None;
         }
-        Some(list.iter().map(|&c| c.max(0) as usize).fold(0usize, usize::saturating_add))
+        Some(
+            list.iter()
+                .map(|&c| c.max(0) as usize)
+                .fold(0usize, usize::saturating_add),
+        )
     };
     match kind {
         Kind::Sphere => {
@@ -154,7 +158,11 @@ impl XfBox {
             min = min.min(p);
             max = max.max(p);
         }
-        XfBox { min, max, m: self.m }
+        XfBox {
+            min,
+            max,
+            m: self.m,
+        }
     }
 
     /// The extents along the box's axes in world units.
@@ -336,7 +344,11 @@ mod tests {
         let mut acc = Accumulator::default();
         acc.open();
         acc.shape(lo, hi, rot);
-        acc.shape(lo, hi, rot * DMat4::from_translation(DVec3::new(2.0, 0.0, 0.0)));
+        acc.shape(
+            lo,
+            hi,
+            rot * DMat4::from_translation(DVec3::new(2.0, 0.0, 0.0)),
+        );
         acc.close();
         let w = acc.finish().unwrap();
         // The rotated box x' ∈ [−1, 3], y' ∈ [−1, 1] has world corners (x'−y', x'+y')/√2.
@@ -349,7 +361,11 @@ mod tests {
     fn flat_boxes_compare_by_area() {
         // Two squares in the plane z = 0, one rotated: both merged boxes have no volume.
         let mut acc = Accumulator::default();
-        acc.shape(DVec3::new(-1.0, -1.0, 0.0), DVec3::new(1.0, 1.0, 0.0), DMat4::IDENTITY);
+        acc.shape(
+            DVec3::new(-1.0, -1.0, 0.0),
+            DVec3::new(1.0, 1.0, 0.0),
+            DMat4::IDENTITY,
+        );
         acc.shape(
             DVec3::new(-1.0, -1.0, 0.0),
             DVec3::new(1.0, 1.0, 0.0),
@@ -367,7 +383,11 @@ mod tests {
     fn bad_boxes_are_ignored() {
         let mut acc = Accumulator::default();
         acc.shape(DVec3::ONE, -DVec3::ONE, DMat4::IDENTITY);
-        acc.shape(-DVec3::ONE, DVec3::ONE, DMat4::from_scale(DVec3::new(1.0, 0.0, 1.0)));
+        acc.shape(
+            -DVec3::ONE,
+            DVec3::ONE,
+            DMat4::from_scale(DVec3::new(1.0, 0.0, 1.0)),
+        );
         acc.shape(DVec3::splat(f64::NAN), DVec3::ONE, DMat4::IDENTITY);
         acc.close();
         assert_eq!(acc.finish(), None);
