@@ -17,9 +17,9 @@ use rayon::prelude::*;
 use crate::bvh::{Aabb, BuildParams, Bvh};
 use crate::bvh4::{BeamRay, BoxRay4, Bvh8, WideNode};
 use crate::ray::{gamma, inverse_mapping_error, transformed_error, Hit, Interaction, Ray};
-use crate::texture::{self, TexCoord};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
+use crate::texture::{self, TexCoord};
 use crate::triangle::{self, Tri4, TriRay4};
 
 /// Why [`Scene::build`] refused a scene description.
@@ -179,12 +179,12 @@ fn has_transparency(desc: &SceneDesc) -> bool {
     desc.materials.iter().any(|m| {
         m.transparency > 0.0
             || m.part_colors.iter().any(|c| c[3] > 0.0)
-            || m.texture.is_some_and(|t| texture::may_be_translucent(desc, &t))
-    })
-        || desc
-            .meshes
-            .iter()
-            .any(|m| !m.corner_colors.is_empty() && m.colors.iter().any(|c| c[3] > 0.0))
+            || m.texture
+                .is_some_and(|t| texture::may_be_translucent(desc, &t))
+    }) || desc
+        .meshes
+        .iter()
+        .any(|m| !m.corner_colors.is_empty() && m.colors.iter().any(|c| c[3] > 0.0))
 }
 
 /// The world-space form of analytic shape `a` under `m`, where there is one.
@@ -515,7 +515,8 @@ impl Scene {
     /// [`Scene::skipped`]; degenerate triangles are dropped and counted in the stats.
     ///
     /// # Errors
-    /// [`SceneError::Empty`] when no instance is left; [`SceneError::MeshOutOfRange`],
+    /// [`SceneError::Empty`] when no instance is left and there is no overlay to draw;
+    /// [`SceneError::MeshOutOfRange`],
     /// [`SceneError::MaterialOutOfRange`] and [`SceneError::AttributeCount`] for an
     /// inconsistent description.
     pub fn build(desc: SceneDesc) -> Result<Scene, SceneError> {
@@ -640,7 +641,8 @@ impl Scene {
                 index: i as u32,
             });
         }
-        if placed.is_empty() {
+        // A scene of lines or points only has an overlay to draw and no surface.
+        if placed.is_empty() && desc.overlay.is_empty() {
             return Err(SceneError::Empty {
                 instances: desc.instances.len(),
                 skipped: skipped.len(),
@@ -1454,9 +1456,7 @@ impl Scene {
                     Some(map) => {
                         let world = [a, b, c].map(|q| m.transform_point3(q));
                         let normal_m = &self.world_normal_from_object[hit.instance as usize];
-                        texture::mesh_coords(
-                            map, mesh, hit.prim, w, p_obj, world, normal_m, n_geom,
-                        )
+                        texture::mesh_coords(map, mesh, hit.prim, w, p_obj, world, normal_m, n_geom)
                     }
                 };
                 Interaction {

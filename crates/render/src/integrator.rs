@@ -6,13 +6,14 @@
 
 use std::time::Instant;
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::accel::{Beam, Filter, Scene};
 use crate::camera::RayGenerator;
 use crate::film::{blit, check_size, tiles, try_filled, Frame, RenderError, RenderSettings};
 use crate::film::{RenderStats, Tile, TileBuffer};
+use crate::overlay::{FrameOverlay, SurfaceAt};
 use crate::ray::{Hit, Interaction, Ray};
 use crate::raytrace::{BlockScratch, RayCounts, Tracer};
 use crate::sampler::{Sampler, SamplerKind};
@@ -103,6 +104,8 @@ struct FrameJob<'a> {
     centre_is_sample: bool,
     /// The camera rays' footprint (texture filtering).
     cone: RayCone,
+    /// Lines, points and labels drawn over camera samples; `None` when the scene has none.
+    overlay: Option<FrameOverlay>,
 }
 
 impl FrameJob<'_> {
@@ -156,12 +159,15 @@ impl FrameJob<'_> {
         let mut pixels = Vec::with_capacity((side * side) as usize);
         let mut traced = Vec::new();
         let mut scratch = BlockScratch::default();
+        // Raster positions of the block's samples, kept only when there is an overlay.
+        let mut positions: Vec<Vec2> = Vec::new();
         for by in (tile.y0..tile.y0 + tile.h).step_by(side as usize) {
             for bx in (tile.x0..tile.x0 + tile.w).step_by(side as usize) {
                 // One block of pixels, its samples traced as one bundle. Pixels outside a
                 // cropped viewport get the frame (or the background) and no rays.
                 pixels.clear();
                 beam.clear();
+                positions.clear();
                 for y in by..(by + side).min(tile.y0 + tile.h) {
                     for x in bx..(bx + side).min(tile.x0 + tile.w) {
                         let idx = ((y - tile.y0) * tile.w + (x - tile.x0)) as usize;
@@ -176,7 +182,11 @@ impl FrameJob<'_> {
                         pixels.push((x, y, idx, beam.rays().len()));
                         self.sampler.pixel_samples(x, y, &mut offsets);
                         for o in &offsets {
-                            beam.push(self.view.ray(x as f32 + o.x, y as f32 + o.y));
+                            let (sx, sy) = (x as f32 + o.x, y as f32 + o.y);
+                            beam.push(self.view.ray(sx, sy));
+                            if self.overlay.is_some() {
+                                positions.push(Vec2::new(sx, sy));
+                            }
                         }
                     }
                 }
@@ -190,8 +200,19 @@ impl FrameJob<'_> {
                     let mut sum = Vec3::ZERO;
                     let mut centre_hit = None;
                     for i in first_ray..first_ray + spp {
+                        // Only samples an overlay primitive covers need their first hit for it.
+                        let covered = match (&self.overlay, positions.get(i)) {
+                            (Some(ov), Some(s)) => ov.covers(s.x, s.y).then_some((ov, *s)),
+                            _ => None,
+                        };
                         if self.tracer.is_some() {
-                            sum += traced.get(i).copied().unwrap_or(self.settings.background);
+                            let c = traced.get(i).copied().unwrap_or(self.settings.background);
+                            sum += match covered {
+                                Some((ov, s)) => {
+                                    ov.composite(self.ctx, s.x, s.y, scratch.first_surface(i), c)
+                                }
+                                None => c,
+                            };
                             continue;
                         }
                         let (c, rays, first) = trace::<AVX>(
@@ -200,10 +221,19 @@ impl FrameJob<'_> {
                             i,
                             self.ctx,
                             self.settings.background,
-                            self.centre_is_sample && aovs.any(),
+                            (self.centre_is_sample && aovs.any()) || covered.is_some(),
                             self.cone,
                         );
-                        sum += c;
+                        sum += match covered {
+                            Some((ov, s)) => {
+                                let surface = first.map(|f| SurfaceAt {
+                                    p: f.it.p,
+                                    n: f.it.n_geom,
+                                });
+                                ov.composite(self.ctx, s.x, s.y, surface, c)
+                            }
+                            None => c,
+                        };
                         buf.counts.primary += rays;
                         if self.centre_is_sample {
                             centre_hit = beam.rays().get(i).map(|&ray| (ray, first));
@@ -356,6 +386,7 @@ pub fn render(
         centre_is_sample: !recursive
             && sampler.kind() == SamplerKind::Regular
             && sampler.spp() == 1,
+        overlay: FrameOverlay::new(&scene.desc().overlay, &ctx, &view, width, height),
     };
     let tile_list = tiles(width, height);
     let buffers: Vec<TileBuffer> = pool.install(|| {

@@ -7,6 +7,7 @@ mod bvh4;
 mod camera;
 mod film;
 mod integrator;
+mod overlay;
 mod ray;
 mod raytrace;
 mod sampler;
@@ -25,6 +26,7 @@ pub use film::{
     MAX_PIXELS,
 };
 pub use integrator::{render, MAX_LAYERS};
+pub use overlay::{gl_width, MAX_WIDTH};
 pub use ray::{Hit, Interaction, Ray};
 pub use raytrace::{
     reflect, refract, trace_pixel, HitRecord, PixelTrace, RayCounts, RayKind, ShadowRecord,
@@ -35,7 +37,9 @@ pub use shade::{
     fog_factor, orient_normal, spot_factor, LightSample, ShadeContext, Shading, SurfaceColor,
 };
 
-pub use texture::{RayCone, TexGen, Texture, TextureError, TextureId, TextureMap, TextureModel, Wrap};
+pub use texture::{
+    RayCone, TexGen, Texture, TextureError, TextureId, TextureMap, TextureModel, Wrap,
+};
 
 pub use scene::{
     Camera, Cone, CropFrame, Cylinder, Environment, FogKind, Instance, Label, Light, LightKind,

@@ -173,6 +173,18 @@ pub(crate) struct BlockScratch {
     shadow_beam: Beam,
 }
 
+impl BlockScratch {
+    /// The first surface camera ray `i` of the last [`Tracer::block`] met (for the overlay's
+    /// depth test), `None` for a miss.
+    pub(crate) fn first_surface(&self, i: usize) -> Option<crate::overlay::SurfaceAt> {
+        let p = self.pending.get(i)?.as_ref()?;
+        Some(crate::overlay::SurfaceAt {
+            p: p.it.p,
+            n: p.it.n_geom,
+        })
+    }
+}
+
 /// The recursive model's per-frame constants.
 pub(crate) struct Tracer<'a> {
     scene: &'a Scene,

@@ -8,10 +8,11 @@ use glam::Vec3;
 
 use crate::camera::{bounding_sphere, RayGenerator};
 use crate::ray::{Interaction, Ray};
-use crate::texture::{footprint_texels, sphere_map, texture_env, RayCone, TexGen, TextureMap};
 use crate::scene::{
-    Camera, Environment, FogKind, Light, LightKind, Lighting, Material, SceneDesc, Sidedness,
+    Camera, Environment, FogKind, Light, LightKind, LightSetId, Lighting, Material, SceneDesc,
+    Sidedness,
 };
+use crate::texture::{footprint_texels, sphere_map, texture_env, RayCone, TexGen, TextureMap};
 
 /// What a pixel shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -276,12 +277,12 @@ impl<'a> ShadeContext<'a> {
                     .transform_point2(sphere_map(eye * d, (eye * n).normalize_or_zero()));
                 // Near the map's centre s moves by 1/4 per radian of view direction; the
                 // surface's curvature is not counted (see ARCHITECTURE.md).
-                (uv, 0.25 * size.0.max(size.1) as f32 * self.sphere_map_angle(width, it))
+                (
+                    uv,
+                    0.25 * size.0.max(size.1) as f32 * self.sphere_map_angle(width, it),
+                )
             }
-            _ => (
-                it.uv,
-                footprint_texels(it.duv, d, it.n_geom, width, size),
-            ),
+            _ => (it.uv, footprint_texels(it.duv, d, it.n_geom, width, size)),
         };
         let texel = tex.sample(uv, tex.level_for(rho));
         let (c, a) = texture_env(
@@ -393,6 +394,76 @@ impl<'a> ShadeContext<'a> {
         };
         let f = fog_factor(fog.kind, z, fog.visibility);
         f * color + (1.0 - f) * fog.color
+    }
+
+    /// The scene description being shaded.
+    pub(crate) fn desc(&self) -> &SceneDesc {
+        self.desc
+    }
+
+    /// Ray distances of the near and far side of the scene's bounding sphere, between which
+    /// the `depth` model's grey runs from 1 to 0.
+    pub(crate) fn depth_range(&self) -> (f32, f32) {
+        (self.depth_near, self.depth_far)
+    }
+
+    /// [`ShadeContext::fog_segment`] for a camera-sample fragment at eye depth `z` (the
+    /// overlay's lines, points and labels).
+    pub(crate) fn fog_at_depth(&self, color: Vec3, z: f32) -> Vec3 {
+        match self.fog {
+            Some(fog) if self.model.fogs() => {
+                let f = fog_factor(fog.kind, z.abs(), fog.visibility);
+                f * color + (1.0 - f) * fog.color
+            }
+            _ => color,
+        }
+    }
+
+    /// GL's per-vertex colour of an overlay vertex (a line end or a point) at `p` in the
+    /// frame's model, before fog: lit by Phong with the camera's viewer direction and no
+    /// shadows when it has a normal and its material is lit, else its diffuse colour `kd`
+    /// (SGI draws lines and points without normals unlit). Normals are used as given (GL's
+    /// one-sided lighting).
+    pub(crate) fn vertex_color(
+        &self,
+        p: Vec3,
+        normal: Option<Vec3>,
+        kd: Vec3,
+        material: Option<&Material>,
+        lights: LightSetId,
+    ) -> Vec3 {
+        let material = material.unwrap_or(&self.fallback_material);
+        let n = normal
+            .map(Vec3::normalize_or_zero)
+            .filter(|n| *n != Vec3::ZERO && n.is_finite());
+        let lit = material.lighting == Lighting::Phong;
+        match (self.model, n) {
+            (_, None) | (Shading::Flat | Shading::Depth, _) => saturate(kd),
+            (_, Some(_)) if !lit => saturate(kd),
+            (Shading::Normal, Some(n)) => saturate(0.5 * (n + Vec3::ONE)),
+            (Shading::Ambient, Some(_)) => {
+                saturate(material.emissive + material.ambient * self.desc.environment.ambient)
+            }
+            (Shading::Phong | Shading::Raytrace, Some(n)) => {
+                let terms = PhongTerms {
+                    kd,
+                    ks: material.specular,
+                    specular: material.specular != Vec3::ZERO,
+                    exponent: 128.0 * saturate1(material.shininess),
+                    attenuation: self.desc.environment.attenuation,
+                    v_prime: self.view.backward(),
+                    camera_view: true,
+                };
+                let mut c = material.emissive + material.ambient * self.desc.environment.ambient;
+                let set = self.light_sets.get(lights.0 as usize);
+                for light in self.headlight.iter().chain(set.into_iter().flatten()) {
+                    if let Some(l) = terms.light(light, p, n) {
+                        c += l.color;
+                    }
+                }
+                saturate(c)
+            }
+        }
     }
 }
 
