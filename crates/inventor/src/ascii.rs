@@ -33,7 +33,7 @@ use crate::error::{ErrorKind, ParseError};
 use crate::name::Name;
 use crate::read::{Context, SourceInfo};
 use crate::schema::{self, FieldSpec, NodeClass};
-use crate::value::{FieldType, Image, IvString, Value};
+use crate::value::{FieldType, Image, Image3, IvString, Value};
 use std::collections::HashMap;
 
 // ---------------------------------------------------------------------------------------------
@@ -292,6 +292,9 @@ fn parse_int(tok: &[u8]) -> Option<i64> {
 struct Lexer<'a> {
     s: &'a [u8],
     pos: usize,
+    /// Where a quoted string first ended at `\"` before a line feed (Coin's rule, see
+    /// [`Lexer::quoted`]), for the one warning that says so.
+    coin_eol: Option<usize>,
 }
 
 impl<'a> Lexer<'a> {
@@ -413,6 +416,18 @@ impl<'a> Lexer<'a> {
         Ok(a)
     }
 
+    /// `N` values read by `one` (Coin's double and integer vectors).
+    fn array<T: Copy + Default, const N: usize>(
+        &mut self,
+        mut one: impl FnMut(&mut Self) -> R<T>,
+    ) -> R<[T; N]> {
+        let mut a = [T::default(); N];
+        for x in &mut a {
+            *x = one(self)?;
+        }
+        Ok(a)
+    }
+
     /// A 32-bit integer. As in C, values from 2^31 to 2^32−1 (usually hex masks) wrap to
     /// negative numbers: `0xffffffff` is −1.
     #[inline]
@@ -454,9 +469,24 @@ impl<'a> Lexer<'a> {
 
     /// An enum or bitmask value name, checked against the field's names (an empty table, as
     /// extension fields have, accepts any identifier, as SGI does).
+    ///
+    /// A field without names (an extension node's `fields [ SFEnum e ]`) also takes an
+    /// integer, as Coin does (SGI does not): `e 3` is kept as the name `3`.
     fn enum_name(&mut self, field: &str, enums: Enums) -> R<Name> {
         self.skip_ws();
         let at = self.pos;
+        if enums.list().is_empty()
+            && self
+                .s
+                .get(at)
+                .is_some_and(|b| b.is_ascii_digit() || *b == b'-')
+        {
+            let (start, tok) = self.number_token();
+            return match parse_int(tok) {
+                Some(v) if i32::try_from(v).is_ok() => Ok(Name::from(v.to_string())),
+                _ => Err(self.bad_number(start, tok, "an enum value (a name or a 32-bit integer)")),
+            };
+        }
         let Some(id) = self.ident() else {
             let names: Vec<&str> = enums.list().iter().map(|(n, _)| n.as_str()).collect();
             return Err(self.expected_at(
@@ -520,6 +550,14 @@ impl<'a> Lexer<'a> {
     }
 
     /// Reads a quoted string whose `"` is at the current position.
+    ///
+    /// SGI's rule: `\"` is an escaped quote, any other backslash is kept. Coin's reader has
+    /// one exception, followed here because Coin writes a string that ends in a backslash
+    /// (`C:\temp\`) as `"C:\temp\"` with nothing after it on the line: a `\"` immediately
+    /// followed by a line feed ends the string and the backslash is kept. Only LF counts (not
+    /// CR LF, spaces or a comment before the line end, nor the end of the file: Coin 4.0 reads
+    /// all of those as an escaped quote, checked with `SoDB::readAll`). Everywhere else SGI's
+    /// reading holds, so a string cannot hold a `"` that is followed by a line feed.
     fn quoted(&mut self) -> R<Vec<u8>> {
         let s = self.s;
         let open = self.pos;
@@ -549,7 +587,12 @@ impl<'a> Lexer<'a> {
                 }
                 Some(_) => {
                     // A backslash: only `\"` is an escape; anything else stays literally.
-                    if s.get(i + 1) == Some(&b'"') {
+                    if s.get(i + 1) == Some(&b'"') && s.get(i + 2) == Some(&b'\n') {
+                        out.push(b'\\');
+                        self.coin_eol.get_or_insert(i);
+                        self.pos = i + 2;
+                        return Ok(out);
+                    } else if s.get(i + 1) == Some(&b'"') {
                         out.push(b'"');
                         i += 2;
                     } else {
@@ -623,6 +666,48 @@ impl<'a> Lexer<'a> {
         })
     }
 
+    /// Coin's `SFImage3`: `width height depth components`, then `width × height × depth`
+    /// pixels packed as in [`Self::image`].
+    fn image3(&mut self) -> R<Image3> {
+        self.skip_ws();
+        let wat = self.pos;
+        let width = self.u32()?;
+        let height = self.u32()?;
+        let depth = self.u32()?;
+        let (cat, ctok) = self.number_token();
+        let components = match parse_int(ctok) {
+            Some(c @ 0..=4) => c as u32,
+            _ => return Err(self.bad_number(cat, ctok, "an image component count from 0 to 4")),
+        };
+        let count = u128::from(width) * u128::from(height) * u128::from(depth);
+        let max = (self.s.len().saturating_sub(self.pos) as u64).div_ceil(2);
+        // As for SFImage, the pixels are read whatever the component count.
+        if count > u128::from(max) {
+            return Err(failure(
+                wat,
+                ErrorKind::CountTooLarge {
+                    what: format!("SFImage3 pixel count {width} × {height} × {depth} ="),
+                    count: i64::try_from(count).unwrap_or(i64::MAX),
+                    max,
+                },
+            ));
+        }
+        let mut pixels = Vec::with_capacity(count as usize * components as usize);
+        for _ in 0..count {
+            let p = self.u32()?;
+            for k in (0..components).rev() {
+                pixels.push((p >> (8 * k)) as u8);
+            }
+        }
+        Ok(Image3 {
+            width,
+            height,
+            depth,
+            components,
+            pixels,
+        })
+    }
+
     /// An MF value: `[ v, v, ... ]` (commas optional, trailing comma allowed) or one value.
     #[inline]
     fn mf<T>(&mut self, field: &str, mut one: impl FnMut(&mut Self) -> R<T>) -> R<Vec<T>> {
@@ -682,6 +767,29 @@ impl<'a> Lexer<'a> {
             SFName => Value::Name(self.string()?),
             SFImage => Value::Image(self.image()?),
             SFTrigger => Value::Trigger,
+            SFColorRGBA => Value::Vec4(self.floats()?),
+            SFDouble => Value::Double(self.f64()?),
+            SFVec2d => Value::Vec2d(self.array(Self::f64)?),
+            SFVec3d => Value::Vec3d(self.array(Self::f64)?),
+            SFVec4d => Value::Vec4d(self.array(Self::f64)?),
+            SFVec2i32 => Value::Vec2i(self.array(Self::i32)?),
+            SFVec3i32 => Value::Vec3i(self.array(Self::i32)?),
+            SFVec4i32 => Value::Vec4i(self.array(Self::i32)?),
+            SFVec2s => Value::Vec2i(self.array(|l| l.short(false))?),
+            SFVec3s => Value::Vec3i(self.array(|l| l.short(false))?),
+            SFVec4s => Value::Vec4i(self.array(|l| l.short(false))?),
+            SFImage3 => Value::Image3(self.image3()?),
+            MFColorRGBA => Value::MVec4(self.mf(field, Self::floats)?),
+            MFDouble => Value::MDouble(self.mf(field, Self::f64)?),
+            MFVec2d => Value::MVec2d(self.mf(field, |l| l.array(Self::f64))?),
+            MFVec3d => Value::MVec3d(self.mf(field, |l| l.array(Self::f64))?),
+            MFVec4d => Value::MVec4d(self.mf(field, |l| l.array(Self::f64))?),
+            MFVec2i32 => Value::MVec2i(self.mf(field, |l| l.array(Self::i32))?),
+            MFVec3i32 => Value::MVec3i(self.mf(field, |l| l.array(Self::i32))?),
+            MFVec4i32 => Value::MVec4i(self.mf(field, |l| l.array(Self::i32))?),
+            MFVec2s => Value::MVec2i(self.mf(field, |l| l.array(|l| l.short(false)))?),
+            MFVec3s => Value::MVec3i(self.mf(field, |l| l.array(|l| l.short(false)))?),
+            MFVec4s => Value::MVec4i(self.mf(field, |l| l.array(|l| l.short(false)))?),
             MFBool => Value::MBool(self.mf(field, Self::bool)?),
             MFInt32 | MFLong => Value::MInt32(self.mf(field, Self::i32)?),
             MFShort => Value::MInt32(self.mf(field, |l| l.short(false))?),
@@ -727,7 +835,11 @@ pub fn parse_value_text(
     enums: &[(String, i32)],
 ) -> Result<Value, ParseError> {
     let bytes = text.as_bytes();
-    let mut lx = Lexer { s: bytes, pos: 0 };
+    let mut lx = Lexer {
+        s: bytes,
+        pos: 0,
+        coin_eol: None,
+    };
     let result = (|| {
         let v = match ty.single() {
             FieldType::SFNode | FieldType::SFPath | FieldType::SFEngine => {
@@ -886,6 +998,7 @@ pub(crate) fn read(
         lx: Lexer {
             s: bytes,
             pos: body.min(bytes.len()),
+            coin_eol: None,
         },
         doc,
         src,
@@ -901,11 +1014,45 @@ impl Reader<'_, '_, '_> {
     fn top(&mut self) -> R<Vec<NodeId>> {
         let mut roots = Vec::new();
         while self.lx.peek().is_some() {
+            if self.null_child() {
+                // Coin's readAll stops at a top-level NULL (and complains about anything
+                // after it); SGI rejects anything after it. Last in the file, both accept it.
+                if self.lx.peek().is_some() {
+                    let at = self.lx.pos;
+                    self.warn(
+                        at,
+                        "nodes after a top-level `NULL`: Coin stops reading at the NULL and SGI \
+                         rejects the file; ivray skips the NULL and reads on"
+                            .to_string(),
+                    );
+                }
+                continue;
+            }
             if let Got::Node(id) = self.node(Mode::Child)? {
                 roots.push(id);
             }
         }
+        if let Some(at) = self.lx.coin_eol {
+            self.warn(
+                at,
+                "a string ends with `\\\"` at the end of a line: read as Coin reads it (the \
+                 string ends in a backslash); SGI reads an escaped quote and goes on"
+                    .to_string(),
+            );
+        }
         Ok(roots)
+    }
+
+    /// Consumes a `NULL` where a child may stand. SGI and Coin end a child list at it (a
+    /// `}` must follow, which is the only way they accept it); ivray skips it, which reads
+    /// everything they read the same way.
+    fn null_child(&mut self) -> bool {
+        if self.lx.peek_ident() == Some("NULL") {
+            self.lx.pos += 4;
+            true
+        } else {
+            false
+        }
     }
 
     fn warn(&mut self, at: usize, message: String) {
@@ -1264,6 +1411,10 @@ impl Reader<'_, '_, '_> {
                     return Ok(());
                 }
                 _ => {}
+            }
+            // Before the field lookup, so that a V1.0 file does not drop it as a field.
+            if has_children && self.null_child() {
+                continue;
             }
             if let Some(name) = self.lx.peek_ident() {
                 let found = match schema {

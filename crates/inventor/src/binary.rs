@@ -15,7 +15,7 @@ use crate::error::{ErrorKind, ParseError};
 use crate::name::Name;
 use crate::read::{Context, SourceInfo};
 use crate::schema::{self, FieldSpec, NodeClass};
-use crate::value::{FieldType, Image, IvString, Value};
+use crate::value::{FieldType, Image, Image3, IvString, Value};
 use std::collections::HashMap;
 
 /// ioFlags bit: the record is an engine (spec §3.3).
@@ -893,6 +893,34 @@ impl<'r> Reader<'r, '_> {
             SFPath => Value::Node(self.path(field)?),
             SFImage => Value::Image(self.image(field)?),
             SFTrigger => Value::Trigger,
+            // Coin's types, laid out as Coin 4.0 writes them (checked on its output): doubles
+            // as 8 bytes, shorts widened to 4 like SFShort, SFImage3's bytes padded to 4.
+            SFColorRGBA => Value::Vec4(self.floats()?),
+            SFDouble => Value::Double(self.f64()?),
+            SFVec2d => Value::Vec2d(self.doubles()?),
+            SFVec3d => Value::Vec3d(self.doubles()?),
+            SFVec4d => Value::Vec4d(self.doubles()?),
+            SFVec2i32 => Value::Vec2i(self.ints(false)?),
+            SFVec3i32 => Value::Vec3i(self.ints(false)?),
+            SFVec4i32 => Value::Vec4i(self.ints(false)?),
+            SFVec2s => Value::Vec2i(self.ints(true)?),
+            SFVec3s => Value::Vec3i(self.ints(true)?),
+            SFVec4s => Value::Vec4i(self.ints(true)?),
+            SFImage3 => Value::Image3(self.image3(field)?),
+            MFColorRGBA => Value::MVec4(self.mf_floats(what)?),
+            MFDouble => {
+                let n = self.count(8, what)?;
+                Value::MDouble(self.take(n * 8)?.chunks_exact(8).map(be_f64).collect())
+            }
+            MFVec2d => Value::MVec2d(self.mf(8 * 2, what, |r| r.doubles())?),
+            MFVec3d => Value::MVec3d(self.mf(8 * 3, what, |r| r.doubles())?),
+            MFVec4d => Value::MVec4d(self.mf(8 * 4, what, |r| r.doubles())?),
+            MFVec2i32 => Value::MVec2i(self.mf(4 * 2, what, |r| r.ints(false))?),
+            MFVec3i32 => Value::MVec3i(self.mf(4 * 3, what, |r| r.ints(false))?),
+            MFVec4i32 => Value::MVec4i(self.mf(4 * 4, what, |r| r.ints(false))?),
+            MFVec2s => Value::MVec2i(self.mf(4 * 2, what, |r| r.ints(true))?),
+            MFVec3s => Value::MVec3i(self.mf(4 * 3, what, |r| r.ints(true))?),
+            MFVec4s => Value::MVec4i(self.mf(4 * 4, what, |r| r.ints(true))?),
             MFFloat => {
                 let n = self.count(4, what)?;
                 Value::MFloat(words_vec(self.take(n * 4)?, f32::from_bits))
@@ -974,6 +1002,41 @@ impl<'r> Reader<'r, '_> {
                 Value::MNode(v)
             }
         })
+    }
+
+    /// `K` doubles.
+    fn doubles<const K: usize>(&mut self) -> Res<[f64; K]> {
+        let mut a = [0.0; K];
+        for x in &mut a {
+            *x = self.f64()?;
+        }
+        Ok(a)
+    }
+
+    /// `K` int32 words, narrowed to shorts when `short` (Coin's `SFVec2s`...).
+    fn ints<const K: usize>(&mut self, short: bool) -> Res<[i32; K]> {
+        let mut a = [0; K];
+        for x in &mut a {
+            let w = self.i32()?;
+            *x = if short { i32::from(w as i16) } else { w };
+        }
+        Ok(a)
+    }
+
+    /// An MF array of fixed-size values of `elem` bytes each, read one by one by `one`: the
+    /// count is checked against the bytes left before anything is allocated.
+    fn mf<T>(
+        &mut self,
+        elem: usize,
+        what: impl FnOnce() -> String,
+        mut one: impl FnMut(&mut Self) -> Res<T>,
+    ) -> Res<Vec<T>> {
+        let n = self.count(elem, what)?;
+        let mut v = Vec::with_capacity(n);
+        for _ in 0..n {
+            v.push(one(self)?);
+        }
+        Ok(v)
     }
 
     /// `K` floats.
@@ -1135,6 +1198,51 @@ impl<'r> Reader<'r, '_> {
             height: h as u32,
             components: c as u32,
             pixels: data,
+        })
+    }
+
+    /// Coin's `SFImage3`: width, height, depth and component count words, then the pixel
+    /// bytes, padded to a multiple of 4 (the type is Coin's, so its layout is Coin's).
+    fn image3(&mut self, field: &str) -> Res<Image3> {
+        let at = self.pos;
+        let w = self.i32()?;
+        let h = self.i32()?;
+        let d = self.i32()?;
+        let c = self.i32()?;
+        if w < 0 || h < 0 || d < 0 || !(0..=4).contains(&c) {
+            return Err(self.expected(
+                at,
+                format!(
+                    "the size of image `{field}` (width, height and depth >= 0, 0 to 4 components)"
+                ),
+                format!("{w} {h} {d} {c}"),
+            ));
+        }
+        let n_bytes = u128::from(w as u32)
+            * u128::from(h as u32)
+            * u128::from(d as u32)
+            * u128::from(c as u32);
+        let available = self.remaining();
+        if n_bytes > available as u128 {
+            return Err(fail(
+                at,
+                ErrorKind::CountTooLarge {
+                    what: format!("byte count of image `{field}` ({w} x {h} x {d} x {c})"),
+                    count: i64::try_from(n_bytes).unwrap_or(i64::MAX),
+                    max: available as u64,
+                },
+            ));
+        }
+        let n = n_bytes as usize;
+        let pixels = self.take(n)?.to_vec();
+        let pad = ((n + 3) & !3) - n;
+        self.pos += pad.min(self.remaining());
+        Ok(Image3 {
+            width: w as u32,
+            height: h as u32,
+            depth: d as u32,
+            components: c as u32,
+            pixels,
         })
     }
 

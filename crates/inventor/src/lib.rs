@@ -31,5 +31,5 @@ pub use document::{
 pub use error::{ErrorKind, Location, ParseError};
 pub use name::Name;
 pub use read::{parse, parse_named, read_file, ReadOptions};
-pub use value::{FieldType, Image, IvString, Value, IDENTITY};
+pub use value::{FieldType, Image, Image3, IvString, Value, IDENTITY};
 pub use write::write_ascii;

@@ -1,9 +1,19 @@
-//! The table of built-in node classes: every class of SGI Inventor 2.1 with its fields in
-//! declaration order (inherited fields first), their types, defaults and enum values.
+//! The table of built-in node classes: every class of SGI Inventor 2.1 and of Coin 4.0 with
+//! its fields in declaration order (inherited fields first), their types, defaults and enum
+//! values.
 //!
 //! The binary format does not describe built-in fields (spec §1.1), so both readers are driven
-//! by this table. The data is `node-fields.json`, dumped at run time from SGI `libInventor.so.1`
-//! (see the spec's Appendix A), embedded in the library and decoded once.
+//! by this table. It is two dumps embedded in the library and decoded once:
+//! `node-fields.json`, dumped at run time from SGI `libInventor.so.1` (the spec's Appendix A),
+//! and `coin-node-fields.json`, Coin 4.0's table dumped the same way from libCoin (with the
+//! node-valued defaults of nodekit parts, dragger geometry that no reader needs, cut to `NULL`).
+//!
+//! SGI's table is the oracle: a class SGI knows keeps SGI's parent, field order, defaults and
+//! enum numbers, and gains only what Coin adds to it: fields SGI lacks (appended, e.g.
+//! `VertexProperty.texCoord3`) and enum names SGI lacks (e.g. `PickStyle.style SHAPE_ON_TOP`).
+//! Where the two disagree on a value SGI also has (Coin maps `MaterialBinding DEFAULT` to 2,
+//! SGI to 0; Coin lists Cone's default `parts` as `(SIDES | BOTTOM)`, SGI as `ALL`), SGI's
+//! stands. Classes only Coin has come in whole, marked [`NodeClass::coin_only`].
 
 use crate::value::{FieldType, Value};
 use std::collections::HashMap;
@@ -17,8 +27,11 @@ pub struct FieldSpec {
     pub ty: FieldType,
     /// The default as SGI writes it in ASCII (`"0.8 0.8 0.8"`, `"AUTO"`, `"[  ]"`).
     pub default_text: String,
-    /// Enum or bitmask values: name and number, in table order.
+    /// Enum or bitmask values: name and number, in table order (SGI's first, then Coin's
+    /// additions).
     pub enums: Vec<(String, i32)>,
+    /// A field that only Coin has (of a Coin-only class, or added by Coin to an SGI class).
+    pub coin_only: bool,
     default: OnceLock<Value>,
 }
 
@@ -61,6 +74,8 @@ pub struct NodeClass {
     /// SoGroup subclasses: they have children (and in binary a child count).
     pub is_group: bool,
     pub fields: Vec<FieldSpec>,
+    /// A class that SGI Inventor 2.1 does not have: SGI's readers reject it.
+    pub coin_only: bool,
 }
 
 impl NodeClass {
@@ -127,48 +142,89 @@ impl NameHasher {
 
 static SCHEMA: OnceLock<Schema> = OnceLock::new();
 
+/// Decodes one embedded table (trusted data: a malformed table is a build defect).
+fn decode(json: &str, coin_only: bool) -> Vec<NodeClass> {
+    let json: serde_json::Value = serde_json::from_str(json).expect("embedded table is JSON");
+    let mut classes = Vec::new();
+    for (name, entry) in json.as_object().expect("table is an object") {
+        let fields = entry["fields"]
+            .as_array()
+            .expect("fields is a list")
+            .iter()
+            .map(|f| {
+                let f = f.as_array().expect("field is a list");
+                let ty_name = f[1].as_str().expect("type name");
+                let enums = f
+                    .get(3)
+                    .and_then(|e| e.as_array())
+                    .map(|vals| {
+                        vals.iter()
+                            .filter_map(|v| {
+                                let (n, num) = v.as_str()?.split_once('=')?;
+                                Some((n.to_string(), num.parse().ok()?))
+                            })
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                FieldSpec {
+                    name: f[0].as_str().expect("field name").to_string(),
+                    ty: FieldType::from_name(ty_name)
+                        .unwrap_or_else(|| panic!("unknown field type {ty_name}")),
+                    default_text: f[2].as_str().unwrap_or("").to_string(),
+                    enums,
+                    coin_only,
+                    default: OnceLock::new(),
+                }
+            })
+            .collect();
+        classes.push(NodeClass {
+            name: name.clone(),
+            parent: entry["parent"].as_str().map(str::to_string),
+            is_abstract: entry["abstract"].as_bool().unwrap_or(false),
+            is_group: entry["group"].as_bool().unwrap_or(false),
+            fields,
+            coin_only,
+        });
+    }
+    classes
+}
+
+/// SGI's classes with Coin's additions merged in (see the module documentation), then the
+/// classes only Coin has.
+fn merge(mut classes: Vec<NodeClass>, coin: Vec<NodeClass>) -> Vec<NodeClass> {
+    let sgi: HashMap<String, usize> = classes
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (c.name.clone(), i))
+        .collect();
+    for class in coin {
+        let Some(&i) = sgi.get(&class.name) else {
+            classes.push(class);
+            continue;
+        };
+        let known = &mut classes[i];
+        for field in class.fields {
+            match known.fields.iter_mut().find(|f| f.name == field.name) {
+                Some(f) => {
+                    for (name, number) in field.enums {
+                        if f.enum_value(&name).is_none() {
+                            f.enums.push((name, number));
+                        }
+                    }
+                }
+                None => known.fields.push(field),
+            }
+        }
+    }
+    classes
+}
+
 fn schema() -> &'static Schema {
     SCHEMA.get_or_init(|| {
-        let json: serde_json::Value =
-            serde_json::from_str(include_str!("node-fields.json")).expect("embedded table is JSON");
-        let mut classes = Vec::new();
-        for (name, entry) in json.as_object().expect("table is an object") {
-            let fields = entry["fields"]
-                .as_array()
-                .expect("fields is a list")
-                .iter()
-                .map(|f| {
-                    let f = f.as_array().expect("field is a list");
-                    let ty_name = f[1].as_str().expect("type name");
-                    let enums = f
-                        .get(3)
-                        .and_then(|e| e.as_array())
-                        .map(|vals| {
-                            vals.iter()
-                                .filter_map(|v| {
-                                    let (n, num) = v.as_str()?.split_once('=')?;
-                                    Some((n.to_string(), num.parse().ok()?))
-                                })
-                                .collect()
-                        })
-                        .unwrap_or_default();
-                    FieldSpec {
-                        name: f[0].as_str().expect("field name").to_string(),
-                        ty: FieldType::from_name(ty_name).expect("known field type"),
-                        default_text: f[2].as_str().unwrap_or("").to_string(),
-                        enums,
-                        default: OnceLock::new(),
-                    }
-                })
-                .collect();
-            classes.push(NodeClass {
-                name: name.clone(),
-                parent: entry["parent"].as_str().map(str::to_string),
-                is_abstract: entry["abstract"].as_bool().unwrap_or(false),
-                is_group: entry["group"].as_bool().unwrap_or(false),
-                fields,
-            });
-        }
+        let classes = merge(
+            decode(include_str!("node-fields.json"), false),
+            decode(include_str!("coin-node-fields.json"), true),
+        );
         let by_name = classes
             .iter()
             .enumerate()
@@ -189,7 +245,7 @@ pub(crate) fn class_bytes(name: &[u8]) -> Option<&'static NodeClass> {
     s.by_name.get(name).and_then(|&i| s.classes.get(i))
 }
 
-/// Every built-in class, in table order.
+/// Every built-in class: SGI's in its table's order, then Coin's own in its table's.
 pub fn classes() -> &'static [NodeClass] {
     &schema().classes
 }

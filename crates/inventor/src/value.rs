@@ -9,7 +9,8 @@ use crate::name::Name;
 
 macro_rules! field_types {
     ($($name:ident),* $(,)?) => {
-        /// Every field class of Inventor 2.1 (spec §3.11).
+        /// Every field class of Inventor 2.1 (spec §3.11), and those of Coin's that its node
+        /// table uses or that its writers declare for extension nodes.
         #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
         #[allow(clippy::upper_case_acronyms)]
         pub enum FieldType { $($name),* }
@@ -31,12 +32,20 @@ macro_rules! field_types {
     };
 }
 
+// SGI's field classes, then Coin's additions: those coin-node-fields.json uses (SFVec3d,
+// SFVec2s, SFImage3, the int32 vectors...) and their siblings that Coin's writers may declare
+// in an extension node's `fields [...]` (SFDouble, SFVec2d/4d, the 3- and 4-short vectors,
+// SFColorRGBA).
+#[rustfmt::skip]
 field_types!(
     SFBitMask, SFBool, SFColor, SFEngine, SFEnum, SFFloat, SFImage, SFInt32, SFLong, SFMatrix,
     SFName, SFNode, SFPath, SFPlane, SFRotation, SFShort, SFString, SFTime, SFTrigger, SFUInt32,
-    SFULong, SFUShort, SFVec2f, SFVec3f, SFVec4f, MFBitMask, MFBool, MFColor, MFEngine, MFEnum,
-    MFFloat, MFInt32, MFLong, MFMatrix, MFName, MFNode, MFPath, MFPlane, MFRotation, MFShort,
-    MFString, MFTime, MFUInt32, MFULong, MFUShort, MFVec2f, MFVec3f, MFVec4f,
+    SFULong, SFUShort, SFVec2f, SFVec3f, SFVec4f, SFColorRGBA, SFDouble, SFImage3, SFVec2d, SFVec3d,
+    SFVec4d, SFVec2i32, SFVec3i32, SFVec4i32, SFVec2s, SFVec3s, SFVec4s, MFBitMask, MFBool, MFColor,
+    MFEngine, MFEnum, MFFloat, MFInt32, MFLong, MFMatrix, MFName, MFNode, MFPath, MFPlane,
+    MFRotation, MFShort, MFString, MFTime, MFUInt32, MFULong, MFUShort, MFVec2f, MFVec3f, MFVec4f,
+    MFColorRGBA, MFDouble, MFVec2d, MFVec3d, MFVec4d, MFVec2i32, MFVec3i32, MFVec4i32, MFVec2s,
+    MFVec3s, MFVec4s,
 );
 
 impl FieldType {
@@ -104,6 +113,18 @@ pub struct Image {
     pub pixels: Vec<u8>,
 }
 
+/// A Coin `SFImage3`: `width × height × depth` pixels of `components` bytes, slice by slice,
+/// each slice row by row (a 3-D texture's data).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Image3 {
+    pub width: u32,
+    pub height: u32,
+    pub depth: u32,
+    pub components: u32,
+    /// `width * height * depth * components` bytes.
+    pub pixels: Vec<u8>,
+}
+
 /// A typed field value. Integer-like SF types (`SFInt32`, `SFShort`, `SFLong`, `SFUShort`) share
 /// [`Value::Int32`]; the exact type is kept in [`crate::Field::ty`].
 #[derive(Clone, Debug, PartialEq)]
@@ -115,8 +136,22 @@ pub enum Value {
     Time(f64),
     Vec2([f32; 2]),
     Vec3([f32; 3]),
+    /// `SFVec4f`, and Coin's `SFColorRGBA` (r g b a).
     Vec4([f32; 4]),
     Color([f32; 3]),
+    /// Coin's `SFDouble`.
+    Double(f64),
+    /// Coin's `SFVec2d`, `SFVec3d`, `SFVec4d`.
+    Vec2d([f64; 2]),
+    Vec3d([f64; 3]),
+    Vec4d([f64; 4]),
+    /// Coin's integer vectors: `SFVec2i32`/`SFVec2s` (shorts are narrowed on reading, as
+    /// `SFShort` is), and the 3- and 4-element ones.
+    Vec2i([i32; 2]),
+    Vec3i([i32; 3]),
+    Vec4i([i32; 4]),
+    /// Coin's `SFImage3`.
+    Image3(Image3),
     /// Axis x, y, z and angle in radians, as written (the axis is not normalised here).
     Rotation([f32; 4]),
     /// Normal x, y, z and distance.
@@ -140,8 +175,16 @@ pub enum Value {
     MTime(Vec<f64>),
     MVec2(Vec<[f32; 2]>),
     MVec3(Vec<[f32; 3]>),
+    /// `MFVec4f` and Coin's `MFColorRGBA`.
     MVec4(Vec<[f32; 4]>),
     MColor(Vec<[f32; 3]>),
+    MDouble(Vec<f64>),
+    MVec2d(Vec<[f64; 2]>),
+    MVec3d(Vec<[f64; 3]>),
+    MVec4d(Vec<[f64; 4]>),
+    MVec2i(Vec<[i32; 2]>),
+    MVec3i(Vec<[i32; 3]>),
+    MVec4i(Vec<[i32; 4]>),
     MRotation(Vec<[f32; 4]>),
     MPlane(Vec<[f32; 4]>),
     MMatrix(Vec<[f32; 16]>),
@@ -165,7 +208,15 @@ impl Value {
             SFTime => Value::Time(0.0),
             SFVec2f => Value::Vec2([0.0; 2]),
             SFVec3f => Value::Vec3([0.0; 3]),
-            SFVec4f => Value::Vec4([0.0; 4]),
+            SFVec4f | SFColorRGBA => Value::Vec4([0.0; 4]),
+            SFDouble => Value::Double(0.0),
+            SFVec2d => Value::Vec2d([0.0; 2]),
+            SFVec3d => Value::Vec3d([0.0; 3]),
+            SFVec4d => Value::Vec4d([0.0; 4]),
+            SFVec2i32 | SFVec2s => Value::Vec2i([0; 2]),
+            SFVec3i32 | SFVec3s => Value::Vec3i([0; 3]),
+            SFVec4i32 | SFVec4s => Value::Vec4i([0; 4]),
+            SFImage3 => Value::Image3(Image3::default()),
             SFColor => Value::Color([0.0; 3]),
             SFRotation => Value::Rotation([0.0, 0.0, 1.0, 0.0]),
             SFPlane => Value::Plane([0.0, 0.0, 1.0, 0.0]),
@@ -184,7 +235,14 @@ impl Value {
             MFTime => Value::MTime(Vec::new()),
             MFVec2f => Value::MVec2(Vec::new()),
             MFVec3f => Value::MVec3(Vec::new()),
-            MFVec4f => Value::MVec4(Vec::new()),
+            MFVec4f | MFColorRGBA => Value::MVec4(Vec::new()),
+            MFDouble => Value::MDouble(Vec::new()),
+            MFVec2d => Value::MVec2d(Vec::new()),
+            MFVec3d => Value::MVec3d(Vec::new()),
+            MFVec4d => Value::MVec4d(Vec::new()),
+            MFVec2i32 | MFVec2s => Value::MVec2i(Vec::new()),
+            MFVec3i32 | MFVec3s => Value::MVec3i(Vec::new()),
+            MFVec4i32 | MFVec4s => Value::MVec4i(Vec::new()),
             MFColor => Value::MColor(Vec::new()),
             MFRotation => Value::MRotation(Vec::new()),
             MFPlane => Value::MPlane(Vec::new()),
@@ -208,6 +266,13 @@ impl Value {
             Value::MVec2(v) => v.len(),
             Value::MVec3(v) => v.len(),
             Value::MVec4(v) => v.len(),
+            Value::MDouble(v) => v.len(),
+            Value::MVec2d(v) => v.len(),
+            Value::MVec3d(v) => v.len(),
+            Value::MVec4d(v) => v.len(),
+            Value::MVec2i(v) => v.len(),
+            Value::MVec3i(v) => v.len(),
+            Value::MVec4i(v) => v.len(),
             Value::MColor(v) => v.len(),
             Value::MRotation(v) => v.len(),
             Value::MPlane(v) => v.len(),

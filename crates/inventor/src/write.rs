@@ -9,8 +9,10 @@
 //! - Floats are written in the shortest form that reads back as the same `f32` (Rust's
 //!   shortest round-trip formatting), so nothing is lost.
 //! - Strings are quoted; `"` is escaped as `\"`, every other byte is written as is (§2.2).
-//!   The format has no escape for a backslash, so a string whose data ends in `\` or holds
-//!   `\"` cannot be written exactly (SGI's writer has the same limit).
+//!   The format has no escape for a backslash. A string whose data ends in `\` is written
+//!   as Coin writes it, `"C:\temp\"` followed by a line feed, which Coin's reader and ours
+//!   take as its end (SGI's reader cannot read it). A string holding `\"` (backslash,
+//!   quote) or a `"` followed by a line feed cannot be written exactly.
 //!
 //! Nodes are written in pre-order: a node, then the nodes in its fields (in field order, a
 //! connection source after the field's value), then its children. That is the order in which
@@ -25,7 +27,7 @@
 
 use crate::document::{Document, Field, Node, NodeId};
 use crate::name::Name;
-use crate::value::{FieldType, Image, IvString, Value};
+use crate::value::{FieldType, Image, Image3, IvString, Value};
 use std::collections::{HashMap, HashSet};
 
 /// Writes `doc` as `#Inventor V2.1 ascii` text.
@@ -265,7 +267,7 @@ impl Writer<'_> {
         for f in node.fields.iter().filter(|f| should_write(f)) {
             self.indent(inner);
             self.field(f, inner);
-            self.str("\n");
+            self.newline();
         }
         if writes_children(node) {
             for &child in &node.children {
@@ -352,6 +354,14 @@ impl Writer<'_> {
             Value::BitMask(names) => self.bitmask(names),
             Value::String(s) | Value::Name(s) => self.quoted(&s.0),
             Value::Image(img) => self.image(img, col),
+            Value::Double(x) => self.double(*x),
+            Value::Vec2d(a) => self.doubles(a),
+            Value::Vec3d(a) => self.doubles(a),
+            Value::Vec4d(a) => self.doubles(a),
+            Value::Vec2i(a) => self.ints(a),
+            Value::Vec3i(a) => self.ints(a),
+            Value::Vec4i(a) => self.ints(a),
+            Value::Image3(img) => self.image3(img, col),
             Value::Node(None) => self.str("NULL"),
             Value::Node(Some(id)) => self.node(*id, level),
             Value::Trigger => {}
@@ -367,6 +377,13 @@ impl Writer<'_> {
             Value::MVec4(v) | Value::MPlane(v) => self.list(v, col, 1, |w, a| w.floats(a)),
             Value::MRotation(v) => self.list(v, col, 1, |w, a| w.rotation(a)),
             Value::MMatrix(v) => self.list(v, col, 1, |w, m| w.floats(m)),
+            Value::MDouble(v) => self.list(v, col, SCALARS_PER_LINE, |w, x| w.double(*x)),
+            Value::MVec2d(v) => self.list(v, col, 1, |w, a| w.doubles(a)),
+            Value::MVec3d(v) => self.list(v, col, 1, |w, a| w.doubles(a)),
+            Value::MVec4d(v) => self.list(v, col, 1, |w, a| w.doubles(a)),
+            Value::MVec2i(v) => self.list(v, col, 1, |w, a| w.ints(a)),
+            Value::MVec3i(v) => self.list(v, col, 1, |w, a| w.ints(a)),
+            Value::MVec4i(v) => self.list(v, col, 1, |w, a| w.ints(a)),
             Value::MEnum(v) => self.list(v, col, SCALARS_PER_LINE, |w, e| w.str(e)),
             Value::MBitMask(v) => self.list(v, col, 1, |w, b| w.bitmask(b)),
             Value::MString(v) | Value::MName(v) => {
@@ -443,11 +460,30 @@ impl Writer<'_> {
     fn image(&mut self, img: &Image, col: usize) {
         use std::fmt::Write;
         let _ = write!(self, "{} {} {}", img.width, img.height, img.components);
-        let comps = img.components as usize;
+        let count = (img.width as usize).saturating_mul(img.height as usize);
+        self.pixels(&img.pixels, img.components as usize, count, col);
+    }
+
+    /// Coin's `SFImage3`: `width height depth components`, then the pixels as SFImage's.
+    fn image3(&mut self, img: &Image3, col: usize) {
+        use std::fmt::Write;
+        let _ = write!(
+            self,
+            "{} {} {} {}",
+            img.width, img.height, img.depth, img.components
+        );
+        let count = (img.width as usize)
+            .saturating_mul(img.height as usize)
+            .saturating_mul(img.depth as usize);
+        self.pixels(&img.pixels, img.components as usize, count, col);
+    }
+
+    /// `count` pixels of `comps` bytes each, packed into hex integers, lines at column `col`.
+    fn pixels(&mut self, pixels: &[u8], comps: usize, count: usize, col: usize) {
+        use std::fmt::Write;
         if comps == 0 {
             return;
         }
-        let count = (img.width as usize).saturating_mul(img.height as usize);
         for i in 0..count {
             if i % SCALARS_PER_LINE == 0 {
                 self.str("\n");
@@ -460,14 +496,16 @@ impl Writer<'_> {
             // that the text stays readable.
             let mut packed: u64 = 0;
             for k in 0..comps {
-                let byte = img.pixels.get(i * comps + k).copied().unwrap_or(0);
+                let byte = pixels.get(i * comps + k).copied().unwrap_or(0);
                 packed = (packed << 8) | u64::from(byte);
             }
             let _ = write!(self, "{packed:#x}");
         }
     }
 
-    /// A quoted string: `"` escaped, all other bytes as they are.
+    /// A quoted string: `"` escaped, all other bytes as they are. A string that ends in a
+    /// backslash is closed by `\"` with a line feed right after it, which Coin's reader
+    /// (and ours) take as the end of the string (SGI's cannot read such a string at all).
     fn quoted(&mut self, bytes: &[u8]) {
         self.out.push(b'"');
         for &b in bytes {
@@ -477,6 +515,34 @@ impl Writer<'_> {
             self.out.push(b);
         }
         self.out.push(b'"');
+        if bytes.ends_with(b"\\") {
+            self.out.push(b'\n');
+        }
+    }
+
+    /// Ends a line, unless a string ending in a backslash has just ended it.
+    fn newline(&mut self) {
+        if self.out.last() != Some(&b'\n') {
+            self.out.push(b'\n');
+        }
+    }
+
+    fn doubles(&mut self, xs: &[f64]) {
+        for (i, &x) in xs.iter().enumerate() {
+            if i > 0 {
+                self.str(" ");
+            }
+            self.double(x);
+        }
+    }
+
+    fn ints(&mut self, xs: &[i32]) {
+        for (i, &x) in xs.iter().enumerate() {
+            if i > 0 {
+                self.str(" ");
+            }
+            self.int(x);
+        }
     }
 
     fn int(&mut self, i: i32) {
@@ -799,13 +865,19 @@ mod tests {
             any::<f32>().prop_filter("finite", |x| x.is_finite())
         }
 
-        /// Bytes that survive quoting: a backslash at the end or before a `"` cannot be written
-        /// (§2.2 has no escape for a backslash), so those strings are left out.
+        /// Bytes that survive quoting: a backslash before a `"`, and a `"` before a line feed,
+        /// cannot be written (§2.2 has no escape for a backslash, and Coin's end-of-line rule
+        /// ends a string at `\"` and a line feed), so those strings are left out. A backslash
+        /// at the end is written Coin's way and kept in.
         fn string() -> impl Strategy<Value = Vec<u8>> {
-            proptest::collection::vec(any::<u8>(), 0..40)
-                .prop_filter("no backslash before a quote or the end", |b| {
-                    !b.ends_with(b"\\") && !b.windows(2).any(|w| w == b"\\\"")
-                })
+            proptest::collection::vec(
+                prop_oneof![8 => any::<u8>(), 1 => Just(b'\\'), 1 => Just(b'"'), 1 => Just(b'\n')],
+                0..40,
+            )
+            .prop_filter(
+                "no backslash before a quote, no quote before a line feed",
+                |b| !b.windows(2).any(|w| w == b"\\\"" || w == b"\"\n"),
+            )
         }
 
         proptest! {

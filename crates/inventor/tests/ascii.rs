@@ -1625,12 +1625,13 @@ fn a_header_that_lies() {
 
 #[test]
 fn null_and_stray_tokens() {
-    let e = err("Separator { NULL }");
+    // NULL in a child list is skipped (coin.rs tests it); a node without children has none.
+    let e = err("Cube { NULL }");
     assert_eq!(
         e.kind,
-        ErrorKind::Expected {
-            expected: "a node (`NULL` is allowed only as a field value)".into(),
-            found: "`NULL`".into()
+        ErrorKind::UnknownField {
+            class: "Cube".into(),
+            field: "NULL".into()
         }
     );
     let e = err("Separator { Cube { } ] }");
