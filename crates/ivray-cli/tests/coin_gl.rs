@@ -492,6 +492,13 @@ impl Row {
         if !self.pass_colour() && self.colour_bare.median.is_some_and(|m| m <= COLOUR_BAR) {
             n.push("colour matches Coin without textures/lines/text".into());
         }
+        // The median passes when most of the picture agrees; a p90 this far off means a
+        // whole part has another colour (a per-vertex colour bound differently, a texture).
+        if let (true, Some(p)) = (self.pass_colour(), self.colour.p90) {
+            if p >= 4.0 * COLOUR_BAR {
+                n.push(format!("p90 {p:.0}: a part differs"));
+            }
+        }
         if let Some(b) = self.colour.brightness {
             if b > 1.1 {
                 n.push(format!("ivray {:.0} % brighter", (b - 1.0) * 100.0));
