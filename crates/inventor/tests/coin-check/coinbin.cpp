@@ -1,4 +1,6 @@
 // Reads an ASCII Inventor file with Coin and writes it in Coin's binary format to argv[2].
+// Build: g++ coinbin.cpp -o coinbin -lCoin (Debian: apt-get install libcoin-dev). Used to check what
+// Coin 4.0 reads and writes for tests/coin.rs and tests/data/coin-written*.iv.
 #include <Inventor/SoDB.h>
 #include <Inventor/SoInteraction.h>
 #include <Inventor/SoInput.h>

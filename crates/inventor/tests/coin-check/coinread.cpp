@@ -1,4 +1,6 @@
 // Reads an Inventor file with Coin's SoDB::readAll and writes what it read to stdout.
+// Build: g++ coinread.cpp -o coinread -lCoin (Debian: apt-get install libcoin-dev). Used to check what
+// Coin 4.0 reads and writes for tests/coin.rs and tests/data/coin-written*.iv.
 #include <Inventor/SoDB.h>
 #include <Inventor/SoInteraction.h>
 #include <Inventor/SoInput.h>

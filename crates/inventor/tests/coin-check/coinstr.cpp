@@ -1,4 +1,6 @@
 // Prints each Info string Coin reads, byte by byte, and each MFString value of each node.
+// Build: g++ coinstr.cpp -o coinstr -lCoin (Debian: apt-get install libcoin-dev). Used to check what
+// Coin 4.0 reads and writes for tests/coin.rs and tests/data/coin-written*.iv.
 #include <Inventor/SoDB.h>
 #include <Inventor/SoInteraction.h>
 #include <Inventor/SoInput.h>

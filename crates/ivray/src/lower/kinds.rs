@@ -323,3 +323,82 @@ pub(crate) fn kit_shape(v: &View) -> Option<NodeId> {
         _ => None,
     }
 }
+
+/// What becomes of a node whose class only Coin has (`coin-node-fields.json`; SGI's classes
+/// are drawn or skipped by their kind alone). Coin-only nodes are kept in the document, so
+/// `ivray cat` writes them back, and the lowering skips what it cannot draw.
+enum CoinOnly {
+    /// Drawn as its SGI ancestor draws, as Coin draws it (Selection is a Separator).
+    Same,
+    /// Drawn as its SGI ancestor; the rest of what Coin does with it is not.
+    Partly(&'static str),
+    /// Coin draws something for it that ivray does not.
+    NotDrawn(&'static str),
+    /// Nothing a still image shows (sound, sensors, caching hints).
+    NoEffect,
+}
+
+fn coin_only(name: &str) -> CoinOnly {
+    use CoinOnly::*;
+    const NO_EFFECT: &[&str] = &[
+        "CacheHint",
+        "Listener",
+        "TextureScalePolicy",
+        "ShadowStyle",
+        "ShadowCulling",
+        "VertexAttribute",
+        "VertexAttributeBinding",
+        "VRMLAudioClip",
+        "VRMLSound",
+        "VRMLScript",
+        "VRMLWorldInfo",
+        "VRMLNavigationInfo",
+    ];
+    match name {
+        "Selection" | "ExtSelection" => Same,
+        "ShadowGroup" => Partly("drawn as a Separator; its shadow settings are not used"),
+        "ShadowDirectionalLight" | "ShadowSpotLight" => {
+            Partly("used as a plain light; its shadow settings are not used")
+        }
+        "GeoSeparator" => Partly("drawn as a Separator; its geographic origin is not applied"),
+        "ReversePerspectiveCamera" => Partly("used as a PerspectiveCamera"),
+        "PolygonOffset" => NotDrawn("a GL depth offset"),
+        "TransparencyType" => NotDrawn("ivray blends transparency its own way"),
+        "AlphaTest" | "DepthBuffer" => NotDrawn("a GL fragment test"),
+        "Image" => NotDrawn("a screen-aligned image"),
+        "IndexedPointSet" => NotDrawn("points"),
+        "AntiSquish" | "SurroundScale" => NotDrawn("a view-dependent transform"),
+        "FrustumCamera" => NotDrawn("not used as a camera"),
+        n if NO_EFFECT.contains(&n) || n.starts_with("VRML") && n.contains("Sensor") => NoEffect,
+        n if n.starts_with("VRML") && n.ends_with("Interpolator") => NoEffect,
+        n if n.ends_with("Manip") => {
+            Partly("its transform or light is applied; the dragger Coin draws with it is not")
+        }
+        n if n.ends_with("Dragger") || n.ends_with("Kit") => NotDrawn("dragger or kit geometry"),
+        n if n.starts_with("VRML") => NotDrawn("VRML97 nodes"),
+        n if n.contains("Shader") => NotDrawn("shaders are not run"),
+        n if n.contains("Texture") || n.starts_with("BumpMap") => {
+            NotDrawn("only Texture2 textures are drawn")
+        }
+        n if n.starts_with("Geo") => NotDrawn("geographic coordinates"),
+        _ => NotDrawn("not supported"),
+    }
+}
+
+/// The warning for a node of class `class` reached with `kind`, when the class is one that
+/// only Coin has and ivray does not draw it as Coin would. The message names the class only,
+/// so the lowering's de-duplicated warnings say it once per class. Line, point and marker
+/// classes are left to their own warning.
+pub(crate) fn coin_note(class: &str, kind: Kind) -> Option<String> {
+    if !schema::class(class)?.coin_only || kind == Kind::NonSurface {
+        return None;
+    }
+    Some(match coin_only(class) {
+        CoinOnly::Same => return None,
+        CoinOnly::Partly(how) => format!("{class} (a Coin node) {how}"),
+        CoinOnly::NotDrawn(why) => format!("{class} (a Coin node) skipped: not drawn ({why})"),
+        CoinOnly::NoEffect => {
+            format!("{class} (a Coin node) skipped: it has no effect on a still image")
+        }
+    })
+}

@@ -436,7 +436,12 @@ impl<'a> Lowerer<'a> {
                 Ok(())
             }
             Resolved::AlternateRep(alt) => self.node(alt, st, depth + 1),
-            Resolved::Node(v, kind) => self.visit(v, kind, st, depth + 1),
+            Resolved::Node(v, kind) => {
+                if let Some(note) = kinds::coin_note(v.class, kind) {
+                    self.warn(note);
+                }
+                self.visit(v, kind, st, depth + 1)
+            }
         };
         if named {
             self.named_path.pop();
