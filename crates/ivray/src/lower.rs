@@ -30,6 +30,7 @@ mod normals;
 mod nurbs;
 mod shapes;
 mod state;
+mod text;
 mod traverse;
 mod triangulate;
 mod xform;

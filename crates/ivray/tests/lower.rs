@@ -1565,19 +1565,17 @@ fn scenes_without_surfaces_say_what_was_skipped() {
         msg.starts_with("the scene has no surfaces to render:"),
         "{msg}"
     );
-    assert!(
-        msg.contains("IndexedLineSet") && msg.contains("Text2"),
-        "{msg}"
-    );
+    // Text2 labels are overlay, not surfaces: they do not make a scene drawable.
+    assert!(msg.contains("IndexedLineSet"), "{msg}");
     assert!(matches!(
         run_err("Separator { Material { } }", &LowerOptions::default()),
         LowerError::NoGeometry { .. }
     ));
     // Warnings are distinct, with counts.
-    let l = run("Text2 { } Text2 { } Text2 { } Cube { }");
+    let l = run("Text2 { string \"\u{1F600}\" } Text2 { string \"\u{1F600}\" } Cube { }");
     assert_eq!(
         l.warnings,
-        ["Text2 skipped: text is not rendered (3 times)"]
+        ["characters that Liberation Serif has no glyph for were skipped (2 times)"]
     );
 }
 

@@ -230,7 +230,7 @@ impl<'a> Estimator<'a> {
                 e.instances = 1;
                 e.effect = true;
             }
-            Kind::NonSurface | Kind::Camera | Kind::Environment | Kind::Texture => {
+            Kind::NonSurface | Kind::Text2 | Kind::Camera | Kind::Environment | Kind::Texture => {
                 e.effect = true;
             }
             _ => {}

@@ -56,7 +56,19 @@ pub(crate) enum Kind {
     QuadMesh,
     NurbsSurface,
     IndexedNurbsSurface,
-    /// Lines, points and text: never drawn.
+    /// 3D text (a mesh, see `lower::text`).
+    Text3,
+    /// VRML 1.0 AsciiText: Text3's front faces.
+    AsciiText,
+    /// Screen-aligned text: an overlay label.
+    Text2,
+    /// Font and FontStyle.
+    Font,
+    /// ProfileCoordinate2 and ProfileCoordinate3.
+    ProfileCoordinate,
+    /// LinearProfile and NurbsProfile.
+    Profile,
+    /// Lines and points: never drawn.
     NonSurface,
     DirectionalLight,
     PointLight,
@@ -92,6 +104,8 @@ impl Kind {
                 | Kind::QuadMesh
                 | Kind::NurbsSurface
                 | Kind::IndexedNurbsSurface
+                | Kind::Text3
+                | Kind::AsciiText
         )
     }
 }
@@ -139,8 +153,14 @@ fn by_name(name: &str) -> Option<Kind> {
         "QuadMesh" => Kind::QuadMesh,
         "NurbsSurface" => Kind::NurbsSurface,
         "IndexedNurbsSurface" => Kind::IndexedNurbsSurface,
-        "LineSet" | "IndexedLineSet" | "PointSet" | "Text2" | "Text3" | "AsciiText"
-        | "NurbsCurve" | "IndexedNurbsCurve" | "MarkerSet" | "IndexedMarkerSet" => Kind::NonSurface,
+        "Text3" => Kind::Text3,
+        "AsciiText" => Kind::AsciiText,
+        "Text2" => Kind::Text2,
+        "Font" => Kind::Font,
+        "ProfileCoordinate2" | "ProfileCoordinate3" => Kind::ProfileCoordinate,
+        "LinearProfile" | "NurbsProfile" => Kind::Profile,
+        "LineSet" | "IndexedLineSet" | "PointSet" | "NurbsCurve" | "IndexedNurbsCurve"
+        | "MarkerSet" | "IndexedMarkerSet" => Kind::NonSurface,
         "DirectionalLight" => Kind::DirectionalLight,
         "PointLight" => Kind::PointLight,
         "SpotLight" => Kind::SpotLight,

@@ -220,6 +220,8 @@ pub(crate) struct State<'a> {
     pub light_set: Option<u32>,
     /// The switch state element (spec §4.2.3).
     pub switch_value: i32,
+    /// Font and Text3 profile (`lower::text`).
+    pub text: super::text::TextState<'a>,
 }
 
 impl State<'_> {
@@ -256,6 +258,7 @@ impl State<'_> {
             lights: Rc::new(Vec::new()),
             light_set: None,
             switch_value: -1,
+            text: Default::default(),
         }
     }
 }

@@ -8,7 +8,7 @@ use super::fields::{as_f32, as_mfloat, as_muint, as_mvec3, as_vec3, View};
 use super::kinds::{self, resolve, Kind, Resolved};
 use super::shapes::{self, Attrs, Finish, Issues, NormalSource};
 use super::state::{Binding, Coords, Diffuse, Ordering, Src, State, Style, DEFAULT_SRC};
-use super::{normals, nurbs, xform};
+use super::{normals, nurbs, text, xform};
 use super::{InstanceSource, LowerError, LowerOptions, LowerStats, Lowered};
 use glam::{Affine3A, DMat3, DMat4, DVec3, DVec4, Vec3};
 use inventor::{Document, NodeId, Value};
@@ -76,6 +76,7 @@ fn run_here(doc: &Document, opts: &LowerOptions) -> Result<Lowered, LowerError> 
         visits: 0,
         environment_set: false,
         skipped_classes: BTreeSet::new(),
+        text: text::TextLowering::default(),
         bbox: bbox::Accumulator::default(),
         object_boxes: HashMap::new(),
     };
@@ -195,6 +196,8 @@ struct Lowerer<'a> {
     visits: u64,
     environment_set: bool,
     skipped_classes: BTreeSet<String>,
+    /// Glyphs, text meshes and label triangles so far.
+    text: text::TextLowering,
     /// The scene box as SoGetBoundingBoxAction computes it (the viewer frames it).
     bbox: bbox::Accumulator,
     /// Object-space boxes of vertex shapes already met: (node, coordinate source).
@@ -634,6 +637,10 @@ impl<'a> Lowerer<'a> {
                     self.warn(n);
                 }
             }
+            Kind::Font | Kind::ProfileCoordinate | Kind::Profile => {
+                text::property(&v, &mut st.text)
+            }
+            Kind::Text2 => self.text2(&v, st)?,
             Kind::NonSurface => {
                 self.stats.non_surface_skipped += 1;
                 self.bound(&v, kind, st);
@@ -888,6 +895,7 @@ impl<'a> Lowerer<'a> {
                 }
             }
             Kind::NurbsSurface | Kind::IndexedNurbsSurface => self.nurbs(v, kind, st)?,
+            Kind::Text3 | Kind::AsciiText => self.text3(v, kind, st)?,
             _ => self.mesh_shape(v, kind, st)?,
         }
         Ok(())
@@ -1399,6 +1407,130 @@ impl<'a> Lowerer<'a> {
             instance_sources: self.sources,
             view_box: self.bbox.finish().map(|b| (b.min.as_vec3(), b.max.as_vec3())),
         })
+    }
+}
+
+/// Text (`lower::text`): Text3 and AsciiText as meshes, Text2 as overlay labels.
+impl<'a> Lowerer<'a> {
+    fn add_notes(&mut self, notes: text::Notes) {
+        for (msg, n) in notes.0 {
+            self.warnings.add(msg, n);
+        }
+    }
+
+    /// Triangles still allowed by the budget (meshes and labels together).
+    fn triangles_left(&self) -> u64 {
+        self.opts.max_triangles.saturating_sub(
+            self.stats
+                .triangles
+                .saturating_add(self.text.label_triangles),
+        )
+    }
+
+    fn too_many_triangles(&self, more: u64) -> LowerError {
+        LowerError::TooLarge {
+            what: "triangles",
+            needed: self
+                .stats
+                .triangles
+                .saturating_add(self.text.label_triangles)
+                .saturating_add(more),
+            limit: self.opts.max_triangles,
+        }
+    }
+
+    /// A Text3 or AsciiText: one mesh per node and text state (font, profile, crease angle,
+    /// per-part colours), instanced under the current transform. Text3 takes MaterialBinding
+    /// PER_PART / PER_PART_INDEXED as front, sides, back (SGI); AsciiText has no parts.
+    fn text3(&mut self, v: &View<'a>, kind: Kind, st: &mut State<'a>) -> Result<(), LowerError> {
+        let ts = st.text;
+        let per_part = kind == Kind::Text3
+            && matches!(
+                st.material_binding,
+                Binding::PerPart | Binding::PerPartIndexed
+            );
+        let part_colors = per_part.then(|| {
+            let last = st.material.len().max(1) - 1;
+            [0, 1, 2].map(|k| st.material.entry(k.min(last)))
+        });
+        let crease = st.hints.crease_angle;
+        let tkey = text::Key::new(v.id.0, &ts, crease, part_colors);
+        let entry = match self.text.meshes.get(&tkey) {
+            Some(e) => *e,
+            None => {
+                let mut notes = text::Notes::default();
+                let budget = self.triangles_left();
+                let look = text::Look {
+                    ascii: kind == Kind::AsciiText,
+                    crease,
+                    part_colors,
+                };
+                let r = text::text3(v, &look, &ts, &mut self.text.glyphs, budget, &mut notes);
+                self.add_notes(notes);
+                let mesh = r.map_err(|needed| self.too_many_triangles(needed))?;
+                let e = mesh.map(|m| {
+                    let triangles = m.triangles.len() as u64;
+                    self.stats.triangles += triangles;
+                    self.desc.meshes.push(m);
+                    text::Built {
+                        mesh: (self.desc.meshes.len() - 1) as u32,
+                        triangles,
+                    }
+                });
+                self.text.meshes.insert(tkey, e);
+                e
+            }
+        };
+        let Some(b) = entry else {
+            return Ok(());
+        };
+        // The geometry key only counts distinct shapes: the font and profile sources stand in
+        // the coordinate and normal slots.
+        let mut key = GeomKey::analytic(v.id);
+        key.coords = ts.font_src;
+        key.normals = ts.points_src;
+        key.colors = ts.profile_src;
+        key.crease_bits = crease.to_bits();
+        let material = base_material(st, &st.material);
+        // Built counter-clockwise from outside; seen from behind (FRONT only) the flipped
+        // normal lights it, as two-sided GL lighting did.
+        self.emit(
+            Shape::Mesh(MeshId(b.mesh)),
+            key,
+            material,
+            Sidedness::TwoSided,
+            b.triangles,
+            st,
+        )
+    }
+
+    /// A Text2: an overlay label at the projected origin of the current transform, unlit in
+    /// the diffuse colour, `size` pixels to the em.
+    fn text2(&mut self, v: &View<'a>, st: &mut State<'a>) -> Result<(), LowerError> {
+        if st.style == Style::Invisible {
+            return Ok(());
+        }
+        let anchor = st.model.transform_point3(DVec3::ZERO);
+        if !anchor.is_finite() {
+            self.warn("Text2 under an invalid transform skipped");
+            return Ok(());
+        }
+        let mut notes = text::Notes::default();
+        let budget = self.triangles_left();
+        let r = text::text2(v, &st.text, &mut self.text.glyphs, budget, &mut notes);
+        self.add_notes(notes);
+        let triangles = r.map_err(|needed| self.too_many_triangles(needed))?;
+        if triangles.is_empty() {
+            return Ok(());
+        }
+        self.text.label_triangles += triangles.len() as u64;
+        let d = st.material.entry(0);
+        self.desc.overlay.labels.push(render::Label {
+            anchor: anchor.as_vec3(),
+            triangles,
+            color: Vec3::new(d[0], d[1], d[2]),
+        });
+        Ok(())
     }
 }
 
