@@ -4,8 +4,8 @@ mod lower;
 pub mod output;
 mod pipeline;
 pub use lower::{
-    lower, read_env, EnvFile, InstanceSource, LowerError, LowerOptions, LowerStats, Lowered,
-    ShortPolygons,
+    decode_sgi, load_texture_files, lower, read_env, read_image, Decoded, EnvFile, InstanceSource,
+    LowerError, LowerOptions, LowerStats, Lowered, ShortPolygons, TextureFile, TextureFileLimits,
 };
 pub use pipeline::{
     prepare, prepare_file, CameraOverride, Error, PrepareOptions, Prepared, Timings,

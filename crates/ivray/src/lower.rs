@@ -31,6 +31,8 @@ mod nurbs;
 mod shapes;
 mod state;
 mod text;
+mod texture;
+mod texture_file;
 mod traverse;
 mod triangulate;
 mod xform;
@@ -40,6 +42,7 @@ use inventor::{Document, NodeId};
 use render::{Camera, Light, LightKind, SceneDesc};
 
 pub use env::{read_env, EnvFile};
+pub use texture_file::{decode_sgi, load_texture_files, read_image, Decoded, TextureFileLimits};
 
 /// Limits and choices for [`lower`].
 #[derive(Clone, Debug)]
@@ -157,6 +160,20 @@ pub struct Lowered {
     /// merge them, drawn or not. This is what the viewer's view-all frames; it is larger
     /// than the box of the triangles when parts are rotated. `None` when no shape has a box.
     pub view_box: Option<(Vec3, Vec3)>,
+    /// Textures whose image is a file (Texture2 `filename`): lowering does no I/O, so each
+    /// has a placeholder in `desc.textures` until [`load_texture_files`] reads it.
+    pub texture_files: Vec<TextureFile>,
+}
+
+/// A texture to read from a file ([`Lowered::texture_files`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TextureFile {
+    /// Its slot in [`SceneDesc::textures`].
+    pub id: render::TextureId,
+    /// The `filename` as written.
+    pub name: String,
+    /// The Texture2 node (its source file is where the name is resolved from).
+    pub node: NodeId,
 }
 
 /// The scene-graph provenance of one instance, for tools that name what a ray hit.
@@ -280,8 +297,8 @@ impl std::error::Error for LowerError {}
 ///
 /// Shapes become instances (analytic primitives stay analytic; polygonal shapes and NURBS
 /// surfaces become shared meshes), property nodes become materials, lights become light sets,
-/// and the first camera reached is returned separately. Lines, points, text and textures are
-/// skipped with one warning each.
+/// and the first camera reached is returned separately. Texture images given by file name are
+/// listed in [`Lowered::texture_files`] for [`load_texture_files`].
 ///
 /// # Errors
 /// [`LowerError::TooLarge`] when a budget of `opts` would be exceeded (checked before

@@ -247,7 +247,11 @@ pub fn prepare(
         scene,
         camera,
         camera_source,
-        warnings: lowered.warnings.into_iter().chain(texture_warnings).collect(),
+        warnings: lowered
+            .warnings
+            .into_iter()
+            .chain(texture_warnings)
+            .collect(),
         stats: lowered.stats,
         timings,
         instance_sources: lowered.instance_sources,

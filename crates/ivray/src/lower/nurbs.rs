@@ -196,9 +196,20 @@ impl Surface<'_> {
 /// Triangles wind counter-clockwise around ∂S/∂u × ∂S/∂v. Returns the mesh and the number of
 /// triangles dropped because a point was not finite (zero-area triangles at poles are
 /// tessellation artefacts and are dropped silently).
-pub(crate) fn tessellate(s: &Surface, segments: usize) -> (Mesh, u64) {
+///
+/// With `uvs`, each vertex also gets its texture coordinates: the parameters (u, v) mapped
+/// from the knot range to [0, 1] (s along u, t along v), SGI's default for a textured surface.
+pub(crate) fn tessellate(s: &Surface, segments: usize, uvs: bool) -> (Mesh, u64) {
     let us = samples(&s.u, s.pu, segments);
     let vs = samples(&s.v, s.pv, segments);
+    // The parameter range of a direction: knots[p] to knots[count] (checked non-empty).
+    let range = |d: &Dir, p: usize| {
+        let a = d.knots.get(p).copied().unwrap_or(0.0) as f64;
+        let b = d.knots.get(d.count).copied().unwrap_or(1.0) as f64;
+        (a, if b > a { 1.0 / (b - a) } else { 0.0 })
+    };
+    let (u0, du) = range(&s.u, s.pu);
+    let (v0, dv) = range(&s.v, s.pv);
     let (nu, nv) = (us.len(), vs.len());
     let mut mesh = Mesh::default();
     let mut scale = 0.0f64;
@@ -219,6 +230,10 @@ pub(crate) fn tessellate(s: &Surface, segments: usize) -> (Mesh, u64) {
             let (p, _, _) = s.eval(u, su, v, sv);
             mesh.positions.push(p.as_vec3());
             mesh.normals.push(s.normal(u, su, v, sv, scale).as_vec3());
+            if uvs {
+                mesh.uvs
+                    .push([((u - u0) * du) as f32, ((v - v0) * dv) as f32]);
+            }
         }
     }
     let mut nan = 0u64;
@@ -259,5 +274,9 @@ pub(crate) fn tessellate(s: &Surface, segments: usize) -> (Mesh, u64) {
         corner_normals.push(cn);
     }
     mesh.corner_normals = corner_normals;
+    if uvs {
+        // Vertex k's coordinates are entry k, like its position.
+        mesh.corner_uvs = mesh.triangles.clone();
+    }
     (mesh, nan)
 }

@@ -31,6 +31,8 @@ pub(crate) struct Corner {
     pub coord: u32,
     pub color: u32,
     pub normal: u32,
+    /// Index into the texture coordinate list ([`Uvs::List`]), else [`NONE`].
+    pub uv: u32,
 }
 
 /// Faces (runs of corners) before triangulation.
@@ -47,6 +49,7 @@ pub(crate) struct Issues {
     pub coord_range: u64,
     pub color_range: u64,
     pub normal_range: u64,
+    pub uv_range: u64,
     /// A materialIndex or normalIndex list shorter than the shape needs.
     pub index_short: u64,
     pub nan: u64,
@@ -71,6 +74,23 @@ pub(crate) struct Attrs<'a> {
     pub normal_binding: Binding,
     pub material: MaterialState<'a>,
     pub material_binding: Binding,
+    /// Where texture coordinates come from (only textured shapes have them).
+    pub uvs: Uvs<'a>,
+    /// TextureCoordinateBinding (PER_VERTEX or PER_VERTEX_INDEXED).
+    pub uv_binding: Binding,
+    /// The shape's textureCoordIndex (indexed shapes; `[-1]` means coordIndex).
+    pub uv_index: &'a [i32],
+}
+
+/// A mesh's texture coordinates.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Uvs<'a> {
+    /// None: the shape is not textured, or a texture function computes them.
+    None,
+    /// A TextureCoordinate2 (or VertexProperty texCoord) list, by the binding.
+    List(&'a [[f32; 2]]),
+    /// SGI's default: the bounding-box rule ([`super::texture::BoxRule`]).
+    BoundingBox,
 }
 
 impl Attrs<'_> {
@@ -107,6 +127,7 @@ struct Bind<'a> {
 enum What {
     Color,
     Normal,
+    Uv,
 }
 
 impl Bind<'_> {
@@ -127,6 +148,7 @@ impl Bind<'_> {
             match what {
                 What::Color => issues.color_range += 1,
                 What::Normal => issues.normal_range += 1,
+                What::Uv => issues.uv_range += 1,
             }
             return if raw < 0 { 0 } else { (self.len - 1) as u32 };
         }
@@ -169,10 +191,19 @@ fn non_indexed(b: Binding) -> Binding {
 struct Binds<'a> {
     color: Option<Bind<'a>>,
     normal: Option<Bind<'a>>,
+    uv: Option<Bind<'a>>,
 }
 
 impl<'a> Binds<'a> {
-    fn new(a: &Attrs<'a>, mat_index: &'a [i32], norm_index: &'a [i32], indexed: bool) -> Self {
+    /// `coord_index`: the shape's coordIndex, for the `[-1]` rule of the textureCoordIndex
+    /// (empty for non-indexed shapes).
+    fn new(
+        a: &Attrs<'a>,
+        mat_index: &'a [i32],
+        norm_index: &'a [i32],
+        coord_index: &'a [i32],
+        indexed: bool,
+    ) -> Self {
         let fix = |b: Binding| if indexed { b } else { non_indexed(b) };
         Binds {
             color: a.has_colors().then(|| Bind {
@@ -185,6 +216,14 @@ impl<'a> Binds<'a> {
                 index: norm_index,
                 len: a.normals.len(),
             }),
+            uv: match a.uvs {
+                Uvs::List(list) => Some(Bind {
+                    binding: fix(a.uv_binding),
+                    index: effective_index(a.uv_index, coord_index),
+                    len: list.len(),
+                }),
+                _ => None,
+            },
         }
     }
 
@@ -199,6 +238,7 @@ impl<'a> Binds<'a> {
                 .normal
                 .as_ref()
                 .map_or(NONE, |b| b.at(c, What::Normal, issues)),
+            uv: self.uv.as_ref().map_or(NONE, |b| b.at(c, What::Uv, issues)),
         }
     }
 }
@@ -229,6 +269,7 @@ pub(crate) fn indexed_face_set(
         a,
         effective_index(material_index, coord_index),
         effective_index(normal_index, coord_index),
+        coord_index,
         true,
     );
     let n = a.coords.len();
@@ -314,6 +355,7 @@ pub(crate) fn indexed_triangle_strip_set(
         a,
         effective_index(material_index, coord_index),
         effective_index(normal_index, coord_index),
+        coord_index,
         true,
     );
     let n = a.coords.len();
@@ -383,7 +425,7 @@ pub(crate) fn face_set(
     num_vertices: &[i32],
     issues: &mut Issues,
 ) -> Soup {
-    let binds = Binds::new(a, &[], &[], false);
+    let binds = Binds::new(a, &[], &[], &[], false);
     let n = a.coords.len();
     let mut soup = Soup::default();
     let mut v = start_index.max(0) as usize;
@@ -423,7 +465,7 @@ pub(crate) fn triangle_strip_set(
     num_vertices: &[i32],
     issues: &mut Issues,
 ) -> Soup {
-    let binds = Binds::new(a, &[], &[], false);
+    let binds = Binds::new(a, &[], &[], &[], false);
     let n = a.coords.len();
     let mut soup = Soup::default();
     let mut v = start_index.max(0) as usize;
@@ -477,7 +519,7 @@ pub(crate) fn quad_mesh(
     generate: bool,
     issues: &mut Issues,
 ) -> (Soup, usize) {
-    let binds = Binds::new(a, &[], &[], false);
+    let binds = Binds::new(a, &[], &[], &[], false);
     let n = a.coords.len();
     let start = start_index.max(0) as usize;
     let mut soup = Soup::default();
@@ -552,6 +594,8 @@ pub(crate) struct Finish<'a> {
     pub convex: bool,
     pub ordering: Ordering,
     pub crease_angle: f32,
+    /// Texture coordinates to store (none for untextured shapes).
+    pub uvs: Uvs<'a>,
 }
 
 /// Newell's face normal: Σ (p_i − p_0) × (p_{i+1} − p_0) over the polygon, not normalised.
@@ -651,6 +695,11 @@ pub(crate) fn finish(soup: &Soup, fin: &Finish, issues: &mut Issues) -> Mesh {
     let mut normal_map = Remap::new();
     let mut generated_map: HashMap<[u32; 3], u32> = HashMap::new();
     let mut color_map = Remap::new();
+    let mut uv_map = Remap::new();
+    // The default coordinates' box: the corners the triangles use (SGI's box of the
+    // coordinates the shape references).
+    let box_rule = matches!(fin.uvs, Uvs::BoundingBox)
+        .then(|| super::texture::BoxRule::new(tris.iter().flatten().map(|&c| pos[c as usize])));
     for t in tris {
         let p = [pos[t[0] as usize], pos[t[1] as usize], pos[t[2] as usize]];
         if !p.iter().all(|q| q.is_finite()) {
@@ -679,6 +728,7 @@ pub(crate) fn finish(soup: &Soup, fin: &Finish, issues: &mut Issues) -> Mesh {
         let mut tri = [0u32; 3];
         let mut tri_normals = [0u32; 3];
         let mut tri_colors = [0u32; 3];
+        let mut tri_uvs = [0u32; 3];
         for (k, &ci) in order.iter().enumerate() {
             let corner = corners[ci as usize];
             tri[k] = pos_map.get(corner.coord, &mut mesh.positions, || pos[ci as usize]);
@@ -723,11 +773,27 @@ pub(crate) fn finish(soup: &Soup, fin: &Finish, issues: &mut Issues) -> Mesh {
                 };
                 tri_colors[k] = color_map.get(key, &mut mesh.colors, || m.entry(key as usize));
             }
+            match (fin.uvs, &box_rule) {
+                (Uvs::List(list), _) => {
+                    let key = if corner.uv == NONE { 0 } else { corner.uv };
+                    tri_uvs[k] = uv_map.get(key, &mut mesh.uvs, || {
+                        list.get(key as usize).copied().unwrap_or([0.0; 2])
+                    });
+                }
+                (Uvs::BoundingBox, Some(rule)) => {
+                    tri_uvs[k] =
+                        uv_map.get(corner.coord, &mut mesh.uvs, || rule.at(pos[ci as usize]));
+                }
+                _ => {}
+            }
         }
         mesh.triangles.push(tri);
         mesh.corner_normals.push(tri_normals);
         if fin.colors.is_some() {
             mesh.corner_colors.push(tri_colors);
+        }
+        if !matches!(fin.uvs, Uvs::None) {
+            mesh.corner_uvs.push(tri_uvs);
         }
     }
     mesh

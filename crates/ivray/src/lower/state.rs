@@ -165,6 +165,30 @@ impl MaterialState<'_> {
     }
 }
 
+/// The texture coordinate element (SGI's SoTextureCoordinateElement): the last of
+/// TextureCoordinate2, TextureCoordinatePlane, TextureCoordinateEnvironment and
+/// TextureCoordinateDefault wins.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum TexCoords<'a> {
+    /// The shapes' own defaults (the bounding-box rule for vertex shapes).
+    Default,
+    /// A TextureCoordinate2 list (or a VertexProperty's texCoord).
+    Explicit { points: &'a [[f32; 2]], src: Src },
+    /// TextureCoordinatePlane: s = S·p, t = T·p in object space.
+    Plane { s: Vec3, t: Vec3 },
+    /// TextureCoordinateEnvironment: GL's sphere map.
+    Environment,
+}
+
+/// The texture a Texture2 node made current; `None` in the state is no texture (none yet,
+/// or a Texture2 with no image, which turns texturing off).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct ActiveTexture {
+    pub id: render::TextureId,
+    pub model: render::TextureModel,
+    pub blend_color: Vec3,
+}
+
 /// Vertex ordering of ShapeHints.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub(crate) enum Ordering {
@@ -213,6 +237,12 @@ pub(crate) struct State<'a> {
     pub ior: Option<f32>,
     pub base_color_lighting: bool,
     pub style: Style,
+    pub texture: Option<ActiveTexture>,
+    pub tex_coords: TexCoords<'a>,
+    /// TextureCoordinateBinding: PER_VERTEX or PER_VERTEX_INDEXED (the default).
+    pub tex_binding: Binding,
+    /// The texture matrix (Texture2Transform nodes accumulated, the later applied first).
+    pub tex_matrix: glam::Affine2,
     pub hints: Hints,
     /// Active scene lights in world space.
     pub lights: Rc<Vec<Light>>,
@@ -248,6 +278,10 @@ impl State<'_> {
             reflective: None,
             ior: None,
             base_color_lighting: false,
+            texture: None,
+            tex_coords: TexCoords::Default,
+            tex_binding: Binding::PerVertexIndexed,
+            tex_matrix: glam::Affine2::IDENTITY,
             style: Style::Filled,
             hints: Hints {
                 ordering: Ordering::Unknown,

@@ -7,14 +7,17 @@ use super::camera::camera;
 use super::fields::{as_f32, as_mfloat, as_muint, as_mvec3, as_vec3, View};
 use super::kinds::{self, resolve, Kind, Resolved};
 use super::shapes::{self, Attrs, Finish, Issues, NormalSource};
-use super::state::{Binding, Coords, Diffuse, Ordering, Src, State, Style, DEFAULT_SRC};
+use super::state::{
+    ActiveTexture, Binding, Coords, Diffuse, Ordering, Src, State, Style, TexCoords, DEFAULT_SRC,
+};
+use super::texture;
 use super::{normals, nurbs, text, xform};
 use super::{InstanceSource, LowerError, LowerOptions, LowerStats, Lowered};
 use glam::{Affine3A, DMat3, DMat4, DVec3, DVec4, Vec3};
 use inventor::{Document, NodeId, Value};
 use render::{
     Camera, Environment, FogKind, Instance, Light, LightKind, LightSetId, Lighting, Material,
-    MaterialId, MeshId, SceneDesc, Shape, Sidedness,
+    MaterialId, MeshId, SceneDesc, Shape, Sidedness, TexGen, TextureMap,
 };
 use std::collections::{BTreeSet, HashMap, HashSet};
 use std::rc::Rc;
@@ -76,6 +79,8 @@ fn run_here(doc: &Document, opts: &LowerOptions) -> Result<Lowered, LowerError> 
         visits: 0,
         environment_set: false,
         skipped_classes: BTreeSet::new(),
+        textures: HashMap::new(),
+        texture_files: Vec::new(),
         text: text::TextLowering::default(),
         bbox: bbox::Accumulator::default(),
         object_boxes: HashMap::new(),
@@ -138,7 +143,16 @@ struct GeomKey {
     ordering: Ordering,
     convex: bool,
     crease_bits: u32,
+    /// Texture coordinates: [`NO_UVS`], [`BOX_UVS`] (the bounding-box rule, or a NURBS
+    /// surface's parameters), or the node of the list; with its binding.
+    uvs: Src,
+    uv_binding: Option<Binding>,
 }
+
+/// [`GeomKey::uvs`]: the mesh has no texture coordinates.
+const NO_UVS: Src = DEFAULT_SRC;
+/// [`GeomKey::uvs`]: default coordinates (SGI's bounding-box rule; NURBS parameters).
+const BOX_UVS: Src = DEFAULT_SRC - 1;
 
 impl GeomKey {
     fn analytic(node: NodeId) -> GeomKey {
@@ -153,6 +167,8 @@ impl GeomKey {
             ordering: Ordering::Unknown,
             convex: true,
             crease_bits: 0,
+            uvs: NO_UVS,
+            uv_binding: None,
         }
     }
 }
@@ -160,6 +176,7 @@ impl GeomKey {
 /// The sources of a shape's attributes, next to the attributes themselves.
 struct ShapeAttrs<'a> {
     attrs: Attrs<'a>,
+    uvs_src: Src,
     coords_src: Src,
     normals_src: Src,
     diffuse_src: Src,
@@ -196,6 +213,10 @@ struct Lowerer<'a> {
     visits: u64,
     environment_set: bool,
     skipped_classes: BTreeSet<String>,
+    /// Texture2 nodes turned into textures (`None`: the node turns texturing off).
+    textures: HashMap<u32, Option<render::TextureId>>,
+    /// Textures to be read from files after lowering.
+    texture_files: Vec<super::TextureFile>,
     /// Glyphs, text meshes and label triangles so far.
     text: text::TextLowering,
     /// The scene box as SoGetBoundingBoxAction computes it (the viewer frames it).
@@ -327,7 +348,42 @@ fn material_key(m: &Material) -> Vec<u32> {
         .collect();
     k.push(m.lighting as u32);
     k.extend(m.part_colors.iter().flatten().map(|x| x.to_bits()));
+    if let Some(t) = &m.texture {
+        k.push(t.texture.0);
+        k.push(t.model as u32);
+        k.extend(t.blend_color.to_array().map(f32::to_bits));
+        k.extend(t.matrix.to_cols_array().map(f32::to_bits));
+        match t.coords {
+            TexGen::Shape => k.push(0),
+            TexGen::SphereMap => k.push(1),
+            TexGen::Plane { s, t } => {
+                k.push(2);
+                k.extend(
+                    s.to_array()
+                        .into_iter()
+                        .chain(t.to_array())
+                        .map(f32::to_bits),
+                );
+            }
+        }
+    }
     k
+}
+
+/// The texture a shape drawn in state `st` applies, as the material carries it.
+fn texture_map(st: &State) -> Option<TextureMap> {
+    let t = st.texture?;
+    Some(TextureMap {
+        texture: t.id,
+        model: t.model,
+        blend_color: t.blend_color,
+        matrix: st.tex_matrix,
+        coords: match st.tex_coords {
+            TexCoords::Plane { s, t } => TexGen::Plane { s, t },
+            TexCoords::Environment => TexGen::SphereMap,
+            TexCoords::Default | TexCoords::Explicit { .. } => TexGen::Shape,
+        },
+    })
 }
 
 fn light_key(l: &Light) -> [u32; 12] {
@@ -383,6 +439,11 @@ fn apply_vertex_property<'a>(v: &View<'a>, st: &mut State<'a>) {
             .enum_name("normalBinding")
             .and_then(|n| Binding::from_name(n, Binding::PerVertexIndexed))
             .unwrap_or(Binding::PerVertexIndexed);
+    }
+    if let Some(Value::MVec2(points)) = v.value("texCoord") {
+        if !points.is_empty() {
+            st.tex_coords = TexCoords::Explicit { points, src: id };
+        }
     }
     let rgba = v.muint("orderedRGBA");
     if !rgba.is_empty() {
@@ -596,6 +657,29 @@ impl<'a> Lowerer<'a> {
             | Kind::LightModel
             | Kind::DrawStyle => property(&v, kind, st),
             Kind::RayMaterial => self.ray_material(&v, st),
+            Kind::TextureCoordinate2 => {
+                if let Some(Value::MVec2(points)) = v.prop("point") {
+                    st.tex_coords = TexCoords::Explicit {
+                        points,
+                        src: v.id.0,
+                    };
+                }
+            }
+            Kind::TextureCoordinateBinding => {
+                if let Some(b) = v.enum_prop("value") {
+                    st.tex_binding = match b {
+                        "PER_VERTEX" => Binding::PerVertex,
+                        _ => Binding::PerVertexIndexed,
+                    };
+                }
+            }
+            Kind::TextureCoordinatePlane => {
+                let (s, t) = texture::plane(&v);
+                st.tex_coords = TexCoords::Plane { s, t };
+            }
+            Kind::TextureCoordinateEnvironment => st.tex_coords = TexCoords::Environment,
+            Kind::TextureCoordinateDefault => st.tex_coords = TexCoords::Default,
+            Kind::Texture2Transform => st.tex_matrix *= texture::texture2_transform(&v),
             Kind::Environment => {
                 if !self.environment_set {
                     self.desc.environment = environment(&v);
@@ -604,16 +688,7 @@ impl<'a> Lowerer<'a> {
                     self.warn("only the first Environment node is used; a later, different one was ignored");
                 }
             }
-            Kind::Texture => {
-                let has_image = matches!(v.value("image"), Some(Value::Image(i)) if i.width > 0 && i.height > 0);
-                let has_file =
-                    matches!(v.value("filename"), Some(Value::String(s)) if !s.0.is_empty());
-                if has_image || has_file {
-                    self.warn(
-                        "textures are not rendered: textured shapes show their material colours",
-                    );
-                }
-            }
+            Kind::Texture => st.texture = self.texture2(&v),
             Kind::DirectionalLight | Kind::PointLight | Kind::SpotLight => {
                 match light(&v, kind, st.model) {
                     Some(l) => {
@@ -759,6 +834,63 @@ impl<'a> Lowerer<'a> {
                     }
                 },
             };
+        }
+    }
+
+    /// A Texture2 node as the state's current texture, made once per node: its inline image,
+    /// or a placeholder for an image file read after lowering ([`super::load_texture_files`]).
+    /// `None` turns texturing off, as SGI's empty image does (no image, or one that cannot be
+    /// a texture, with a warning).
+    fn texture2(&mut self, v: &View<'a>) -> Option<ActiveTexture> {
+        let t = texture::texture2(v);
+        let id = match self.textures.get(&v.id.0) {
+            Some(&id) => id,
+            None => {
+                let id = self.make_texture(v, &t);
+                self.textures.insert(v.id.0, id);
+                id
+            }
+        };
+        Some(ActiveTexture {
+            id: id?,
+            model: t.model,
+            blend_color: t.blend_color,
+        })
+    }
+
+    fn make_texture(&mut self, v: &View<'a>, t: &texture::Texture2) -> Option<render::TextureId> {
+        let next = render::TextureId(u32::try_from(self.desc.textures.len()).ok()?);
+        if let Some(name) = &t.filename {
+            // White luminance: MODULATE leaves the colour as it is until the file is read.
+            let placeholder = render::Texture::new(1, 1, 1, &[255], t.wrap_s, t.wrap_t).ok()?;
+            self.desc.textures.push(placeholder);
+            self.texture_files.push(super::TextureFile {
+                id: next,
+                name: name.clone(),
+                node: v.id,
+            });
+            return Some(next);
+        }
+        let img = t.image?;
+        match render::Texture::new(
+            img.width,
+            img.height,
+            img.components,
+            &img.pixels,
+            t.wrap_s,
+            t.wrap_t,
+        ) {
+            Ok(tex) => {
+                self.desc.textures.push(tex);
+                Some(next)
+            }
+            Err(e) => {
+                self.warn(format!(
+                    "{}: its image is not used ({e}); textured shapes show their material",
+                    v.class
+                ));
+                None
+            }
         }
     }
 
@@ -970,13 +1102,28 @@ impl<'a> Lowerer<'a> {
                 apply_vertex_property(&vpv, &mut s);
             }
         }
+        // Texture coordinates only for textured shapes, and not under a texture function
+        // (computed while rendering).
+        let (uvs, uvs_src) = match (s.texture, s.tex_coords) {
+            (None, _) | (Some(_), TexCoords::Plane { .. } | TexCoords::Environment) => {
+                (shapes::Uvs::None, NO_UVS)
+            }
+            (Some(_), TexCoords::Explicit { points, src }) if !points.is_empty() => {
+                (shapes::Uvs::List(points), src)
+            }
+            (Some(_), _) => (shapes::Uvs::BoundingBox, BOX_UVS),
+        };
         ShapeAttrs {
+            uvs_src,
             attrs: Attrs {
                 coords: s.coords,
                 normals: s.normals,
                 normal_binding: s.normal_binding,
                 material: s.material,
                 material_binding: s.material_binding,
+                uvs,
+                uv_binding: s.tex_binding,
+                uv_index: v.mint("textureCoordIndex"),
             },
             coords_src: s.coords_src,
             normals_src: s.normals_src,
@@ -1012,6 +1159,8 @@ impl<'a> Lowerer<'a> {
             ordering: st.hints.ordering,
             convex: st.hints.convex,
             crease_bits: crease.to_bits(),
+            uvs: sa.uvs_src,
+            uv_binding: matches!(a.uvs, shapes::Uvs::List(_)).then_some(a.uv_binding),
         }
     }
 
@@ -1107,6 +1256,7 @@ impl<'a> Lowerer<'a> {
                     convex: st.hints.convex,
                     ordering: st.hints.ordering,
                     crease_angle: st.hints.crease_angle,
+                    uvs: a.uvs,
                 };
                 let mesh = shapes::finish(&soup, &fin, &mut issues);
                 self.report(v.class, &issues);
@@ -1148,6 +1298,12 @@ impl<'a> Lowerer<'a> {
         w.add(
             format!("{class}: normal index out of range, clamped to the last normal"),
             i.normal_range,
+        );
+        w.add(
+            format!(
+                "{class}: texture coordinate index out of range, clamped to the last coordinate"
+            ),
+            i.uv_range,
         );
         w.add(
             format!("{class}: materialIndex or normalIndex is shorter than the binding needs; its last entry is repeated"),
@@ -1224,6 +1380,23 @@ impl<'a> Lowerer<'a> {
         }
         let mut key = GeomKey::analytic(v.id);
         key.coords = st.coords_src;
+        // A textured surface takes its parameters as texture coordinates (SGI's default;
+        // a TextureCoordinate2 list as a texture-coordinate surface is not read).
+        let nurbs_uvs = st.texture.is_some()
+            && matches!(
+                st.tex_coords,
+                TexCoords::Default | TexCoords::Explicit { .. }
+            );
+        if nurbs_uvs {
+            key.uvs = BOX_UVS;
+            if matches!(st.tex_coords, TexCoords::Explicit { .. }) {
+                self.warn(format!(
+                    "{}: texture coordinates from a TextureCoordinate2 list are not used; the \
+                     surface's parameters are",
+                    v.class
+                ));
+            }
+        }
         let entry = match self.meshes.get(&key) {
             Some(e) => *e,
             None => {
@@ -1261,7 +1434,7 @@ impl<'a> Lowerer<'a> {
                     pv,
                     ctrl: &ctrl,
                 };
-                let (mesh, nan) = nurbs::tessellate(&surface, segments);
+                let (mesh, nan) = nurbs::tessellate(&surface, segments, nurbs_uvs);
                 self.stats.nurbs_surfaces += 1;
                 if nan > 0 {
                     self.stats.degenerate_skipped += nan;
@@ -1327,6 +1500,8 @@ impl<'a> Lowerer<'a> {
         if m.row(3) != DVec4::new(0.0, 0.0, 0.0, 1.0) {
             self.warn("the projective part of a MatrixTransform was ignored");
         }
+        let mut material = material;
+        material.texture = texture_map(st);
         let next = self.desc.materials.len() as u32;
         let mkey = material_key(&material);
         let mid = *self.materials.entry(mkey).or_insert(MaterialId(next));
@@ -1405,7 +1580,11 @@ impl<'a> Lowerer<'a> {
             warnings: self.warnings.into_vec(),
             stats: self.stats,
             instance_sources: self.sources,
-            view_box: self.bbox.finish().map(|b| (b.min.as_vec3(), b.max.as_vec3())),
+            texture_files: self.texture_files,
+            view_box: self
+                .bbox
+                .finish()
+                .map(|b| (b.min.as_vec3(), b.max.as_vec3())),
         })
     }
 }
