@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Renders every sample model (plus the .env variants and examples/*.iv) to OUTDIR/*.png and
-# writes OUTDIR/index.html showing them all with their names, for looking at by eye.
+# writes OUTDIR/index.html showing them all with their names, for looking at by eye, and
+# OUTDIR/contact-sheet.png with all of them as 128² tiles (tools/contact_sheet.py).
 #
 #   tools/gallery.sh OUTDIR [SIZE]        SIZE defaults to 512 (a square SIZExSIZE image)
 #
@@ -93,5 +94,14 @@ for e in "${entries[@]}"; do
   fi
 done
 echo '</body></html>' >>"$html"
+# One picture of them all for README (docs/gallery.png is made this way): 128² tiles, in the
+# page's order, 10 to a row.
+sheet=()
+for e in "${entries[@]}"; do
+  IFS='|' read -r name _ _ <<<"$e"
+  sheet+=("$out/$name.png")
+done
+python3 "$root/tools/contact_sheet.py" "$out/contact-sheet.png" 128 10 "${sheet[@]}" ||
+  echo "gallery: no contact sheet (python3 missing?)" >&2
 echo "gallery: $total images ($failed failed) in $(($(date +%s) - start)) s: $html"
 [ "$failed" -eq 0 ]

@@ -981,6 +981,9 @@ struct Reader<'a, 'd, 'o> {
     open: Vec<bool>,
     /// A V1.0 file: V1 upgrades apply (spec §2.10).
     v1: bool,
+    /// The warning about nodes after a top-level `NULL` was given (once a file: each warning
+    /// costs a scan for its line number).
+    warned_top_null: bool,
 }
 
 /// Reads the body of an ASCII file (after the header line at `body`) into `doc` and returns
@@ -1006,6 +1009,7 @@ pub(crate) fn read(
         dict: HashMap::new(),
         open: Vec::new(),
         v1,
+        warned_top_null: false,
     };
     r.top().map_err(|f| into_parse_error(*f, bytes))
 }
@@ -1017,7 +1021,8 @@ impl Reader<'_, '_, '_> {
             if self.null_child() {
                 // Coin's readAll stops at a top-level NULL (and complains about anything
                 // after it); SGI rejects anything after it. Last in the file, both accept it.
-                if self.lx.peek().is_some() {
+                if !self.warned_top_null && self.lx.peek().is_some() {
+                    self.warned_top_null = true;
                     let at = self.lx.pos;
                     self.warn(
                         at,

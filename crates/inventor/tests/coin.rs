@@ -460,3 +460,28 @@ fn a_file_coin_wrote_reads() {
     let b = parse(&bin, &ReadOptions::default()).unwrap_or_else(|e| panic!("{}", e.report()));
     assert_eq!(b, d);
 }
+
+/// Hostile input in Coin's syntax (the hand-made inputs in `tests/fuzz-regressions/`, replayed
+/// there for panics and time) is refused before anything is allocated, with its place.
+#[test]
+fn hostile_coin_input_is_an_error_with_its_place() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz-regressions");
+    for (file, place) in [
+        ("hand-coin-image3-huge.iv", "2:19"),
+        ("hand-coin-enum-int.iv", "2:125045"),
+        ("hand-coin-image3-huge-binary.iv", "byte 180"),
+        ("hand-coin-image3-negative-binary.iv", "byte 180"),
+        ("hand-coin-mfvec3d-count-huge.iv", "byte 92"),
+        ("hand-coin-eol-strings.iv", "100002:19"),
+    ] {
+        let bytes = std::fs::read(dir.join(file)).unwrap();
+        let e = parse(&bytes, &ReadOptions::default()).expect_err(file);
+        let report = e.report();
+        assert!(report.contains(place), "{file}: {report}");
+    }
+    // 200,000 NULL children and 1,000 top-level NULLs: read, with one warning.
+    let bytes = std::fs::read(dir.join("hand-coin-null-children.iv")).unwrap();
+    let d = parse(&bytes, &ReadOptions::default()).unwrap();
+    assert_eq!(d.roots.len(), 2);
+    assert_eq!(d.warnings.len(), 1, "{:?}", d.warnings);
+}

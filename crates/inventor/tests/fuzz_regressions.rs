@@ -139,8 +139,10 @@ fn mutate(rng: &mut Rng, input: &[u8]) -> Vec<u8> {
                 v.splice(at..at, chunk);
             }
             _ => {
-                // ASCII-flavoured edits: braces, brackets, keywords.
-                const TOKENS: [&[u8]; 8] = [
+                // ASCII-flavoured edits: braces, brackets, keywords, and Coin's syntax (a
+                // string ended at a backslash-quote before a line feed, NULL children, an
+                // integer enum value, a Coin field type).
+                const TOKENS: [&[u8]; 12] = [
                     b"{",
                     b"}",
                     b"[",
@@ -149,6 +151,10 @@ fn mutate(rng: &mut Rng, input: &[u8]) -> Vec<u8> {
                     b"USE A ",
                     b"~",
                     b"fields [ SFNode x ]",
+                    b"\\\"\n",
+                    b" NULL ",
+                    b" 7 ",
+                    b"fields [ SFVec3d x, SFImage3 y, MFEnum z ]",
                 ];
                 let t = TOKENS[rng.below(TOKENS.len())];
                 let at = rng.below(len);
@@ -220,6 +226,50 @@ fn mutated_samples_never_panic() {
         took < Duration::from_secs(20),
         "{runs} mutated inputs took {took:?}"
     );
+}
+
+/// The seeds for Coin's syntax (`fuzz/seeds/read`, also the libFuzzer seeds) read, and
+/// mutations of them never panic and stay fast.
+#[test]
+fn mutated_coin_seeds_never_panic() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/read");
+    let mut seeds: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", dir.display()))
+        .map(|e| e.unwrap().path())
+        .collect();
+    seeds.sort();
+    assert!(
+        seeds.len() >= 5,
+        "the Coin seeds are missing from {}",
+        dir.display()
+    );
+    let start = Instant::now();
+    let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+    let mut failures = Vec::new();
+    for seed in &seeds {
+        let bytes = std::fs::read(seed).unwrap();
+        if let Err(e) = parse(&bytes, &opts()) {
+            failures.push(format!(
+                "{}: the seed does not read: {}",
+                seed.display(),
+                e.report()
+            ));
+        }
+        let origin = seed.file_stem().unwrap().to_string_lossy().into_owned();
+        for _ in 0..1000 {
+            let m = mutate(&mut rng, &bytes);
+            if let Err(msg) = survives(&m) {
+                let saved = save(&m, &origin);
+                failures.push(format!(
+                    "{origin}: {msg} (input saved as {})",
+                    saved.display()
+                ));
+            }
+        }
+    }
+    let took = start.elapsed();
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert!(took < Duration::from_secs(20), "{took:?}");
 }
 
 fn gzip(bytes: &[u8]) -> Vec<u8> {
