@@ -472,14 +472,14 @@ fn hostile_coin_input_is_an_error_with_its_place() {
         ("hand-coin-image3-huge-binary.iv", "byte 180"),
         ("hand-coin-image3-negative-binary.iv", "byte 180"),
         ("hand-coin-mfvec3d-count-huge.iv", "byte 92"),
-        ("hand-coin-eol-strings.iv", "100002:19"),
+        ("hand-coin-eol-strings.iv", "10002:19"),
     ] {
         let bytes = std::fs::read(dir.join(file)).unwrap();
         let e = parse(&bytes, &ReadOptions::default()).expect_err(file);
         let report = e.report();
         assert!(report.contains(place), "{file}: {report}");
     }
-    // 200,000 NULL children and 1,000 top-level NULLs: read, with one warning.
+    // 20,000 NULL children and 2,000 top-level NULLs: read, with one warning.
     let bytes = std::fs::read(dir.join("hand-coin-null-children.iv")).unwrap();
     let d = parse(&bytes, &ReadOptions::default()).unwrap();
     assert_eq!(d.roots.len(), 2);
