@@ -222,8 +222,7 @@ pub fn read_image(bytes: &[u8], name: &str, limits: &TextureFileLimits) -> Resul
     };
     // Image files store the top row first; Inventor's images start at the bottom.
     let row = w as usize * components;
-    if row > 0 {
-        let rows = pixels.len() / row;
+    if let Some(rows) = pixels.len().checked_div(row) {
         for r in 0..rows / 2 {
             let (top, bottom) = pixels.split_at_mut((rows - 1 - r) * row);
             top[r * row..(r + 1) * row].swap_with_slice(&mut bottom[..row]);
