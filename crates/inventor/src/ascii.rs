@@ -14,7 +14,9 @@
 //! The reader is the lenient superset of SGI's and Coin's (spec §2.11): MF lists with or
 //! without commas, `+5` is 5, `-0x2` is −2, decimal image pixels, DEF/USE names that end at
 //! `{ } [ ] ,`, comments wherever whitespace may be. Unknown classes without `fields [...]`
-//! are skipped with a warning.
+//! are skipped with a warning. From Coin it also takes a string that ends at `\"` before a
+//! line feed (see `Lexer::quoted`), integers for the values of an enum an extension node
+//! declares, and `NULL` in a child list (both stop the list there; this reader skips it).
 //!
 //! Invariants the code relies on:
 //! - Nodes get their [`NodeId`] when their record starts (pre-order, file order), exactly as

@@ -4,6 +4,11 @@
 //! gzip-compressed or not, into one [`Document`]: nodes with typed fields, children, DEF names,
 //! and `USE` as shared references. [`write_ascii`] writes a document back as canonical ASCII 2.1.
 //!
+//! Files written by SGI Inventor 2.1 and by Coin 4.0 are both read: the class table
+//! ([`schema`]) is SGI's with Coin's classes, fields, field types and enum names added, and the
+//! readers take Coin's few syntax extensions (a string ending at `\"` before a line feed, an
+//! integer for an enum an extension node declares).
+//!
 //! ```
 //! let doc = inventor::parse(b"#Inventor V2.1 ascii\nSeparator { Cube { width 3 } }", &Default::default()).unwrap();
 //! let cube = doc.node(doc.node(doc.roots[0]).children[0]);
