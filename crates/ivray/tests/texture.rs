@@ -86,6 +86,10 @@ fn a_2x2_texture_shows_its_texels_at_known_pixels() {
     assert_eq!(px(&f, 1, 1), [0, 255, 0]);
     assert_eq!(px(&f, 0, 0), [0, 0, 255]);
     assert_eq!(px(&f, 1, 0), [255, 255, 255]);
+    // The recursive model textures its camera rays with the same footprints.
+    let doc = parse(&quad_scene(IMAGE_2X2, ""));
+    let (rt, _) = render_doc(&doc, &settings(2, 2, Shading::Raytrace));
+    assert_eq!(rt.to_rgb8(), f.to_rgb8());
     // 4×4 pixels: centres at s = 1/8, 3/8, 5/8, 7/8. With CLAMP the outer ones are the edge
     // texels; s = 3/8 is ¾ of texel 0 and ¼ of texel 1 (bilinear): red 191, green 64.
     let doc = parse(&quad_scene(
@@ -100,6 +104,30 @@ fn a_2x2_texture_shows_its_texels_at_known_pixels() {
     let doc = parse(&quad_scene(&format!("{IMAGE_2X2} wrapT CLAMP"), ""));
     let (f, _) = render_doc(&doc, &settings(4, 4, Shading::Phong));
     assert_eq!(px(&f, 0, 3), [191, 64, 0]);
+}
+
+#[test]
+fn a_minified_checkerboard_is_grey_not_aliased() {
+    // A 64×64 one-texel checkerboard on the quad, seen by 8×8 pixels of one sample: each
+    // pixel's footprint is 8 texels, level 3, whose texels each average an 8×8 block of the
+    // checkerboard: 0.5 (stored as 128). Point sampling would give black and white.
+    let texels: Vec<String> = (0..64 * 64)
+        .map(|i| if (i % 64 + i / 64) % 2 == 0 { "0x0" } else { "0xff" }.to_string())
+        .collect();
+    let image = format!("image 64 64 1 {}", texels.join(" "));
+    let (f, _) = render_doc(&parse(&quad_scene(&image, "")), &settings(8, 8, Shading::Phong));
+    for y in 0..8 {
+        for x in 0..8 {
+            assert_eq!(px(&f, x, y), [128; 3], "pixel {x}, {y}");
+        }
+    }
+    // Four times closer (a 2×2 pixel crop of the same quad at 32×32): level 1, still grey.
+    let (f, _) = render_doc(&parse(&quad_scene(&image, "")), &settings(32, 32, Shading::Phong));
+    assert_eq!(px(&f, 5, 9), [128; 3]);
+    // At 64×64 a pixel is a texel: level 0, black and white again.
+    let (f, _) = render_doc(&parse(&quad_scene(&image, "")), &settings(64, 64, Shading::Phong));
+    let (a, b) = (px(&f, 0, 63), px(&f, 1, 63));
+    assert_eq!((a, b), ([0; 3], [255; 3]));
 }
 
 #[test]

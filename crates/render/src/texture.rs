@@ -766,9 +766,18 @@ mod tests {
     fn texel_centres_and_bilinear_weights() {
         let t = two_by_two(Wrap::Clamp);
         // Centres at 1/4 and 3/4.
-        assert_eq!(t.sample(Vec2::new(0.25, 0.25), 0.0), Vec4::new(1.0, 0.0, 0.0, 1.0));
-        assert_eq!(t.sample(Vec2::new(0.75, 0.25), 0.0), Vec4::new(0.0, 1.0, 0.0, 1.0));
-        assert_eq!(t.sample(Vec2::new(0.25, 0.75), 0.0), Vec4::new(0.0, 0.0, 1.0, 1.0));
+        assert_eq!(
+            t.sample(Vec2::new(0.25, 0.25), 0.0),
+            Vec4::new(1.0, 0.0, 0.0, 1.0)
+        );
+        assert_eq!(
+            t.sample(Vec2::new(0.75, 0.25), 0.0),
+            Vec4::new(0.0, 1.0, 0.0, 1.0)
+        );
+        assert_eq!(
+            t.sample(Vec2::new(0.25, 0.75), 0.0),
+            Vec4::new(0.0, 0.0, 1.0, 1.0)
+        );
         assert_eq!(t.sample(Vec2::new(0.75, 0.75), 0.0), Vec4::ONE);
         // Halfway between red and green.
         let m = t.sample(Vec2::new(0.5, 0.25), 0.0);
@@ -783,15 +792,30 @@ mod tests {
         let r = two_by_two(Wrap::Repeat);
         let c = two_by_two(Wrap::Clamp);
         // REPEAT: s = 1.25 is s = 0.25; s = −0.25 is 0.75.
-        assert_eq!(r.sample(Vec2::new(1.25, 0.25), 0.0), Vec4::new(1.0, 0.0, 0.0, 1.0));
-        assert_eq!(r.sample(Vec2::new(-0.25, 0.25), 0.0), Vec4::new(0.0, 1.0, 0.0, 1.0));
+        assert_eq!(
+            r.sample(Vec2::new(1.25, 0.25), 0.0),
+            Vec4::new(1.0, 0.0, 0.0, 1.0)
+        );
+        assert_eq!(
+            r.sample(Vec2::new(-0.25, 0.25), 0.0),
+            Vec4::new(0.0, 1.0, 0.0, 1.0)
+        );
         // At s = 0 REPEAT blends the last column with the first (half red, half green) ...
         let e = r.sample(Vec2::new(0.0, 0.25), 0.0);
         assert!(close(e.x, 0.5) && close(e.y, 0.5));
         // ... CLAMP keeps the edge texel, and far outside too.
-        assert_eq!(c.sample(Vec2::new(0.0, 0.25), 0.0), Vec4::new(1.0, 0.0, 0.0, 1.0));
-        assert_eq!(c.sample(Vec2::new(7.0, 0.25), 0.0), Vec4::new(0.0, 1.0, 0.0, 1.0));
-        assert_eq!(c.sample(Vec2::new(0.25, -3.0), 0.0), Vec4::new(1.0, 0.0, 0.0, 1.0));
+        assert_eq!(
+            c.sample(Vec2::new(0.0, 0.25), 0.0),
+            Vec4::new(1.0, 0.0, 0.0, 1.0)
+        );
+        assert_eq!(
+            c.sample(Vec2::new(7.0, 0.25), 0.0),
+            Vec4::new(0.0, 1.0, 0.0, 1.0)
+        );
+        assert_eq!(
+            c.sample(Vec2::new(0.25, -3.0), 0.0),
+            Vec4::new(1.0, 0.0, 0.0, 1.0)
+        );
         // NaN coordinates read a texel, never panic.
         let _ = r.sample(Vec2::new(f32::NAN, f32::INFINITY), f32::NAN);
     }
@@ -913,7 +937,10 @@ mod tests {
         let p = Vec3::new(0.0, 2f32.sqrt(), 2f32.sqrt());
         let tc = shape_coords(&s, p, 0);
         assert!(close2(tc.uv, [0.5, 0.75]));
-        assert!(close(tc.duv[1].length(), 1.0 / (std::f32::consts::PI * 2.0)));
+        assert!(close(
+            tc.duv[1].length(),
+            1.0 / (std::f32::consts::PI * 2.0)
+        ));
         assert!(close(
             tc.duv[0].length(),
             1.0 / (2.0 * std::f32::consts::PI * 2f32.sqrt())
@@ -1010,6 +1037,28 @@ mod tests {
         let n = Vec3::new(0.0, 1.0, 1.0).normalize();
         let uv = sphere_map(Vec3::NEG_Z, n);
         assert!(close2(uv, [0.5, 0.5 + 1.0 / (2.0 * 2f32.sqrt())]));
+    }
+
+    #[test]
+    fn cones_of_camera_and_secondary_rays() {
+        // A perspective pixel of 0.01 rad at 4 spp: each sample spreads 0.005.
+        let c = RayCone::camera(0.01, false, 4);
+        assert!(close(c.width, 0.0) && close(c.spread, 0.005));
+        assert!(close(c.width_at(10.0), 0.05));
+        // Orthographic: a constant width.
+        let o = RayCone::camera(0.5, true, 1);
+        assert!(close(o.width_at(0.0), 0.5) && close(o.width_at(100.0), 0.5));
+        // Off a flat mirror at distance 10 the cone goes on as it was: 0.05 wide, spreading
+        // 0.005, so 0.1 wide 10 further, as if unreflected at distance 20.
+        let r = c.reflected(10.0, 0.0);
+        assert!(close(r.width, 0.05) && close(r.spread, 0.005));
+        assert!(close(r.width_at(10.0), c.width_at(20.0)));
+        // Off a sphere of radius 0.5 (κ = 2): the spread grows by 2κw = 0.2.
+        let r = c.reflected(10.0, 2.0);
+        assert!(close(r.spread, 0.205));
+        // Transmitted: the width at the hit, the same spread.
+        let t = c.transmitted(10.0);
+        assert!(close(t.width, 0.05) && close(t.spread, 0.005));
     }
 
     #[test]
