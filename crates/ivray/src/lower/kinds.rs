@@ -397,25 +397,26 @@ fn coin_only(name: &str) -> CoinOnly {
         "GeoSeparator" => Partly("drawn as a Separator; its geographic origin is not applied"),
         "ReversePerspectiveCamera" => Partly("used as a PerspectiveCamera"),
         "PolygonOffset" => NotDrawn("a GL depth offset"),
-        "TransparencyType" => NotDrawn("ivray blends transparency its own way"),
+        "TransparencyType" => NotDrawn("a GL transparency mode; ivray blends its own way"),
         "AlphaTest" | "DepthBuffer" => NotDrawn("a GL fragment test"),
         "Image" => NotDrawn("a screen-aligned image"),
         "IndexedPointSet" => NotDrawn("points"),
         "AntiSquish" | "SurroundScale" => NotDrawn("a view-dependent transform"),
-        "FrustumCamera" => NotDrawn("not used as a camera"),
+        "FrustumCamera" => NotDrawn("a camera ivray does not use"),
+        "ClipPlaneManip" => NotDrawn("a clip plane and its dragger"),
         n if NO_EFFECT.contains(&n) || n.starts_with("VRML") && n.contains("Sensor") => NoEffect,
         n if n.starts_with("VRML") && n.ends_with("Interpolator") => NoEffect,
         n if n.ends_with("Manip") => {
             Partly("its transform or light is applied; the dragger Coin draws with it is not")
         }
         n if n.ends_with("Dragger") || n.ends_with("Kit") => NotDrawn("dragger or kit geometry"),
-        n if n.starts_with("VRML") => NotDrawn("VRML97 nodes"),
-        n if n.contains("Shader") => NotDrawn("shaders are not run"),
+        n if n.starts_with("VRML") => NotDrawn("a VRML97 node"),
+        n if n.contains("Shader") => NotDrawn("a shader"),
         n if n.contains("Texture") || n.starts_with("BumpMap") => {
-            NotDrawn("only Texture2 textures are drawn")
+            NotDrawn("a texture feature other than Texture2's")
         }
         n if n.starts_with("Geo") => NotDrawn("geographic coordinates"),
-        _ => NotDrawn("not supported"),
+        _ => NotDrawn("a Coin feature ivray does not have"),
     }
 }
 
