@@ -1502,6 +1502,25 @@ impl<'a> Lowerer<'a> {
         }
         let mut material = material;
         material.texture = texture_map(st);
+        // A mesh built without texture coordinates (3D text) is drawn untextured rather than
+        // in the colour of one texel.
+        if let (
+            Shape::Mesh(id),
+            Some(TextureMap {
+                coords: TexGen::Shape,
+                ..
+            }),
+        ) = (shape, material.texture)
+        {
+            if self
+                .desc
+                .meshes
+                .get(id.0 as usize)
+                .is_none_or(|m| m.corner_uvs.is_empty())
+            {
+                material.texture = None;
+            }
+        }
         let next = self.desc.materials.len() as u32;
         let mkey = material_key(&material);
         let mid = *self.materials.entry(mkey).or_insert(MaterialId(next));
