@@ -26,6 +26,7 @@ mod camera;
 mod env;
 mod fields;
 mod kinds;
+mod lines;
 mod normals;
 mod nurbs;
 mod shapes;
@@ -130,10 +131,14 @@ pub struct LowerStats {
     /// Degenerate items dropped: zero-area triangles, triangles with NaN or infinite
     /// coordinates, shapes with a singular transform or nothing left to draw.
     pub degenerate_skipped: u64,
-    /// Shapes not drawn because the DrawStyle was LINES, POINTS or INVISIBLE.
+    /// Shapes not drawn because the DrawStyle was INVISIBLE (or LINES/POINTS for the few
+    /// kinds that have no wireframe yet: NURBS surfaces and 3D text).
     pub drawstyle_skipped: u64,
-    /// Line, point and text shapes reached (never drawn).
+    /// Curve and marker shapes reached (never drawn).
     pub non_surface_skipped: u64,
+    /// Line segments and points handed to the overlay (LineSet, IndexedLineSet, PointSet and
+    /// shapes under DrawStyle LINES or POINTS).
+    pub overlay_primitives: u64,
     /// Light sets in [`SceneDesc::light_sets`].
     pub light_sets: u64,
     /// Scene lights (not the headlight) over all light sets, distinct.

@@ -366,14 +366,16 @@ fn material_fields_apply_only_when_present_and_not_ignored() {
     let packed = &l.desc.materials[1];
     assert_eq!(packed.diffuse, Vec3::X);
     assert!((packed.transparency - (1.0 - 128.0 / 255.0)).abs() < 1e-6);
-    // LightModel BASE_COLOR; DrawStyle LINES skips shapes.
+    // LightModel BASE_COLOR; DrawStyle LINES draws a shape's edges in the overlay (the
+    // sphere's 300), INVISIBLE skips it.
     let l = run(
         "LightModel { model BASE_COLOR } Cube { } DrawStyle { style LINES } Sphere { } \
                  DrawStyle { style INVISIBLE } Sphere { }",
     );
     assert_eq!(l.desc.instances.len(), 1);
     assert_eq!(l.desc.materials[0].lighting, Lighting::BaseColor);
-    assert_eq!(l.stats.drawstyle_skipped, 2);
+    assert_eq!(l.desc.overlay.lines.len(), 300);
+    assert_eq!(l.stats.drawstyle_skipped, 1);
     assert_eq!(l.stats.shape_visits, 3);
 }
 
@@ -1555,9 +1557,17 @@ fn cycles_and_deep_chains_are_errors_not_hangs() {
 
 #[test]
 fn scenes_without_surfaces_say_what_was_skipped() {
-    let e = run_err(
+    // Lines, points and Text2 labels are drawn by the overlay: a scene of only those lowers.
+    let l = run(
         "Text2 { string \"a\" } Text2 { string \"b\" } Coordinate3 { point [ 0 0 0, 1 0 0 ] } \
          IndexedLineSet { coordIndex [ 0, 1 ] }",
+    );
+    assert!(l.desc.instances.is_empty());
+    assert_eq!(l.desc.overlay.lines.len(), 1);
+    assert_eq!(l.desc.overlay.labels.len(), 2);
+    // Curves are not drawn at all.
+    let e = run_err(
+        "Coordinate3 { point [ 0 0 0, 1 0 0 ] } NurbsCurve { numControlPoints 2 }",
         &LowerOptions::default(),
     );
     let msg = e.to_string();
@@ -1565,8 +1575,7 @@ fn scenes_without_surfaces_say_what_was_skipped() {
         msg.starts_with("the scene has no surfaces to render:"),
         "{msg}"
     );
-    // Text2 labels are overlay, not surfaces: they do not make a scene drawable.
-    assert!(msg.contains("IndexedLineSet"), "{msg}");
+    assert!(msg.contains("NurbsCurve"), "{msg}");
     assert!(matches!(
         run_err("Separator { Material { } }", &LowerOptions::default()),
         LowerError::NoGeometry { .. }

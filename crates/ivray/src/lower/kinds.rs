@@ -76,7 +76,11 @@ pub(crate) enum Kind {
     ProfileCoordinate,
     /// LinearProfile and NurbsProfile.
     Profile,
-    /// Lines and points: never drawn.
+    /// LineSet, IndexedLineSet, PointSet: drawn by the overlay (`lower::lines`).
+    LineSet,
+    IndexedLineSet,
+    PointSet,
+    /// Curves and markers: never drawn.
     NonSurface,
     DirectionalLight,
     PointLight,
@@ -114,6 +118,9 @@ impl Kind {
                 | Kind::IndexedNurbsSurface
                 | Kind::Text3
                 | Kind::AsciiText
+                | Kind::LineSet
+                | Kind::IndexedLineSet
+                | Kind::PointSet
         )
     }
 }
@@ -173,8 +180,10 @@ fn by_name(name: &str) -> Option<Kind> {
         "Font" => Kind::Font,
         "ProfileCoordinate2" | "ProfileCoordinate3" => Kind::ProfileCoordinate,
         "LinearProfile" | "NurbsProfile" => Kind::Profile,
-        "LineSet" | "IndexedLineSet" | "PointSet" | "NurbsCurve" | "IndexedNurbsCurve"
-        | "MarkerSet" | "IndexedMarkerSet" => Kind::NonSurface,
+        "LineSet" => Kind::LineSet,
+        "IndexedLineSet" => Kind::IndexedLineSet,
+        "PointSet" => Kind::PointSet,
+        "NurbsCurve" | "IndexedNurbsCurve" | "MarkerSet" | "IndexedMarkerSet" => Kind::NonSurface,
         "DirectionalLight" => Kind::DirectionalLight,
         "PointLight" => Kind::PointLight,
         "SpotLight" => Kind::SpotLight,

@@ -243,6 +243,9 @@ pub(crate) struct State<'a> {
     pub tex_binding: Binding,
     /// The texture matrix (Texture2Transform nodes accumulated, the later applied first).
     pub tex_matrix: glam::Affine2,
+    /// DrawStyle lineWidth and pointSize in pixels (0: GL's default of 1 pixel).
+    pub line_width: f32,
+    pub point_size: f32,
     pub hints: Hints,
     /// Active scene lights in world space.
     pub lights: Rc<Vec<Light>>,
@@ -283,6 +286,8 @@ impl State<'_> {
             tex_binding: Binding::PerVertexIndexed,
             tex_matrix: glam::Affine2::IDENTITY,
             style: Style::Filled,
+            line_width: 0.0,
+            point_size: 0.0,
             hints: Hints {
                 ordering: Ordering::Unknown,
                 solid: false,

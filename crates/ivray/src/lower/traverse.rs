@@ -11,7 +11,7 @@ use super::state::{
     ActiveTexture, Binding, Coords, Diffuse, Ordering, Src, State, Style, TexCoords, DEFAULT_SRC,
 };
 use super::texture;
-use super::{normals, nurbs, text, xform};
+use super::{lines, normals, nurbs, text, xform};
 use super::{InstanceSource, LowerError, LowerOptions, LowerStats, Lowered};
 use glam::{Affine3A, DMat3, DMat4, DVec3, DVec4, Vec3};
 use inventor::{Document, NodeId, Value};
@@ -950,21 +950,14 @@ impl<'a> Lowerer<'a> {
         Ok(())
     }
 
-    /// Counts a shape under a non-FILLED DrawStyle; true when it is to be drawn.
+    /// Counts a shape under DrawStyle INVISIBLE; true when it is to be drawn (FILLED, or as
+    /// lines or points under LINES and POINTS).
     fn drawable(&mut self, st: &State) -> bool {
-        let style = match st.style {
-            Style::Filled => return true,
-            Style::Lines => "LINES",
-            Style::Points => "POINTS",
-            Style::Invisible => "INVISIBLE",
-        };
-        self.stats.drawstyle_skipped += 1;
-        if st.style != Style::Invisible {
-            self.warn(format!(
-                "shapes under DrawStyle {style} are not drawn (lines and points are not rendered)"
-            ));
+        if st.style == Style::Invisible {
+            self.stats.drawstyle_skipped += 1;
+            return false;
         }
-        false
+        true
     }
 
     fn shape(&mut self, v: &View<'a>, kind: Kind, st: &mut State<'a>) -> Result<(), LowerError> {
@@ -1029,8 +1022,19 @@ impl<'a> Lowerer<'a> {
             Kind::NurbsSurface | Kind::IndexedNurbsSurface => self.nurbs(v, kind, st)?,
             Kind::Text3 | Kind::AsciiText => self.text3(v, kind, st)?,
             _ => self.mesh_shape(v, kind, st)?,
+            Kind::LineSet | Kind::IndexedLineSet | Kind::PointSet => self.line_set(v, kind, st)?,
+            Kind::NurbsSurface | Kind::IndexedNurbsSurface | Kind::Text3 | Kind::AsciiText
+                if st.style != Style::Filled =>
+            {
+                self.stats.drawstyle_skipped += 1;
+                self.warn(format!(
+                    "{} under DrawStyle LINES or POINTS is not drawn (no wireframe for it yet)",
+                    v.class
+                ));
+            }
         }
         Ok(())
+            _ if st.style != Style::Filled => self.polygon_wire(v, kind, st)?,
     }
 
     /// The parts bitmask of a Cone or Cylinder; an ignored field means ALL (spec §2.7).
@@ -1087,6 +1091,9 @@ impl<'a> Lowerer<'a> {
         self.emit(
             shape,
             GeomKey::analytic(node),
+        if st.style != Style::Filled {
+            return self.analytic_wire(&shape, material, st);
+        }
             material,
             sidedness(st),
             0,
@@ -1179,6 +1186,88 @@ impl<'a> Lowerer<'a> {
     fn mesh_shape(
         &mut self,
         v: &View<'a>,
+    /// The polygons of a vertex-based surface shape (its soup, for the outlines DrawStyle LINES
+    /// draws) and the mesh built from them, after the triangle budget check; warnings are
+    /// reported.
+    fn polygon_mesh(
+        &mut self,
+        v: &View<'a>,
+        kind: Kind,
+        a: &Attrs<'a>,
+        st: &State<'a>,
+    ) -> Result<(shapes::Soup, render::Mesh), LowerError> {
+        let a = *a;
+        let coord_index = v.mint("coordIndex");
+        let start = v.i32_or("startIndex", 0);
+        let num_vertices = v.mint("numVertices");
+        let rows = v.i32_or("verticesPerColumn", 1).max(0) as usize;
+        let cols = v.i32_or("verticesPerRow", 1).max(0) as usize;
+        let estimate = match kind {
+            Kind::IndexedFaceSet | Kind::IndexedTriangleStripSet => {
+                shapes::estimate_indexed(coord_index)
+            }
+            Kind::FaceSet | Kind::TriangleStripSet => {
+                shapes::estimate_runs(num_vertices, start, a.coords.len())
+            }
+            _ => {
+                let avail = a.coords.len().saturating_sub(start.max(0) as usize) / cols.max(1);
+                2 * (rows.min(avail) as u64) * cols as u64
+            }
+        };
+        self.check_triangles(estimate)?;
+        let mut issues = Issues::default();
+        let clockwise = st.hints.ordering == Ordering::Clockwise;
+        let mut normals = if a.has_normals() {
+            NormalSource::Given(a.normals)
+        } else {
+            NormalSource::Generate
+        };
+        let soup = match kind {
+            Kind::IndexedFaceSet => shapes::indexed_face_set(
+                &a,
+                coord_index,
+                v.mint("materialIndex"),
+                v.mint("normalIndex"),
+                self.opts.short_polygons,
+                &mut issues,
+            ),
+            Kind::IndexedTriangleStripSet => shapes::indexed_triangle_strip_set(
+                &a,
+                coord_index,
+                v.mint("materialIndex"),
+                v.mint("normalIndex"),
+                &mut issues,
+            ),
+            Kind::FaceSet => shapes::face_set(&a, start, num_vertices, &mut issues),
+            Kind::TriangleStripSet => {
+                shapes::triangle_strip_set(&a, start, num_vertices, &mut issues)
+            }
+            _ => {
+                let generate = !a.has_normals();
+                let (soup, rows) = shapes::quad_mesh(&a, start, rows, cols, generate, &mut issues);
+                if generate {
+                    let base = start.max(0) as usize;
+                    let coords = a.coords;
+                    let p = move |r: usize, c: usize| coords.point(base + r * cols + c);
+                    normals = NormalSource::Computed(normals::quad_mesh(&p, rows, cols, clockwise));
+                }
+                soup
+            }
+        };
+        let fin = Finish {
+            coords: a.coords,
+            normals,
+            colors: a.has_colors().then_some(a.material),
+            convex: st.hints.convex,
+            ordering: st.hints.ordering,
+            crease_angle: st.hints.crease_angle,
+            uvs: a.uvs,
+        };
+        let mesh = shapes::finish(&soup, &fin, &mut issues);
+        self.report(v.class, &issues);
+        Ok((soup, mesh))
+    }
+
         kind: Kind,
         st: &mut State<'a>,
     ) -> Result<(), LowerError> {
@@ -1188,78 +1277,7 @@ impl<'a> Lowerer<'a> {
         let entry = match self.meshes.get(&key) {
             Some(e) => *e,
             None => {
-                let coord_index = v.mint("coordIndex");
-                let start = v.i32_or("startIndex", 0);
-                let num_vertices = v.mint("numVertices");
-                let rows = v.i32_or("verticesPerColumn", 1).max(0) as usize;
-                let cols = v.i32_or("verticesPerRow", 1).max(0) as usize;
-                let estimate = match kind {
-                    Kind::IndexedFaceSet | Kind::IndexedTriangleStripSet => {
-                        shapes::estimate_indexed(coord_index)
-                    }
-                    Kind::FaceSet | Kind::TriangleStripSet => {
-                        shapes::estimate_runs(num_vertices, start, a.coords.len())
-                    }
-                    _ => {
-                        let avail =
-                            a.coords.len().saturating_sub(start.max(0) as usize) / cols.max(1);
-                        2 * (rows.min(avail) as u64) * cols as u64
-                    }
-                };
-                self.check_triangles(estimate)?;
-                let mut issues = Issues::default();
-                let clockwise = st.hints.ordering == Ordering::Clockwise;
-                let mut normals = if a.has_normals() {
-                    NormalSource::Given(a.normals)
-                } else {
-                    NormalSource::Generate
-                };
-                let soup = match kind {
-                    Kind::IndexedFaceSet => shapes::indexed_face_set(
-                        &a,
-                        coord_index,
-                        v.mint("materialIndex"),
-                        v.mint("normalIndex"),
-                        self.opts.short_polygons,
-                        &mut issues,
-                    ),
-                    Kind::IndexedTriangleStripSet => shapes::indexed_triangle_strip_set(
-                        &a,
-                        coord_index,
-                        v.mint("materialIndex"),
-                        v.mint("normalIndex"),
-                        &mut issues,
-                    ),
-                    Kind::FaceSet => shapes::face_set(&a, start, num_vertices, &mut issues),
-                    Kind::TriangleStripSet => {
-                        shapes::triangle_strip_set(&a, start, num_vertices, &mut issues)
-                    }
-                    _ => {
-                        let generate = !a.has_normals();
-                        let (soup, rows) =
-                            shapes::quad_mesh(&a, start, rows, cols, generate, &mut issues);
-                        if generate {
-                            let base = start.max(0) as usize;
-                            let coords = a.coords;
-                            let p = move |r: usize, c: usize| coords.point(base + r * cols + c);
-                            normals = NormalSource::Computed(normals::quad_mesh(
-                                &p, rows, cols, clockwise,
-                            ));
-                        }
-                        soup
-                    }
-                };
-                let fin = Finish {
-                    coords: a.coords,
-                    normals,
-                    colors: a.has_colors().then_some(a.material),
-                    convex: st.hints.convex,
-                    ordering: st.hints.ordering,
-                    crease_angle: st.hints.crease_angle,
-                    uvs: a.uvs,
-                };
-                let mesh = shapes::finish(&soup, &fin, &mut issues);
-                self.report(v.class, &issues);
+                let (_, mesh) = self.polygon_mesh(v, kind, &a, st)?;
                 let e = if mesh.triangles.is_empty() {
                     None
                 } else {
@@ -1562,7 +1580,7 @@ impl<'a> Lowerer<'a> {
     }
 
     fn finish(mut self) -> Result<Lowered, LowerError> {
-        if self.desc.instances.is_empty() {
+        if self.desc.instances.is_empty() && self.desc.overlay.is_empty() {
             let reason = if !self.skipped_classes.is_empty() {
                 let list: Vec<&str> = self.skipped_classes.iter().map(String::as_str).collect();
                 format!(
@@ -1858,4 +1876,177 @@ fn property<'a>(v: &View<'a>, kind: Kind, st: &mut State<'a>) {
 /// NaN size has no surface and is skipped as degenerate.
 fn positive_finite(sizes: &[f32]) -> bool {
     sizes.iter().all(|x| x.is_finite() && *x > 0.0)
+}
+            // Each field not ignored sets its element, written or default (SoDrawStyle).
+            if let Some(w) = as_f32(v.prop("lineWidth")) {
+                st.line_width = w;
+            }
+            if let Some(s) = as_f32(v.prop("pointSize")) {
+                st.point_size = s;
+            }
+
+/// Lines and points (`lower::lines`): line and point sets, and shapes under DrawStyle LINES
+/// or POINTS, become overlay segments and points in world space ([`render::Overlay`]).
+impl<'a> Lowerer<'a> {
+    /// LineSet, IndexedLineSet and PointSet; a line set under DrawStyle POINTS draws its
+    /// vertices, as GL's point mode does.
+    fn line_set(&mut self, v: &View<'a>, kind: Kind, st: &mut State<'a>) -> Result<(), LowerError> {
+        let sa = self.shape_attrs(v, st);
+        let a = sa.attrs;
+        let coord_index = v.mint("coordIndex");
+        let start = v.i32_or("startIndex", 0);
+        let num_vertices = v.mint("numVertices");
+        let estimate = match kind {
+            Kind::IndexedLineSet => coord_index.len() as u64,
+            Kind::LineSet => shapes::estimate_runs(num_vertices, start, a.coords.len()),
+            _ => a.coords.len() as u64,
+        };
+        self.check_overlay(estimate)?;
+        let mut issues = Issues::default();
+        let wire = if kind == Kind::PointSet {
+            lines::point_set(&a, start, v.i32_or("numPoints", -1), &mut issues)
+        } else {
+            let indexed = kind == Kind::IndexedLineSet;
+            let fields = lines::LineFields {
+                indexed,
+                coord_index,
+                material_index: v.mint("materialIndex"),
+                normal_index: v.mint("normalIndex"),
+                start,
+                num_vertices,
+            };
+            let w = lines::line_set(&a, &fields, &mut issues);
+            if st.style == Style::Points {
+                w.into_points()
+            } else {
+                w
+            }
+        };
+        self.report(v.class, &issues);
+        let material = base_material(st, &a.material);
+        self.add_wire(wire, material, st)
+    }
+
+    /// A polygonal shape under DrawStyle LINES (its polygons' outlines) or POINTS (their
+    /// vertices), with the normals and colours it would be shaded with filled.
+    fn polygon_wire(
+        &mut self,
+        v: &View<'a>,
+        kind: Kind,
+        st: &mut State<'a>,
+    ) -> Result<(), LowerError> {
+        let sa = self.shape_attrs(v, st);
+        let a = sa.attrs;
+        let (soup, mesh) = self.polygon_mesh(v, kind, &a, st)?;
+        let base = a.material.entry(0);
+        let wire = if st.style == Style::Points {
+            lines::mesh_points(&mesh, base)
+        } else {
+            lines::mesh_edges(&soup, a.coords, &mesh, kind == Kind::QuadMesh, base)
+        };
+        let material = base_material(st, &a.material);
+        self.add_wire(wire, material, st)
+    }
+
+    /// Sphere, Cube, Cone or Cylinder under DrawStyle LINES or POINTS: SGI's GL tessellation
+    /// at the default complexity ([`lines::analytic`]), per-part colours as filled.
+    fn analytic_wire(
+        &mut self,
+        shape: &Shape,
+        material: Material,
+        st: &mut State<'a>,
+    ) -> Result<(), LowerError> {
+        let d = material.diffuse;
+        let base = [d.x, d.y, d.z, material.transparency];
+        let parts = material.part_colors.clone();
+        let part = move |k: usize| parts.get(k).copied().unwrap_or(base);
+        let wire = lines::analytic(shape, st.style == Style::Points, &part);
+        self.add_wire(wire, material, st)
+    }
+
+    fn check_overlay(&self, more: u64) -> Result<(), LowerError> {
+        let needed = self.stats.overlay_primitives.saturating_add(more);
+        if needed > self.opts.max_triangles {
+            return Err(LowerError::TooLarge {
+                what: "line segments and points",
+                needed,
+                limit: self.opts.max_triangles,
+            });
+        }
+        Ok(())
+    }
+
+    /// Places a wire under the current transform and adds it to the overlay with the state's
+    /// lineWidth / pointSize, the material's non-diffuse terms and the active lights.
+    fn add_wire(
+        &mut self,
+        wire: lines::Wire,
+        material: Material,
+        st: &mut State<'a>,
+    ) -> Result<(), LowerError> {
+        if wire.segments.is_empty() && wire.points.is_empty() {
+            return Ok(());
+        }
+        self.check_overlay((wire.segments.len() + wire.points.len()) as u64)?;
+        let m = st.model;
+        let linear = DMat3::from_mat4(m);
+        let det = linear.determinant();
+        if !(m.is_finite() && det.is_finite() && det != 0.0) {
+            self.stats.degenerate_skipped += 1;
+            self.warn("shapes under a singular (zero-scale) or invalid transform skipped");
+            return Ok(());
+        }
+        let normal_m = linear.inverse().transpose();
+        // The slack is an object-space distance; the longest transformed axis scales it
+        // (exactly so for rotations with uniform scale, the usual case).
+        let stretch = [linear.x_axis, linear.y_axis, linear.z_axis]
+            .iter()
+            .map(|c| c.length())
+            .fold(0.0, f64::max);
+        let place = |w: &lines::WireVertex| render::OverlayVertex {
+            position: m.transform_point3(w.p.as_dvec3()).as_vec3(),
+            normal: w.n.map(|n| normal_m.mul_vec3(n.as_dvec3()).as_vec3()),
+            color: w.color,
+        };
+        let next = self.desc.materials.len() as u32;
+        let mid = *self
+            .materials
+            .entry(material_key(&material))
+            .or_insert(MaterialId(next));
+        if mid.0 == next {
+            self.desc.materials.push(material);
+        }
+        let lights = self.light_set(st);
+        let (width, size) = (st.line_width, st.point_size);
+        for (what, w) in [("lineWidth", width), ("pointSize", size)] {
+            if w > render::MAX_WIDTH {
+                self.warn(format!(
+                    "DrawStyle {what} {w} is above the {} pixels GL allows here; {} is used",
+                    render::MAX_WIDTH,
+                    render::MAX_WIDTH
+                ));
+            }
+        }
+        let n = (wire.segments.len() + wire.points.len()) as u64;
+        for (ends, slack) in &wire.segments {
+            self.desc.overlay.lines.push(render::LineSegment {
+                ends: [place(&ends[0]), place(&ends[1])],
+                width,
+                material: mid,
+                lights,
+                depth_slack: (*slack as f64 * stretch) as f32,
+            });
+        }
+        for p in &wire.points {
+            self.desc.overlay.points.push(render::OverlayPoint {
+                vertex: place(p),
+                size,
+                material: mid,
+                lights,
+                depth_slack: 0.0,
+            });
+        }
+        self.stats.overlay_primitives += n;
+        Ok(())
+    }
 }
