@@ -1144,6 +1144,30 @@ mod tests {
     }
 
     #[test]
+    fn a_traced_pixel_has_the_frames_colour_under_a_line() {
+        let d = || {
+            desc(
+                vec![line(at(10.0, 50.3, 3.5), at(90.0, 50.3, 3.5), 3.0)],
+                vec![cube(Vec3::new(0.0, 0.0, -5.0), 1.0, 0.3)],
+            )
+        };
+        let s = RenderSettings {
+            width: SIZE,
+            height: SIZE,
+            spp: 4,
+            sampler: SamplerKind::Jittered,
+            shading: Shading::Raytrace,
+            ..RenderSettings::default()
+        };
+        let scene = Scene::build(d()).expect("builds");
+        let f = render(&scene, &camera(), &s, &|_| {}).expect("renders");
+        for (x, y) in [(20, 50), (50, 50), (50, 49), (50, 30)] {
+            let t = crate::raytrace::trace_pixel(&scene, &camera(), &s, x, y).expect("traces");
+            assert_eq!(Some(t.color.to_array()), f.pixel(x, y), "pixel ({x}, {y})");
+        }
+    }
+
+    #[test]
     fn lines_add_nothing_to_the_aovs() {
         let aovs = crate::film::Aovs {
             depth: true,

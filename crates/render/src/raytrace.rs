@@ -775,6 +775,14 @@ fn trace_samples(
         crate::shade::Shading::Raytrace,
     );
     let tracer = Tracer::new(scene, &ctx, settings);
+    // Lines and labels over the pixel, as the frame draws them (the tree shows the surfaces).
+    let overlay = crate::overlay::FrameOverlay::new(
+        &scene.desc().overlay,
+        &ctx,
+        view,
+        settings.width,
+        settings.height,
+    );
     let mut offsets = Vec::new();
     sampler.pixel_samples(x, y, &mut offsets);
     let mut counts = RayCounts::default();
@@ -794,6 +802,20 @@ fn trace_samples(
             None,
             tracer.cone,
         );
+        let (sx, sy) = (x as f32 + o.x, y as f32 + o.y);
+        let c = match &overlay {
+            Some(ov) if ov.covers(sx, sy) => {
+                let surface = scene.intersect(&ray, 0.0, f32::INFINITY).map(|hit| {
+                    let it = scene.interaction(&ray, &hit);
+                    crate::overlay::SurfaceAt {
+                        p: it.p,
+                        n: it.n_geom,
+                    }
+                });
+                ov.composite(&ctx, sx, sy, surface, c)
+            }
+            _ => c,
+        };
         sum += c;
         samples.push(tree);
     }
