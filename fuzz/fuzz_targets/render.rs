@@ -3,7 +3,9 @@
 //! tracing; under ray tracing one pixel's ray tree is traced too. Each step must return Ok or
 //! Err, never panic, hang or exhaust memory. Budgets are small so that a slow input stays
 //! under libFuzzer's per-input timeout; the CROP mappings, transparency layers, NURBS, every
-//! binding, mirrors and glass (RayMaterial) are reached through the scene text alone.
+//! binding, mirrors and glass (RayMaterial), and the overlay's lines, points and Text2 labels
+//! (LineSet, PointSet, DrawStyle LINES/POINTS with any lineWidth, segments crossing the eye
+//! plane) are reached through the scene text alone.
 //!
 //! The input's last byte chooses the settings (a parseable input's first byte is always `#`
 //! or gzip's 0x1f, but its last one is free: a trailing comment may end in any byte):
