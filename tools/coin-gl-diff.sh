@@ -19,6 +19,8 @@
 # (all Coin | ivray pairs at half size), MODEL/ (the pictures, ivray's command lines, and
 # Coin's cached output: it depends only on the model and coingl's source, so a re-run after
 # an ivray change costs ivray's time only).
+# IVRAY_COIN_GL_SGI=1 tools/coin-gl-diff.sh: Coin's diffuse colours clamped to [0, 1] first, as
+# SGI's Inventor drew them (Coin wraps 1.7 around to 0.69); output in target/coin-gl-sgi/.
 # Exits non-zero when fewer than 95 % of the models pass a bar (the table is written anyway).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"

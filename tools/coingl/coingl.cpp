@@ -20,6 +20,9 @@
 // covered where the two differ from their backgrounds (a dark shape on black still counts,
 // a half-transparent one too). The comparison derives the silhouette from the pair.
 //
+// With --clamp-diffuse, diffuse colours above 1 are clamped before drawing: Coin wraps them
+// around where SGI's Inventor clamped them (see clamp_diffuse_colours).
+//
 // With --bare, a second pair is rendered with text, lines/points and textures taken out
 // (same camera, computed with them in): what a renderer that lacks those draws. The
 // comparison uses it to say whether missing features explain a difference.
@@ -41,6 +44,7 @@
 #include <Inventor/misc/SoChildList.h>
 #include <Inventor/nodekits/SoBaseKit.h>
 #include <Inventor/nodes/SoAsciiText.h>
+#include <Inventor/nodes/SoBaseColor.h>
 #include <Inventor/nodes/SoCamera.h>
 #include <Inventor/nodes/SoDirectionalLight.h>
 #include <Inventor/nodes/SoDrawStyle.h>
@@ -51,6 +55,7 @@
 #include <Inventor/nodes/SoIndexedPointSet.h>
 #include <Inventor/nodes/SoInfo.h>
 #include <Inventor/nodes/SoLineSet.h>
+#include <Inventor/nodes/SoMaterial.h>
 #include <Inventor/nodes/SoNurbsCurve.h>
 #include <Inventor/nodes/SoPerspectiveCamera.h>
 #include <Inventor/nodes/SoPointSet.h>
@@ -62,6 +67,7 @@
 #include <GL/gl.h>
 #include <GL/glx.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -84,6 +90,7 @@ struct Options {
   SbVec3f headlight_dir = SbVec3f(0.2f, -0.2f, -0.9797959f);
   std::string transparency;  // empty: Coin's default
   bool bare = false;
+  bool clamp_diffuse = false;
 };
 
 void usage() {
@@ -96,6 +103,8 @@ void usage() {
       "  --no-headlight         no headlight\n"
       "  --transparency T       screen-door, blend, delayed-blend, sorted-object-blend, ...\n"
       "                         (default: Coin's default, BLEND)\n"
+      "  --clamp-diffuse        clamp Material and BaseColor diffuse colours to [0, 1] first\n"
+      "                         (Coin packs them into 8 bits modulo 256: 1.7 draws as 0.69)\n"
       "  --bare                 also DIR/NAME.bare.{black,white}.ppm: text, lines, points and\n"
       "                         textures removed, same camera\n"
       "Prints the scene's bounding box, the camera (position, orientation, heightAngle,\n"
@@ -153,6 +162,8 @@ bool parse_args(int argc, char **argv, Options &o) {
       if (!parse_transparency(val, t)) return false;
       o.transparency = val;
       ++i;
+    } else if (a == "--clamp-diffuse") {
+      o.clamp_diffuse = true;
     } else if (a == "--bare") {
       o.bare = true;
     } else if (!a.empty() && a[0] == '-') {
@@ -277,6 +288,38 @@ int replace_all(SoNode *root, SoType type, SoNode *(*make)(SoNode *)) {
     else
       kids->set(idx, with[node]);
     ++changed;
+  }
+  return changed;
+}
+
+// Coin sends a diffuse colour to GL packed into 8 bits per channel without clamping it first,
+// so a component above 1 wraps around (toys/legoDog's 1.7 draws as 0.69, furniture/table's
+// 1.5 1.3 1.1 as 0.49 0.29 0.09); GL's glColor, through which SGI's Inventor sent it, clamps
+// to [0, 1]. This undoes the wrap by clamping every diffuse colour in the scene beforehand.
+// Returns the number of values changed.
+int clamp_diffuse_colours(SoNode *root) {
+  int changed = 0;
+  auto clamp_field = [&changed](SoMFColor &field) {
+    for (int i = 0; i < field.getNum(); ++i) {
+      SbColor c = field[i];
+      SbColor d(std::min(std::max(c[0], 0.0f), 1.0f), std::min(std::max(c[1], 0.0f), 1.0f),
+                std::min(std::max(c[2], 0.0f), 1.0f));
+      if (d != c) {
+        field.set1Value(i, d);
+        ++changed;
+      }
+    }
+  };
+  std::set<SoNode *> seen;
+  SoPathList materials = find_all(root, SoMaterial::getClassTypeId(), true);
+  for (int i = 0; i < materials.getLength(); ++i) {
+    SoNode *n = static_cast<SoFullPath *>(materials[i])->getTail();
+    if (seen.insert(n).second) clamp_field(static_cast<SoMaterial *>(n)->diffuseColor);
+  }
+  SoPathList bases = find_all(root, SoBaseColor::getClassTypeId(), true);
+  for (int i = 0; i < bases.getLength(); ++i) {
+    SoNode *n = static_cast<SoFullPath *>(bases[i])->getTail();
+    if (seen.insert(n).second) clamp_field(static_cast<SoBaseColor *>(n)->rgb);
   }
   return changed;
 }
@@ -439,6 +482,7 @@ int main(int argc, char **argv) {
   scene->ref();
   SoBaseKit::setSearchingChildren(TRUE);
   resolve_includes(scene, o.scene);
+  if (o.clamp_diffuse) std::printf("clamped %d\n", clamp_diffuse_colours(scene));
 
   const SbViewportRegion vp(short(o.width), short(o.height));
   SoGetBoundingBoxAction bba(vp);

@@ -39,7 +39,9 @@
 //! `IVRAY_COINGL` (default target/coingl/coingl), `IVRAY_BIN` (the ivray to measure; default
 //! the one cargo built for this test), `IVRAY_COIN_GL_OUT` (default target/coin-gl),
 //! `IVRAY_COIN_GL_FILTER` (comma-separated substrings of model names), `IVRAY_COIN_GL_JOBS`
-//! (models in parallel, default the number of cores).
+//! (models in parallel, default the number of cores), `IVRAY_COIN_GL_SGI=1` (undo the one
+//! departure of Coin from SGI that shows here: Coin wraps diffuse colours above 1 around in 8
+//! bits where SGI clamped them; the output then goes to target/coin-gl-sgi).
 //!
 //! The small tests at the bottom (PPM reading, coverage, IoU, medians) run in the normal
 //! suite.
@@ -344,9 +346,19 @@ const COIN_FILES: [&str; 4] = [
     "coin.bare.white.ppm",
 ];
 
-/// Coin's pictures of one model (cached in `dir`): returns coingl's stdout.
+/// Whether to undo Coin's departure from SGI (`IVRAY_COIN_GL_SGI=1`): see [`coin_render`].
+fn sgi() -> bool {
+    std::env::var("IVRAY_COIN_GL_SGI").is_ok_and(|v| v == "1")
+}
+
+/// Coin's pictures of one model (cached in `dir`): returns coingl's stdout. With
+/// `IVRAY_COIN_GL_SGI=1`, coingl clamps diffuse colours to [0, 1] first, as SGI's Inventor
+/// did (Coin wraps them around modulo 256 in 8 bits: toys/legoDog, furniture/table).
 fn coin_render(coingl: &Path, scene: &Path, dir: &Path) -> Result<String, String> {
-    let flags = ["--size", "256x256", "--bare", "--name", "coin"];
+    let mut flags = vec!["--size", "256x256", "--bare", "--name", "coin"];
+    if sgi() {
+        flags.push("--clamp-diffuse");
+    }
     let key = format!(
         "{}\n{}\n{}\n",
         coingl_identity(coingl),
@@ -368,7 +380,7 @@ fn coin_render(coingl: &Path, scene: &Path, dir: &Path) -> Result<String, String
             .arg(scene)
             .arg("--out-dir")
             .arg(dir)
-            .args(flags)
+            .args(&flags)
             .output()
             .map_err(|e| format!("cannot run {}: {e}", coingl.display()))
     };
@@ -721,7 +733,13 @@ fn picture_matches_coin_gl() {
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_ivray")));
     let out = std::env::var_os("IVRAY_COIN_GL_OUT")
         .map(PathBuf::from)
-        .unwrap_or_else(|| root.join("target/coin-gl"));
+        .unwrap_or_else(|| {
+            root.join(if sgi() {
+                "target/coin-gl-sgi"
+            } else {
+                "target/coin-gl"
+            })
+        });
     fs::create_dir_all(&out).expect("cannot create the output folder");
     let filter: Vec<String> = std::env::var("IVRAY_COIN_GL_FILTER")
         .unwrap_or_default()
