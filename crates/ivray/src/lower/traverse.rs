@@ -1685,12 +1685,15 @@ impl<'a> Lowerer<'a> {
                 self.add_notes(notes);
                 let mesh = r.map_err(|needed| self.too_many_triangles(needed))?;
                 let e = mesh.map(|m| {
+                    let (min, max) = text::bounds(&m);
                     let triangles = m.triangles.len() as u64;
                     self.stats.triangles += triangles;
                     self.desc.meshes.push(m);
                     text::Built {
                         mesh: (self.desc.meshes.len() - 1) as u32,
                         triangles,
+                        min,
+                        max,
                     }
                 });
                 self.text.meshes.insert(tkey, e);
@@ -1700,6 +1703,7 @@ impl<'a> Lowerer<'a> {
         let Some(b) = entry else {
             return Ok(());
         };
+        self.bbox.shape(b.min.as_dvec3(), b.max.as_dvec3(), st.model);
         // The geometry key only counts distinct shapes: the font and profile sources stand in
         // the coordinate and normal slots.
         let mut key = GeomKey::analytic(v.id);
@@ -1731,6 +1735,7 @@ impl<'a> Lowerer<'a> {
             self.warn("Text2 under an invalid transform skipped");
             return Ok(());
         }
+        // No box: Coin's bounding-box action gives Text2 none without a viewport.
         let mut notes = text::Notes::default();
         let budget = self.triangles_left();
         let r = text::text2(v, &st.text, &mut self.text.glyphs, budget, &mut notes);

@@ -572,11 +572,15 @@ impl Key {
     }
 }
 
-/// A built text mesh: where it is stored and its triangles.
+/// A built text mesh: where it is stored, its triangles and its object-space box (the
+/// bounding-box action's box of the text, as SGI's SoText3 computes it from the characters'
+/// outlines and the profile's depth).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Built {
     pub mesh: u32,
     pub triangles: u64,
+    pub min: Vec3,
+    pub max: Vec3,
 }
 
 /// What text lowering keeps across one traversal.
@@ -701,7 +705,6 @@ pub(crate) fn text2(
 }
 
 /// The box of a mesh's positions.
-#[cfg(test)]
 pub(crate) fn bounds(m: &Mesh) -> (Vec3, Vec3) {
     m.positions.iter().fold(
         (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
