@@ -720,14 +720,12 @@ impl<'a> Lowerer<'a> {
                 self.stats.non_surface_skipped += 1;
                 self.bound(&v, kind, st);
                 self.skipped_classes.insert(v.class.to_string());
-                let what = if v.class.contains("Text") {
-                    "text is"
-                } else if v.class.contains("Point") || v.class.contains("Marker") {
-                    "points are"
+                let what = if v.class.contains("Marker") {
+                    "markers are"
                 } else {
-                    "lines are"
+                    "NURBS curves are"
                 };
-                self.warn(format!("{} skipped: {what} not rendered", v.class));
+                self.warn(format!("{} skipped: {what} not drawn", v.class));
             }
             k if k.is_surface() => self.shape(&v, k, st)?,
             _ => {}
@@ -1019,9 +1017,6 @@ impl<'a> Lowerer<'a> {
                     self.degenerate(v.class);
                 }
             }
-            Kind::NurbsSurface | Kind::IndexedNurbsSurface => self.nurbs(v, kind, st)?,
-            Kind::Text3 | Kind::AsciiText => self.text3(v, kind, st)?,
-            _ => self.mesh_shape(v, kind, st)?,
             Kind::LineSet | Kind::IndexedLineSet | Kind::PointSet => self.line_set(v, kind, st)?,
             Kind::NurbsSurface | Kind::IndexedNurbsSurface | Kind::Text3 | Kind::AsciiText
                 if st.style != Style::Filled =>
@@ -1032,9 +1027,12 @@ impl<'a> Lowerer<'a> {
                     v.class
                 ));
             }
+            Kind::NurbsSurface | Kind::IndexedNurbsSurface => self.nurbs(v, kind, st)?,
+            Kind::Text3 | Kind::AsciiText => self.text3(v, kind, st)?,
+            _ if st.style != Style::Filled => self.polygon_wire(v, kind, st)?,
+            _ => self.mesh_shape(v, kind, st)?,
         }
         Ok(())
-            _ if st.style != Style::Filled => self.polygon_wire(v, kind, st)?,
     }
 
     /// The parts bitmask of a Cone or Cylinder; an ignored field means ALL (spec §2.7).
@@ -1088,12 +1086,12 @@ impl<'a> Lowerer<'a> {
                 .map(|k| st.material.entry(k.min(len.max(1) - 1)))
                 .collect();
         }
-        self.emit(
-            shape,
-            GeomKey::analytic(node),
         if st.style != Style::Filled {
             return self.analytic_wire(&shape, material, st);
         }
+        self.emit(
+            shape,
+            GeomKey::analytic(node),
             material,
             sidedness(st),
             0,
@@ -1183,9 +1181,6 @@ impl<'a> Lowerer<'a> {
         Ok(())
     }
 
-    fn mesh_shape(
-        &mut self,
-        v: &View<'a>,
     /// The polygons of a vertex-based surface shape (its soup, for the outlines DrawStyle LINES
     /// draws) and the mesh built from them, after the triangle budget check; warnings are
     /// reported.
@@ -1268,6 +1263,9 @@ impl<'a> Lowerer<'a> {
         Ok((soup, mesh))
     }
 
+    fn mesh_shape(
+        &mut self,
+        v: &View<'a>,
         kind: Kind,
         st: &mut State<'a>,
     ) -> Result<(), LowerError> {
@@ -1584,11 +1582,11 @@ impl<'a> Lowerer<'a> {
             let reason = if !self.skipped_classes.is_empty() {
                 let list: Vec<&str> = self.skipped_classes.iter().map(String::as_str).collect();
                 format!(
-                    "it has only lines, points or text ({}), which are not rendered",
+                    "it has only curves or markers ({}), which are not drawn",
                     list.join(", ")
                 )
             } else if self.stats.drawstyle_skipped > 0 {
-                "all its shapes are under a DrawStyle other than FILLED".to_string()
+                "all its shapes are under DrawStyle INVISIBLE".to_string()
             } else if self.stats.shape_visits > 0 {
                 "all its shapes are degenerate (zero size, no polygons or a singular transform)"
                     .to_string()
@@ -1685,15 +1683,12 @@ impl<'a> Lowerer<'a> {
                 self.add_notes(notes);
                 let mesh = r.map_err(|needed| self.too_many_triangles(needed))?;
                 let e = mesh.map(|m| {
-                    let (min, max) = text::bounds(&m);
                     let triangles = m.triangles.len() as u64;
                     self.stats.triangles += triangles;
                     self.desc.meshes.push(m);
                     text::Built {
                         mesh: (self.desc.meshes.len() - 1) as u32,
                         triangles,
-                        min,
-                        max,
                     }
                 });
                 self.text.meshes.insert(tkey, e);
@@ -1703,7 +1698,6 @@ impl<'a> Lowerer<'a> {
         let Some(b) = entry else {
             return Ok(());
         };
-        self.bbox.shape(b.min.as_dvec3(), b.max.as_dvec3(), st.model);
         // The geometry key only counts distinct shapes: the font and profile sources stand in
         // the coordinate and normal slots.
         let mut key = GeomKey::analytic(v.id);
@@ -1735,7 +1729,6 @@ impl<'a> Lowerer<'a> {
             self.warn("Text2 under an invalid transform skipped");
             return Ok(());
         }
-        // No box: Coin's bounding-box action gives Text2 none without a viewport.
         let mut notes = text::Notes::default();
         let budget = self.triangles_left();
         let r = text::text2(v, &st.text, &mut self.text.glyphs, budget, &mut notes);
@@ -1872,6 +1865,13 @@ fn property<'a>(v: &View<'a>, kind: Kind, st: &mut State<'a>) {
                     _ => Style::Filled,
                 };
             }
+            // Each field not ignored sets its element, written or default (SoDrawStyle).
+            if let Some(w) = as_f32(v.prop("lineWidth")) {
+                st.line_width = w;
+            }
+            if let Some(s) = as_f32(v.prop("pointSize")) {
+                st.point_size = s;
+            }
         }
         _ => {}
     }
@@ -1882,13 +1882,6 @@ fn property<'a>(v: &View<'a>, kind: Kind, st: &mut State<'a>) {
 fn positive_finite(sizes: &[f32]) -> bool {
     sizes.iter().all(|x| x.is_finite() && *x > 0.0)
 }
-            // Each field not ignored sets its element, written or default (SoDrawStyle).
-            if let Some(w) = as_f32(v.prop("lineWidth")) {
-                st.line_width = w;
-            }
-            if let Some(s) = as_f32(v.prop("pointSize")) {
-                st.point_size = s;
-            }
 
 /// Lines and points (`lower::lines`): line and point sets, and shapes under DrawStyle LINES
 /// or POINTS, become overlay segments and points in world space ([`render::Overlay`]).
