@@ -230,6 +230,48 @@ fn text2_is_a_label_at_the_projected_origin() {
 }
 
 #[test]
+fn text2_is_drawn_at_the_projected_origin_in_pixels() {
+    // An orthographic camera at z = 5 looking down −z, 2 units high, 64² pixels: world
+    // (x, y, 0) projects to raster (32 + 32x, 32 − 32y), so the anchor (0.5, 0.25, 0) is at
+    // (48, 24). A 20-pixel Helvetica I: its stem spans x 189…380 and y 0…1409 units of 2048,
+    // i.e. 1.846…3.711 pixels right of the anchor and 0…13.76 pixels up. Pixel centres
+    // (c + ½, r + ½) inside that: columns 50 and 51, rows 10…23.
+    let scene = "
+        OrthographicCamera { position 0 0 5 height 2 }
+        Separator { Translation { translation -0.8 -0.8 -5 } Cube { width 0.1 height 0.1 depth 0.1 } }
+        Font { name \"Helvetica\" size 20 }
+        Material { diffuseColor 1 0.5 0 }
+        Translation { translation 0.5 0.25 0 }
+        Text2 { string \"I\" }";
+    let p = prepared(scene, &PrepareOptions::default(), 1.0);
+    let f = render(&p, 64, 64, Shading::Phong);
+    let label = [255, 128, 0];
+    for r in 10..=23 {
+        for c in [50, 51] {
+            assert_eq!(px(&f, c, r), label, "pixel ({c}, {r})");
+        }
+    }
+    for (c, r) in [(49, 16), (52, 16), (50, 9), (51, 24), (48, 24)] {
+        assert_eq!(px(&f, c, r), [0, 0, 0], "pixel ({c}, {r})");
+    }
+    // A second line goes down by size × spacing = 30 pixels: "I" again at rows 40…53.
+    let two = scene.replace(
+        "Text2 { string \"I\" }",
+        "Text2 { string [ \"\", \"I\" ] spacing 1.5 }",
+    );
+    let f = render(
+        &prepared(&two, &PrepareOptions::default(), 1.0),
+        64,
+        64,
+        Shading::Phong,
+    );
+    assert_eq!(px(&f, 50, 40), label);
+    assert_eq!(px(&f, 50, 53), label);
+    assert_eq!(px(&f, 50, 39), [0, 0, 0]);
+    assert_eq!(px(&f, 50, 16), [0, 0, 0]);
+}
+
+#[test]
 fn text_respects_the_triangle_budget() {
     let opts = LowerOptions {
         max_triangles: 500,

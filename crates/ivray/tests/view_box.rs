@@ -9,11 +9,18 @@ const MODELS: &str = "/usr/share/inventor/data/models";
 /// Models whose box is known to differ from Coin's, each with the reason. The test checks
 /// that they still differ, so an entry goes when the reason does.
 const KNOWN: &[(&str, &str)] = &[
-    ("simple/text.iv", "Text2 has no box until text is drawn"),
-    ("simple/text3.iv", "Text3 has no box until text is drawn"),
+    (
+        "simple/text.iv",
+        "Coin boxes Text2 on screen (through its viewport); ivray gives Text2 no box",
+    ),
+    (
+        "simple/text3.iv",
+        "Coin boxes Text3 by advances and font height, 1 deep whatever the profile (z to -2); \
+         ivray by the glyph outlines and the profile (z to -1.3)",
+    ),
     (
         "toys/jackInTheBox.iv",
-        "Text3 has no box until text is drawn",
+        "the ? is Liberation Serif's outline in ivray, Coin's own font's (top 3.4502 vs 3.4506)",
     ),
 ];
 
