@@ -459,11 +459,21 @@ pub(crate) fn solid_mesh(placed: &[Placed], size: f64, solid: &Solid) -> Option<
                 continue;
             }
             let base = m.positions.len() as u32;
+            let uv_base = m.uvs.len() as u32;
             m.positions.extend((0..flat.len()).map(|k| at(k, pr)));
+            // SGI: the font height is one texture unit, s to the right on the front and to
+            // the left on the back, origin at the first line's base point.
+            let flip = if part == FRONT { 1.0 } else { -1.0 };
+            m.uvs.extend(
+                m.positions[base as usize..]
+                    .iter()
+                    .map(|p| [flip * p.x / size as f32, p.y / size as f32]),
+            );
             for t in &g.triangles {
-                let t = t.map(|i| base + i);
-                m.triangles
-                    .push(if part == FRONT { t } else { [t[0], t[2], t[1]] });
+                let (t, tu) = (t.map(|i| base + i), t.map(|i| uv_base + i));
+                let order = |t: [u32; 3]| if part == FRONT { t } else { [t[0], t[2], t[1]] };
+                m.triangles.push(order(t));
+                m.corner_uvs.push(order(tu));
                 m.corner_normals.push([normal; 3]);
                 if colored {
                     let c = if part == FRONT { 0 } else { 2 };
@@ -485,8 +495,20 @@ pub(crate) fn solid_mesh(placed: &[Placed], size: f64, solid: &Solid) -> Option<
                     (a.dot(b) >= cos_crease).then(|| (a + b).normalize_or(b))
                 })
                 .collect();
+            // t runs along the outline (one unit per font height), s from 0 at the rear edge.
+            let mut along = Vec::with_capacity(n + 1);
+            let mut run = 0.0f64;
+            for k in 0..n {
+                along.push((run / size) as f32);
+                run += (c[(k + 1) % n] - c[k]).length();
+            }
+            along.push((run / size) as f32);
             for j in 0..prof.len() - 1 {
                 let (p0, p1) = (prof[j], prof[j + 1]);
+                let (s0, s1) = (
+                    ((last.x - p0.x) / size) as f32,
+                    ((last.x - p1.x) / size) as f32,
+                );
                 let d = (p1 - p0).normalize_or_zero();
                 let ring0 = m.positions.len() as u32;
                 m.positions.extend((0..n).map(|k| at(start + k, p0)));
@@ -503,10 +525,19 @@ pub(crate) fn solid_mesh(placed: &[Placed], size: f64, solid: &Solid) -> Option<
                     m.normals.push(to3(nk1));
                     let (a, b) = (ring0 + k as u32, ring0 + k1 as u32);
                     let (cc, dd) = (ring1 + k1 as u32, ring1 + k as u32);
+                    let u = m.uvs.len() as u32;
+                    m.uvs.extend([
+                        [s0, along[k]],
+                        [s0, along[k + 1]],
+                        [s1, along[k + 1]],
+                        [s1, along[k]],
+                    ]);
                     m.triangles.push([a, cc, b]);
                     m.corner_normals.push([i0, i0 + 1, i0 + 1]);
+                    m.corner_uvs.push([u, u + 2, u + 1]);
                     m.triangles.push([a, dd, cc]);
                     m.corner_normals.push([i0, i0, i0 + 1]);
+                    m.corner_uvs.push([u, u + 3, u + 2]);
                     if colored {
                         m.corner_colors.push([1; 3]);
                         m.corner_colors.push([1; 3]);

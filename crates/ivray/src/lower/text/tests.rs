@@ -388,3 +388,32 @@ fn text2_triangles_are_in_pixels() {
         .fold(f32::INFINITY, f32::min);
     assert!((min_y as f64 - lo.y * 20.0).abs() < 1e-4);
 }
+
+#[test]
+fn texture_coordinates_follow_sgis_rule() {
+    // Size 2, so one texture unit is 2 object units.
+    let s = [IvString::from("i")];
+    let mut notes = Notes::default();
+    let p = place(&lines(&s, 1.0, Justify::Left), serif(), 2.0, &mut notes);
+    let m = solid_mesh(&p, 2.0, &solid(ALL_PARTS, default_profile())).expect("a mesh");
+    assert_eq!(m.corner_uvs.len(), m.triangles.len());
+    let t = p[0].glyph.triangles.len();
+    for (k, (tri, tu)) in m.triangles.iter().zip(&m.corner_uvs).enumerate() {
+        for (&v, &u) in tri.iter().zip(tu) {
+            let (pos, uv) = (m.positions[v as usize], m.uvs[u as usize]);
+            if k < t {
+                // Front: s = x / size, t = y / size.
+                assert_eq!(uv, [pos.x / 2.0, pos.y / 2.0]);
+            } else if k < 2 * t {
+                // Back: s to the left.
+                assert_eq!(uv, [-pos.x / 2.0, pos.y / 2.0]);
+            } else {
+                // Sides: s = 0 at the rear edge (z = −1), 0.5 at the front (1 unit / size 2).
+                assert!(
+                    (uv[0] - (pos.z + 1.0) / 2.0).abs() < 1e-6,
+                    "{uv:?} at {pos}"
+                );
+            }
+        }
+    }
+}
