@@ -706,8 +706,8 @@ pub(crate) fn text3(
     if mesh.is_none() {
         notes.add(
             format!(
-                "{}: coordinates overflow at font size {size}; skipped",
-                v.class
+                "{}: coordinates overflow at font size {:e}; skipped",
+                v.class, ts.size
             ),
             1,
         );
