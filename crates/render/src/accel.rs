@@ -1289,7 +1289,9 @@ impl Scene {
 
     /// [`Scene::interaction`] without the error bound (`p_error` is zero): for shading that
     /// spawns no rays, which should not pay for it.
-    #[inline]
+    // Always inlined: the textured interaction's extra code made the compiler stop inlining
+    // it into the tile loop, which cost untextured frames 2 % more instructions.
+    #[inline(always)]
     pub(crate) fn interaction_for_shading(&self, ray: &Ray, hit: &Hit) -> Interaction {
         self.interaction_with::<false>(ray, hit)
     }

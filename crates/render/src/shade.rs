@@ -252,6 +252,7 @@ impl<'a> ShadeContext<'a> {
     /// to the fragment colour `cf` of transparency `tau` by the texture environment
     /// (OpenGL applies it to the lit, clamped colour, before fog). Returns the colour and the
     /// transparency 1 − A. A texture id the scene lacks leaves the fragment as it is.
+    #[inline(never)]
     pub(crate) fn textured(
         &self,
         map: &TextureMap,

@@ -559,6 +559,9 @@ fn plane_coords(s: Vec3, t: Vec3, p: Vec3) -> TexCoord {
 
 /// The texture coordinates of a hit on an analytic shape: object point `p_obj` on part
 /// `prim`, world normal `n`, `normal_m` the instance's inverse transpose.
+// Out of line: the interaction of untextured hits, which are the hot path, stays small
+// enough to inline into the tile loop.
+#[inline(never)]
 pub(crate) fn analytic_coords(
     map: &TextureMap,
     a: &Analytic,
@@ -583,6 +586,9 @@ pub(crate) fn analytic_coords(
 /// point `p_obj`, the triangle's corners in world space `world` (for the gradients of
 /// interpolated coordinates), world normal `n`.
 #[allow(clippy::too_many_arguments)]
+// Out of line: the interaction of untextured hits, which are the hot path, stays small
+// enough to inline into the tile loop.
+#[inline(never)]
 pub(crate) fn mesh_coords(
     map: &TextureMap,
     mesh: &crate::scene::Mesh,
