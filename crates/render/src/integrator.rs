@@ -110,12 +110,24 @@ struct FrameJob<'a> {
 
 impl FrameJob<'_> {
     fn render_tile(&self, tile: &Tile) -> TileBuffer {
+        // Frames without lines, points or labels get a loop with no overlay code in it.
+        let overlay = self.overlay.is_some();
         #[cfg(target_arch = "x86_64")]
         if self.scene.uses_avx() {
             // SAFETY: `uses_avx` is only true when the CPU has AVX.
-            return unsafe { self.render_tile_avx(tile) };
+            return unsafe {
+                if overlay {
+                    self.render_tile_avx::<true>(tile)
+                } else {
+                    self.render_tile_avx::<false>(tile)
+                }
+            };
         }
-        self.render_tile_with::<false>(tile)
+        if overlay {
+            self.render_tile_with::<false, true>(tile)
+        } else {
+            self.render_tile_with::<false, false>(tile)
+        }
     }
 
     /// The tile loop compiled with AVX, so that the scene query (whose node tests use
@@ -126,12 +138,13 @@ impl FrameJob<'_> {
     /// The CPU must support AVX and [`Scene::uses_avx`] must be true.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    unsafe fn render_tile_avx(&self, tile: &Tile) -> TileBuffer {
-        self.render_tile_with::<true>(tile)
+    unsafe fn render_tile_avx<const OVERLAY: bool>(&self, tile: &Tile) -> TileBuffer {
+        self.render_tile_with::<true, OVERLAY>(tile)
     }
 
+    /// `OVERLAY`: the frame has an overlay ([`FrameJob::overlay`] is `Some`).
     #[inline(always)]
-    fn render_tile_with<const AVX: bool>(&self, tile: &Tile) -> TileBuffer {
+    fn render_tile_with<const AVX: bool, const OVERLAY: bool>(&self, tile: &Tile) -> TileBuffer {
         let n = tile.w as usize * tile.h as usize;
         let aovs = self.settings.aovs;
         // Every pixel is written once below, wherever the blocks put it; AOVs start as misses.
@@ -184,7 +197,7 @@ impl FrameJob<'_> {
                         for o in &offsets {
                             let (sx, sy) = (x as f32 + o.x, y as f32 + o.y);
                             beam.push(self.view.ray(sx, sy));
-                            if self.overlay.is_some() {
+                            if OVERLAY {
                                 positions.push(Vec2::new(sx, sy));
                             }
                         }
@@ -201,8 +214,8 @@ impl FrameJob<'_> {
                     let mut centre_hit = None;
                     for i in first_ray..first_ray + spp {
                         // Only samples an overlay primitive covers need their first hit for it.
-                        let covered = match (&self.overlay, positions.get(i)) {
-                            (Some(ov), Some(s)) => ov.covers(s.x, s.y).then_some((ov, *s)),
+                        let covered = match (OVERLAY, &self.overlay, positions.get(i)) {
+                            (true, Some(ov), Some(s)) => ov.covers(s.x, s.y).then_some((ov, *s)),
                             _ => None,
                         };
                         if self.tracer.is_some() {
