@@ -112,20 +112,36 @@ fn a_minified_checkerboard_is_grey_not_aliased() {
     // pixel's footprint is 8 texels, level 3, whose texels each average an 8×8 block of the
     // checkerboard: 0.5 (stored as 128). Point sampling would give black and white.
     let texels: Vec<String> = (0..64 * 64)
-        .map(|i| if (i % 64 + i / 64) % 2 == 0 { "0x0" } else { "0xff" }.to_string())
+        .map(|i| {
+            if (i % 64 + i / 64) % 2 == 0 {
+                "0x0"
+            } else {
+                "0xff"
+            }
+            .to_string()
+        })
         .collect();
     let image = format!("image 64 64 1 {}", texels.join(" "));
-    let (f, _) = render_doc(&parse(&quad_scene(&image, "")), &settings(8, 8, Shading::Phong));
+    let (f, _) = render_doc(
+        &parse(&quad_scene(&image, "")),
+        &settings(8, 8, Shading::Phong),
+    );
     for y in 0..8 {
         for x in 0..8 {
             assert_eq!(px(&f, x, y), [128; 3], "pixel {x}, {y}");
         }
     }
-    // Four times closer (a 2×2 pixel crop of the same quad at 32×32): level 1, still grey.
-    let (f, _) = render_doc(&parse(&quad_scene(&image, "")), &settings(32, 32, Shading::Phong));
+    // At 32×32 a pixel spans 2 texels: level 1, still grey.
+    let (f, _) = render_doc(
+        &parse(&quad_scene(&image, "")),
+        &settings(32, 32, Shading::Phong),
+    );
     assert_eq!(px(&f, 5, 9), [128; 3]);
     // At 64×64 a pixel is a texel: level 0, black and white again.
-    let (f, _) = render_doc(&parse(&quad_scene(&image, "")), &settings(64, 64, Shading::Phong));
+    let (f, _) = render_doc(
+        &parse(&quad_scene(&image, "")),
+        &settings(64, 64, Shading::Phong),
+    );
     let (a, b) = (px(&f, 0, 63), px(&f, 1, 63));
     assert_eq!((a, b), ([0; 3], [255; 3]));
 }
