@@ -121,11 +121,18 @@ impl std::fmt::Display for TextureError {
 impl std::error::Error for TextureError {}
 
 /// One mip level: RGBA texels (luminance expanded), rows from t = 0 (the bottom) up.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, PartialEq)]
 struct Level {
     width: u32,
     height: u32,
     texels: Vec<[u8; 4]>,
+}
+
+// The size only: a scene's debug print must not list every texel.
+impl std::fmt::Debug for Level {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Level({}×{})", self.width, self.height)
+    }
 }
 
 /// An image with its mip chain.
