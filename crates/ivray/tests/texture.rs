@@ -147,6 +147,39 @@ fn a_minified_checkerboard_is_grey_not_aliased() {
 }
 
 #[test]
+fn plane_mapping_and_texture_matrix_on_a_cube() {
+    // The front face of a default Cube fills the view. TextureCoordinatePlane s = x/2,
+    // t = y/2 (no offset in SGI's plane): pixel centres (±0.5, ±0.5) get s, t = ±0.25, which
+    // REPEAT takes to 0.25 or 0.75.
+    let scene = |extra: &str| {
+        format!(
+            "OrthographicCamera {{ position 0 0 5 height 2 }}
+             LightModel {{ model BASE_COLOR }} BaseColor {{ rgb 1 1 1 }}
+             Texture2 {{ {IMAGE_2X2} }} {extra} Cube {{ }}"
+        )
+    };
+    let plane = "TextureCoordinatePlane { directionS 0.5 0 0 directionT 0 0.5 0 }";
+    let (f, _) = render_doc(&parse(&scene(plane)), &settings(2, 2, Shading::Phong));
+    // Bottom left (s, t) = (0.75, 0.75): white; bottom right (0.25, 0.75): blue; top left
+    // (0.75, 0.25): green; top right (0.25, 0.25): red.
+    assert_eq!(px(&f, 0, 1), [255, 255, 255]);
+    assert_eq!(px(&f, 1, 1), [0, 0, 255]);
+    assert_eq!(px(&f, 0, 0), [0, 255, 0]);
+    assert_eq!(px(&f, 1, 0), [255, 0, 0]);
+    // Without the plane the Cube's own mapping: the whole image on the face, upright.
+    let (f, _) = render_doc(&parse(&scene("")), &settings(2, 2, Shading::Phong));
+    assert_eq!(px(&f, 0, 1), [255, 0, 0]);
+    assert_eq!(px(&f, 1, 0), [255, 255, 255]);
+    // A Texture2Transform translating by (0.5, 0) swaps the columns.
+    let (f, _) = render_doc(
+        &parse(&scene("Texture2Transform { translation 0.5 0 }")),
+        &settings(2, 2, Shading::Phong),
+    );
+    assert_eq!(px(&f, 0, 1), [0, 255, 0]);
+    assert_eq!(px(&f, 1, 1), [255, 0, 0]);
+}
+
+#[test]
 fn models_on_a_lit_colour() {
     // BASE_COLOR with rgb 0.5 0.5 0.5 under each model, texel (1, 0, 0) at the bottom left.
     let scene = |model: &str| {
