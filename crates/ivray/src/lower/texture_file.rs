@@ -428,6 +428,36 @@ mod tests {
     }
 
     #[test]
+    fn random_sgi_files_never_panic() {
+        // Headers with random storage, sizes and channel counts, followed by random tables
+        // and data: every outcome is Ok or Err, never a panic or an allocation past the
+        // limits (sizes stay small here so that the test is fast).
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        for _ in 0..2000 {
+            let r = next();
+            let x = (r % 9) as u16;
+            let y = ((r >> 8) % 9) as u16;
+            let z = ((r >> 16) % 6) as u16;
+            let mut f = header((r >> 24) as u8 % 3, 1 + ((r >> 32) % 3) as u16, x, y, z);
+            let extra = (next() % 200) as usize;
+            for _ in 0..extra {
+                f.push(next() as u8);
+            }
+            let _ = decode_sgi(&f);
+            let _ = read_image(&f, "r.rgb", &TextureFileLimits::default());
+            // Truncations of it too.
+            let cut = (next() as usize) % (f.len() + 1);
+            let _ = decode_sgi(&f[..cut]);
+        }
+    }
+
+    #[test]
     fn hostile_png_declaring_a_huge_size_is_an_error() {
         // A PNG signature and an IHDR claiming 100000 × 100000 RGBA (40 GB), nothing else:
         // the decoder's limits refuse it from the header.
