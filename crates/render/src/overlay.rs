@@ -34,8 +34,10 @@ use crate::camera::RayGenerator;
 use crate::scene::{Overlay, OverlayVertex};
 use crate::shade::{ShadeContext, Shading};
 
-/// Side of the square screen bins, in pixels.
-pub(crate) const BIN: u32 = 8;
+/// Side of the square screen bins, in pixels. On geography/coasts.iv (its coastline LineSet,
+/// 256² at 4 spp, callgrind) the overlay adds 253 M instructions with 8-pixel bins, 121 M with
+/// 4 and 80 M with 2; 4 keeps the (bin, primitive) pairs of long lines at a quarter of 2's.
+pub(crate) const BIN: u32 = 4;
 
 /// Widest aliased line and largest aliased point, in pixels: larger widths are clamped, as GL
 /// clamps to its implementation's range (SGI's InfiniteReality and today's drivers allow at
