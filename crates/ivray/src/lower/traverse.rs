@@ -1657,6 +1657,9 @@ impl<'a> Lowerer<'a> {
     /// per-part colours), instanced under the current transform. Text3 takes MaterialBinding
     /// PER_PART / PER_PART_INDEXED as front, sides, back (SGI); AsciiText has no parts.
     fn text3(&mut self, v: &View<'a>, kind: Kind, st: &mut State<'a>) -> Result<(), LowerError> {
+        if matches!(st.style, Style::Lines | Style::Points) {
+            self.warn("text under DrawStyle LINES or POINTS is drawn filled");
+        }
         let ts = st.text;
         let per_part = kind == Kind::Text3
             && matches!(
@@ -1683,12 +1686,15 @@ impl<'a> Lowerer<'a> {
                 self.add_notes(notes);
                 let mesh = r.map_err(|needed| self.too_many_triangles(needed))?;
                 let e = mesh.map(|m| {
+                    let (min, max) = text::bounds(&m);
                     let triangles = m.triangles.len() as u64;
                     self.stats.triangles += triangles;
                     self.desc.meshes.push(m);
                     text::Built {
                         mesh: (self.desc.meshes.len() - 1) as u32,
                         triangles,
+                        min,
+                        max,
                     }
                 });
                 self.text.meshes.insert(tkey, e);
@@ -1698,6 +1704,7 @@ impl<'a> Lowerer<'a> {
         let Some(b) = entry else {
             return Ok(());
         };
+        self.bbox.shape(b.min.as_dvec3(), b.max.as_dvec3(), st.model);
         // The geometry key only counts distinct shapes: the font and profile sources stand in
         // the coordinate and normal slots.
         let mut key = GeomKey::analytic(v.id);
@@ -1729,6 +1736,7 @@ impl<'a> Lowerer<'a> {
             self.warn("Text2 under an invalid transform skipped");
             return Ok(());
         }
+        // No box: Coin's bounding-box action gives Text2 none without a viewport.
         let mut notes = text::Notes::default();
         let budget = self.triangles_left();
         let r = text::text2(v, &st.text, &mut self.text.glyphs, budget, &mut notes);
