@@ -234,7 +234,7 @@ fn render_refuses_a_bad_output_before_rendering() {
 fn render_of_a_scene_without_surfaces_says_why() {
     let o = ivray_stdin(
         &["render", "-", "-o", "-"],
-        b"#Inventor V2.1 ascii\nSeparator { Coordinate3 { point [ 0 0 0, 1 1 1 ] } LineSet { } }\n",
+        b"#Inventor V2.1 ascii\nSeparator { DrawStyle { style INVISIBLE } Cube { } }\n",
     );
     assert_eq!(o.status.code(), Some(1));
     assert!(
@@ -242,6 +242,12 @@ fn render_of_a_scene_without_surfaces_says_why() {
         "{}",
         stderr(&o)
     );
+    // Lines alone are drawn (by the overlay).
+    let o = ivray_stdin(
+        &["render", "-", "-o", "-"],
+        b"#Inventor V2.1 ascii\nSeparator { Coordinate3 { point [ 0 0 0, 1 1 1 ] } LineSet { } }\n",
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
 
 #[test]
