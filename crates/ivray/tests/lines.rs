@@ -400,3 +400,32 @@ fn every_reference_has_a_case() {
     let stale = stale_references(&golden_dir(), &names);
     assert!(stale.is_empty(), "references without a case: {stale:?}");
 }
+
+#[test]
+fn the_fuzz_seed_of_lines_renders_in_both_models() {
+    // fuzz/seeds/render/lines.iv: every binding, widths from 0 to 1e30, a segment through
+    // the eye plane, indices out of range, LINES/POINTS over every shape kind.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/render/lines.iv");
+    let p = ivray::prepare_file(&path, &PrepareOptions::default(), 1.2).expect("prepares");
+    assert!(!p.scene.desc().overlay.lines.is_empty());
+    assert!(!p.scene.desc().overlay.points.is_empty());
+    for shading in [render::Shading::Phong, render::Shading::Raytrace] {
+        let s = RenderSettings {
+            width: 12,
+            height: 10,
+            spp: 4,
+            sampler: SamplerKind::Jittered,
+            shading,
+            aovs: render::Aovs {
+                depth: true,
+                normal: true,
+                id: true,
+                albedo: true,
+            },
+            ..RenderSettings::default()
+        };
+        let f = render::render(&p.scene, &p.camera, &s, &|_| {}).expect("renders");
+        assert!(f.color.iter().flatten().all(|c| c.is_finite()));
+        render::trace_pixel(&p.scene, &p.camera, &s, 6, 5).expect("traces a pixel");
+    }
+}
