@@ -118,7 +118,9 @@ pub(crate) fn plane(v: &View) -> (Vec3, Vec3) {
 /// SGI's default texture coordinates of a vertex shape (SoTextureCoordinateBundle): s runs
 /// from 0 to 1 along the longest side of the shape's bounding box, t along the second
 /// longest with the same scale (so from 0 to second/longest), both from the box's minimum
-/// corner; ties go to the earlier axis (x before y before z).
+/// corner. SGI compares the sides with strict `>`, so ties go to the *later* axis: x is s
+/// only when longer than both y and z, else y when longer than z, else z (a box with x = z
+/// takes s along z); t likewise among the other two.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct BoxRule {
     min: Vec3,
@@ -140,12 +142,12 @@ impl BoxRule {
             (min, max) = (Vec3::ZERO, Vec3::ZERO);
         }
         let size = max - min;
-        let (s_axis, t_axis) = if size.x >= size.y && size.x >= size.z {
-            (0, if size.y >= size.z { 1 } else { 2 })
-        } else if size.y >= size.z {
-            (1, if size.x >= size.z { 0 } else { 2 })
+        let (s_axis, t_axis) = if size.x > size.y && size.x > size.z {
+            (0, if size.y > size.z { 1 } else { 2 })
+        } else if size.y > size.z {
+            (1, if size.x > size.z { 0 } else { 2 })
         } else {
-            (2, if size.x >= size.y { 0 } else { 1 })
+            (2, if size.x > size.y { 0 } else { 1 })
         };
         let longest = size[s_axis];
         BoxRule {
@@ -183,12 +185,16 @@ mod tests {
         // Tallest along y, then x: s = y, t = x.
         let r = BoxRule::new([Vec3::ZERO, Vec3::new(1.0, 2.0, 0.5)].into_iter());
         assert_eq!(r.at(Vec3::new(1.0, 2.0, 0.5)), [1.0, 0.5]);
-        // A cube: ties go to x (s) then y (t).
+        // A cube: ties go to the later axis, z (s) then y (t).
         let r = BoxRule::new([Vec3::ZERO, Vec3::ONE].into_iter());
-        assert_eq!(r.at(Vec3::new(0.25, 0.5, 0.75)), [0.25, 0.5]);
-        // Longest along z, x and y tie for second: t along x.
+        assert_eq!(r.at(Vec3::new(0.25, 0.5, 0.75)), [0.75, 0.5]);
+        // Longest along z, x and y tie for second: t along y.
         let r = BoxRule::new([Vec3::ZERO, Vec3::new(1.0, 1.0, 4.0)].into_iter());
-        assert_eq!(r.at(Vec3::new(1.0, 0.0, 2.0)), [0.5, 0.25]);
+        assert_eq!(r.at(Vec3::new(1.0, 0.5, 2.0)), [0.5, 0.125]);
+        // x and z tie for longest (a body of revolution about y, toys/top.iv): s along z,
+        // t along x.
+        let r = BoxRule::new([Vec3::ZERO, Vec3::new(2.0, 1.0, 2.0)].into_iter());
+        assert_eq!(r.at(Vec3::new(0.5, 0.0, 1.0)), [0.5, 0.25]);
         // A point: all zero, no NaN.
         let r = BoxRule::new([Vec3::ONE].into_iter());
         assert_eq!(r.at(Vec3::ONE), [0.0, 0.0]);
