@@ -419,7 +419,7 @@ fn miter(n1: DVec2, n2: DVec2) -> DVec2 {
 pub(crate) fn solid_mesh(placed: &[Placed], size: f64, solid: &Solid) -> Option<Mesh> {
     let mut m = Mesh::default();
     let prof = &solid.profile;
-    let (first, last) = (prof[0], prof[prof.len() - 1]);
+    let last = prof[prof.len() - 1];
     m.normals.push(Vec3::Z);
     m.normals.push(Vec3::NEG_Z);
     let colored = solid.part_colors.is_some();
@@ -454,18 +454,30 @@ pub(crate) fn solid_mesh(placed: &[Placed], size: f64, solid: &Solid) -> Option<
             let q = flat[k] + miters[k] * pr.y;
             Vec3::new(q.x as f32, q.y as f32, -pr.x as f32)
         };
-        for (part, pr, normal) in [(FRONT, first, 0u32), (BACK, last, 1u32)] {
+        // One ring of positions per profile point, shared by the side strips on either side
+        // of it and by the front (first ring) or back (last ring).
+        let np = prof.len();
+        let mut ring = vec![0u32; np];
+        for (j, pr) in prof.iter().enumerate() {
+            let used = solid.parts & SIDES != 0
+                || (j == 0 && solid.parts & FRONT != 0)
+                || (j == np - 1 && solid.parts & BACK != 0);
+            if used {
+                ring[j] = m.positions.len() as u32;
+                m.positions.extend((0..flat.len()).map(|k| at(k, *pr)));
+            }
+        }
+        for (part, j, normal) in [(FRONT, 0, 0u32), (BACK, np - 1, 1u32)] {
             if solid.parts & part == 0 {
                 continue;
             }
-            let base = m.positions.len() as u32;
+            let base = ring[j];
             let uv_base = m.uvs.len() as u32;
-            m.positions.extend((0..flat.len()).map(|k| at(k, pr)));
             // SGI: the font height is one texture unit, s to the right on the front and to
             // the left on the back, origin at the first line's base point.
             let flip = if part == FRONT { 1.0 } else { -1.0 };
             m.uvs.extend(
-                m.positions[base as usize..]
+                m.positions[base as usize..base as usize + flat.len()]
                     .iter()
                     .map(|p| [flip * p.x / size as f32, p.y / size as f32]),
             );
@@ -510,10 +522,7 @@ pub(crate) fn solid_mesh(placed: &[Placed], size: f64, solid: &Solid) -> Option<
                     ((last.x - p1.x) / size) as f32,
                 );
                 let d = (p1 - p0).normalize_or_zero();
-                let ring0 = m.positions.len() as u32;
-                m.positions.extend((0..n).map(|k| at(start + k, p0)));
-                let ring1 = m.positions.len() as u32;
-                m.positions.extend((0..n).map(|k| at(start + k, p1)));
+                let (ring0, ring1) = (ring[j] + start as u32, ring[j + 1] + start as u32);
                 let to3 =
                     |nx: DVec2| Vec3::new((nx.x * d.x) as f32, (nx.y * d.x) as f32, d.y as f32);
                 for k in 0..n {

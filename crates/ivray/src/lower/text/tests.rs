@@ -229,6 +229,8 @@ fn front_back_and_sides_face_outward() {
     // Front and back share the triangulation; each outline point gives one side quad.
     assert_eq!(m.triangles.len(), 2 * t + 2 * g.points());
     assert_eq!(sol.triangles(&g), m.triangles.len() as u64);
+    // Two rings of outline points (z = 0 and −1), shared by the sides, front and back.
+    assert_eq!(m.positions.len(), 2 * g.points());
     for (k, tri) in m.triangles.iter().enumerate() {
         let n = face_normal(&m, *tri);
         let shading = m.corner_normals[k].map(|i| m.normals[i as usize]);
@@ -279,6 +281,8 @@ fn a_bevel_profile_widens_the_outline_and_tilts_its_normals_forward() {
         m.triangles.len(),
         2 * g.triangles.len() + 2 * 3 * g.points()
     );
+    // One ring per profile point.
+    assert_eq!(m.positions.len(), 4 * g.points());
     let (lo, hi) = bounds(&m);
     let (glo, ghi) = bbox(&g);
     // Widened by the 0.05 offset (a miter of at most a little more on the curve).
