@@ -1704,7 +1704,8 @@ impl<'a> Lowerer<'a> {
         let Some(b) = entry else {
             return Ok(());
         };
-        self.bbox.shape(b.min.as_dvec3(), b.max.as_dvec3(), st.model);
+        self.bbox
+            .shape(b.min.as_dvec3(), b.max.as_dvec3(), st.model);
         // The geometry key only counts distinct shapes: the font and profile sources stand in
         // the coordinate and normal slots.
         let mut key = GeomKey::analytic(v.id);
