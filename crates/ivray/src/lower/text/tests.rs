@@ -421,3 +421,34 @@ fn texture_coordinates_follow_sgis_rule() {
         }
     }
 }
+
+#[test]
+fn font_style_and_rational_profiles() {
+    // FontStyle: family SANS, style BOLD | ITALIC (3) asks for a Sans bold italic, which is
+    // drawn upright.
+    let req = font::from_style("SANS", 3);
+    assert_eq!(
+        (req.family, req.bold, req.italic),
+        (font::Family::Sans, true, true)
+    );
+    let (id, note) = font::choose(req);
+    assert_eq!(font::face_name(id), "Liberation Sans Bold");
+    assert!(note.is_some());
+    assert_eq!(font::from_style("TYPEWRITER", 0).family, font::Family::Mono);
+    // ProfileCoordinate3 points are (x, y, w): (0.5, 0.25, 0.5) is (1, 0.5). A NurbsProfile's
+    // points are used as a polyline, with a note.
+    let pts = [[0.0, 0.0, 1.0], [0.5, 0.25, 0.5], [2.0, 0.0, 1.0]];
+    let index = [0, 1, 2];
+    let ts = TextState {
+        points: ProfilePoints::P3(&pts),
+        profile: Some((&index, true)),
+        ..TextState::default()
+    };
+    let mut notes = Notes::default();
+    let p = profile(&ts, &mut notes);
+    assert_eq!(p, [DVec2::ZERO, DVec2::new(1.0, 0.5), DVec2::new(2.0, 0.0)]);
+    assert_eq!(notes.0.len(), 1, "{:?}", notes.0);
+    // No profile at all: SGI's straight side one unit long.
+    let p = profile(&TextState::default(), &mut notes);
+    assert_eq!(p, [DVec2::ZERO, DVec2::new(1.0, 0.0)]);
+}
