@@ -851,6 +851,56 @@ mod tests {
     }
 
     #[test]
+    fn orthographic_and_cropped_views_place_lines_by_their_viewport() {
+        // Orthographic, height 2 on 100×100: world (x, y) is at raster (50 + 50x, 50 − 50y),
+        // whatever the depth; a width-3 line at raster y 40.3 covers rows 39..=41.
+        let ortho = Camera {
+            projection: Projection::Orthographic { height: 2.0 },
+            ..camera()
+        };
+        let y = (50.0 - 40.3) / 50.0;
+        for z in [-2.0, -30.0] {
+            let d = desc(
+                vec![line(Vec3::new(-0.8, y, z), Vec3::new(0.8, y, z), 3.0)],
+                vec![],
+            );
+            let scene = Scene::build(d).expect("builds");
+            let s = RenderSettings {
+                width: SIZE,
+                height: SIZE,
+                ..RenderSettings::default()
+            };
+            let f = render(&scene, &ortho, &s, &|_| {}).expect("renders");
+            assert_eq!(count_column(&f, 50, WHITE), vec![39, 40, 41], "z {z}");
+        }
+        // CROP_VIEWPORT_NO_FRAME with aspect 2 on 100×100: the view fills rows 25..75, so the
+        // perspective mapping is y = 25 + 50·(1 − y_n)/2 with y_n = y/(d·tan 45°): a line at
+        // eye depth 2 and y = 0.2·2 lands at raster 25 + 25·0.8 = 45 and covers the pixel
+        // centres in [44.5, 45.5): row 44.
+        let crop = Camera {
+            mapping: crate::scene::ViewportMapping::Crop(crate::scene::CropFrame::None),
+            aspect_ratio: 2.0,
+            ..camera()
+        };
+        let d = desc(
+            vec![line(
+                Vec3::new(-0.5, 0.4, -2.0),
+                Vec3::new(0.5, 0.4, -2.0),
+                1.0,
+            )],
+            vec![],
+        );
+        let scene = Scene::build(d).expect("builds");
+        let s = RenderSettings {
+            width: SIZE,
+            height: SIZE,
+            ..RenderSettings::default()
+        };
+        let f = render(&scene, &crop, &s, &|_| {}).expect("renders");
+        assert_eq!(count_column(&f, 50, WHITE), vec![44]);
+    }
+
+    #[test]
     fn huge_and_nonsense_widths_are_clamped() {
         // 1e30 is clamped to 64 rows: [40.3 − 32, 40.3 + 32) holds centres 8.5 ..= 71.5.
         let f = frame(desc(
