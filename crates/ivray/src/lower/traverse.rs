@@ -761,7 +761,10 @@ impl<'a> Lowerer<'a> {
 
     /// Adds a shape's box to the scene box, whether or not it is drawn.
     fn bound(&mut self, v: &View<'a>, kind: Kind, st: &State<'a>) {
-        let analytic = matches!(kind, Kind::Sphere | Kind::Cube | Kind::Cone | Kind::Cylinder);
+        let analytic = matches!(
+            kind,
+            Kind::Sphere | Kind::Cube | Kind::Cone | Kind::Cylinder
+        );
         let b = if analytic {
             bbox::object_box(v, kind, &st.coords)
         } else {
