@@ -8,7 +8,8 @@
 // Usage: see usage() below, or tools/coin-diff.sh.
 //
 // What is changed in the scene before picking, and why (see shared/spec/coin-picking.md):
-// - Text2, Text3, AsciiText: ivray skips text (no font data, spec section 5); Coin picks them.
+// - Text2, Text3, AsciiText: the two sides' fonts differ, so text is left out of both (ivray
+//   renders with --no-text); Coin would pick them.
 // - LineSet, IndexedLineSet, PointSet, IndexedPointSet, MarkerSets, NURBS curves: zero-area
 //   primitives that ivray skips; Coin hits them only when the ray passes exactly through them.
 // - Shapes under DrawStyle LINES, POINTS or INVISIBLE: ivray skips them, Coin picks them as
@@ -707,7 +708,8 @@ int main(int argc, char **argv) {
   SoFile::setSearchOK(TRUE);
   resolve_missing_includes(scene, opt.scene);
 
-  // Text first: it must not count in the bounding box either (ivray has no fonts).
+  // Text first: it must not count in the bounding box either (ivray's --no-text leaves it
+  // out the same way).
   int removed = 0;
   removed += replace_everywhere(scene, SoText2::getClassTypeId(), make_placeholder);
   removed += replace_everywhere(scene, SoText3::getClassTypeId(), make_placeholder);

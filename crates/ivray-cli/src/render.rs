@@ -94,6 +94,9 @@ pub struct Args {
     /// and draw the polygons after it (SGI Inventor), or `end` the face set there (Coin3D).
     #[arg(long, value_enum, default_value_t = ShortPolygonsArg::Skip)]
     pub short_polygons: ShortPolygonsArg,
+    /// Leave out text (Text2, Text3, AsciiText), as if it were not in the file.
+    #[arg(long)]
+    pub no_text: bool,
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,
@@ -248,6 +251,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     if args.no_headlight {
         opts.lower.headlight = None;
     }
+    opts.lower.text = !args.no_text;
     opts.lower.short_polygons = match args.short_polygons {
         ShortPolygonsArg::Skip => ShortPolygons::Skip,
         ShortPolygonsArg::End => ShortPolygons::EndFaceSet,

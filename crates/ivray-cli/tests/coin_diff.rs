@@ -567,6 +567,8 @@ fn ivray_args(scene: &Path, v: &CoinView, png: &Path, depth: &Path) -> Vec<Strin
         "--fov".into(),
         format!("{}", v.fov_deg),
         "--no-cull".into(),
+        // coinpick removes text: glyphs come from different fonts on the two sides.
+        "--no-text".into(),
         // scenes/chesschairs.iv includes ../chess/chessboard.iv (via its IRIX path); coinpick
         // resolves it the same way.
         "--allow-outside-includes".into(),

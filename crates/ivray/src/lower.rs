@@ -67,6 +67,10 @@ pub struct LowerOptions {
     /// What an IndexedFaceSet polygon with fewer than three indices (`a, -1` or an empty
     /// `-1, -1`) does to the polygons after it.
     pub short_polygons: ShortPolygons,
+    /// Draw text (Text2, Text3, AsciiText). `false` leaves text out as if it were not in the
+    /// file (no box either): pictures without labels, and comparisons with implementations
+    /// whose fonts differ (`tools/coin-diff.sh`).
+    pub text: bool,
 }
 
 /// The two readings of a face-set polygon with fewer than three indices. They differ only
@@ -105,6 +109,7 @@ impl Default for LowerOptions {
             headlight: Some(LowerOptions::default_headlight()),
             nurbs_segments: 32,
             short_polygons: ShortPolygons::Skip,
+            text: true,
         }
     }
 }

@@ -428,3 +428,24 @@ fn golden_text_samples() {
     let stale = stale_references(&dir, &names);
     assert!(stale.is_empty(), "references no case checks: {stale:?}");
 }
+
+#[test]
+fn no_text_leaves_text_out_with_its_box() {
+    let doc = parse(
+        "Cube { }\n\
+         Translation { translation 10 0 0 } Text3 { string \"Hi\" parts ALL }\n\
+         Text2 { string \"label\" } AsciiText { string \"x\" }",
+    );
+    let with = lower(&doc, &LowerOptions::default()).expect("lowers");
+    assert_eq!(with.desc.instances.len(), 3, "cube, Text3, AsciiText");
+    assert_eq!(with.desc.overlay.labels.len(), 1);
+    assert!(with.view_box.expect("a box").1.x > 10.0);
+    let opts = LowerOptions {
+        text: false,
+        ..LowerOptions::default()
+    };
+    let without = lower(&doc, &opts).expect("lowers");
+    assert_eq!(without.desc.instances.len(), 1, "only the cube");
+    assert!(without.desc.overlay.labels.is_empty());
+    assert_eq!(without.view_box, Some((Vec3::splat(-1.0), Vec3::ONE)));
+}

@@ -715,7 +715,8 @@ impl<'a> Lowerer<'a> {
             Kind::Font | Kind::ProfileCoordinate | Kind::Profile => {
                 text::property(&v, &mut st.text)
             }
-            Kind::Text2 => self.text2(&v, st)?,
+            Kind::Text2 if self.opts.text => self.text2(&v, st)?,
+            Kind::Text2 => {}
             Kind::NonSurface => {
                 self.stats.non_surface_skipped += 1;
                 self.bound(&v, kind, st);
@@ -962,6 +963,9 @@ impl<'a> Lowerer<'a> {
     }
 
     fn shape(&mut self, v: &View<'a>, kind: Kind, st: &mut State<'a>) -> Result<(), LowerError> {
+        if !self.opts.text && matches!(kind, Kind::Text3 | Kind::AsciiText) {
+            return Ok(());
+        }
         self.stats.shape_visits += 1;
         self.bound(v, kind, st);
         if !self.drawable(st) {
