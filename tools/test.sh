@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# The whole test suite with what it needs: installs SGI's sample models and tools
+# (inventor-data, inventor-clients) when they are missing, then runs `cargo test --workspace`
+# (extra arguments are passed on). README's test command; .ci/run calls it.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if [ ! -d /usr/share/inventor/data/models ] || ! command -v ivcat >/dev/null 2>&1; then
+    sudo=""
+    if [ "$(id -u)" -ne 0 ]; then
+        sudo="sudo"
+    fi
+    export DEBIAN_FRONTEND=noninteractive
+    $sudo apt-get update
+    $sudo apt-get install -y inventor-data inventor-clients
+fi
+
+exec cargo test --workspace "$@"
