@@ -1712,16 +1712,20 @@ fn material_colours_are_clamped_before_lighting() {
     // GL 1.x clamps glMaterial colours to [0, 1] when they are specified (toys/legoDog.iv has
     // diffuseColor 1.7): out-of-range channels, per-vertex colours included. (The ASCII
     // reader refuses NaN; `lower::state::unit` maps it to 0 for binary files.)
-    let l = run("Material { ambientColor 2 -1 0.5 diffuseColor 1.7 0.5 -0.2 \
-                 specularColor 3 3 3 emissiveColor -1 0 0.3 transparency 1.5 } Sphere { }");
+    let l = run(
+        "Material { ambientColor 2 -1 0.5 diffuseColor 1.7 0.5 -0.2 \
+                 specularColor 3 3 3 emissiveColor -1 0 0.3 transparency 1.5 } Sphere { }",
+    );
     let m = &l.desc.materials[l.desc.instances[0].material.0 as usize];
     assert_eq!(m.ambient, Vec3::new(1.0, 0.0, 0.5));
     assert_eq!(m.diffuse, Vec3::new(1.0, 0.5, 0.0));
     assert_eq!(m.specular, Vec3::ONE);
     assert_eq!(m.emissive, Vec3::new(0.0, 0.0, 0.3));
     assert_eq!(m.transparency, 1.0);
-    let l = run("Material { diffuseColor [ 2 0 0, 0 -3 0.25 ] } MaterialBinding { value PER_VERTEX } \
-                 Coordinate3 { point [ 0 0 0, 1 0 0, 0 1 0 ] } FaceSet { numVertices 3 }");
+    let l = run(
+        "Material { diffuseColor [ 2 0 0, 0 -3 0.25 ] } MaterialBinding { value PER_VERTEX } \
+                 Coordinate3 { point [ 0 0 0, 1 0 0, 0 1 0 ] } FaceSet { numVertices 3 }",
+    );
     let colors = &l.desc.meshes[0].colors;
     assert!(colors.contains(&[1.0, 0.0, 0.0, 0.0]), "{colors:?}");
     assert!(colors.contains(&[0.0, 0.0, 0.25, 0.0]), "{colors:?}");
