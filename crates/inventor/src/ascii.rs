@@ -653,19 +653,27 @@ impl<'a> Lexer<'a> {
                 },
             ));
         }
-        let mut pixels = Vec::with_capacity(count as usize * components as usize);
-        for _ in 0..count {
-            let p = self.u32()?;
-            for k in (0..components).rev() {
-                pixels.push((p >> (8 * k)) as u8);
-            }
-        }
+        let pixels = self.packed_pixels(count as usize, components)?;
         Ok(Image {
             width,
             height,
             components,
             pixels,
         })
+    }
+
+    /// `count` pixels of `components` bytes, each written as one integer with the first
+    /// component in its most significant byte used (spec §2.5). `count` was checked against
+    /// the bytes left.
+    fn packed_pixels(&mut self, count: usize, components: u32) -> R<Vec<u8>> {
+        let mut pixels = Vec::with_capacity(count * components as usize);
+        for _ in 0..count {
+            let p = self.u32()?;
+            for k in (0..components).rev() {
+                pixels.push((p >> (8 * k)) as u8);
+            }
+        }
+        Ok(pixels)
     }
 
     /// Coin's `SFImage3`: `width height depth components`, then `width × height × depth`
@@ -694,13 +702,7 @@ impl<'a> Lexer<'a> {
                 },
             ));
         }
-        let mut pixels = Vec::with_capacity(count as usize * components as usize);
-        for _ in 0..count {
-            let p = self.u32()?;
-            for k in (0..components).rev() {
-                pixels.push((p >> (8 * k)) as u8);
-            }
-        }
+        let pixels = self.packed_pixels(count as usize, components)?;
         Ok(Image3 {
             width,
             height,

@@ -47,20 +47,8 @@ pub(crate) fn run(doc: &Document, opts: &LowerOptions) -> Result<Lowered, LowerE
 fn run_here(doc: &Document, opts: &LowerOptions) -> Result<Lowered, LowerError> {
     let mut est = Estimator::new(doc);
     let total = est.of_list(&doc.roots, 0)?;
-    if total.instances > opts.max_instances {
-        return Err(LowerError::TooLarge {
-            what: "instances",
-            needed: total.instances,
-            limit: opts.max_instances,
-        });
-    }
-    if total.visits > opts.max_node_visits {
-        return Err(LowerError::TooLarge {
-            what: "node visits",
-            needed: total.visits,
-            limit: opts.max_node_visits,
-        });
-    }
+    within_budget("instances", total.instances, opts.max_instances)?;
+    within_budget("node visits", total.visits, opts.max_node_visits)?;
     let mut l = Lowerer {
         doc,
         opts,
@@ -464,13 +452,7 @@ impl<'a> Lowerer<'a> {
 
     fn node(&mut self, id: NodeId, st: &mut State<'a>, depth: usize) -> Result<(), LowerError> {
         self.visits += 1;
-        if self.visits > self.opts.max_node_visits {
-            return Err(LowerError::TooLarge {
-                what: "node visits",
-                needed: self.visits,
-                limit: self.opts.max_node_visits,
-            });
-        }
+        within_budget("node visits", self.visits, self.opts.max_node_visits)?;
         if depth > MAX_DEPTH {
             return Err(LowerError::TooDeep { limit: MAX_DEPTH });
         }
@@ -1177,15 +1159,11 @@ impl<'a> Lowerer<'a> {
     }
 
     fn check_triangles(&self, more: u64) -> Result<(), LowerError> {
-        let needed = self.stats.triangles.saturating_add(more);
-        if needed > self.opts.max_triangles {
-            return Err(LowerError::TooLarge {
-                what: "triangles",
-                needed,
-                limit: self.opts.max_triangles,
-            });
-        }
-        Ok(())
+        within_budget(
+            "triangles",
+            self.stats.triangles.saturating_add(more),
+            self.opts.max_triangles,
+        )
     }
 
     /// The polygons of a vertex-based surface shape (its soup, for the outlines DrawStyle LINES
@@ -1574,14 +1552,7 @@ impl<'a> Lowerer<'a> {
         self.stats.instances += 1;
         self.stats.triangles_rendered += triangles;
         self.unique.insert(key);
-        if self.stats.instances > self.opts.max_instances {
-            return Err(LowerError::TooLarge {
-                what: "instances",
-                needed: self.stats.instances,
-                limit: self.opts.max_instances,
-            });
-        }
-        Ok(())
+        within_budget("instances", self.stats.instances, self.opts.max_instances)
     }
 
     fn finish(mut self) -> Result<Lowered, LowerError> {
@@ -1762,6 +1733,18 @@ impl<'a> Lowerer<'a> {
         });
         Ok(())
     }
+}
+
+/// `Ok` when `needed` of `what` stays within `limit`.
+fn within_budget(what: &'static str, needed: u64, limit: u64) -> Result<(), LowerError> {
+    if needed > limit {
+        return Err(LowerError::TooLarge {
+            what,
+            needed,
+            limit,
+        });
+    }
+    Ok(())
 }
 
 /// A MatrixTransform's matrix (identity when ignored).
@@ -1979,15 +1962,11 @@ impl<'a> Lowerer<'a> {
     }
 
     fn check_overlay(&self, more: u64) -> Result<(), LowerError> {
-        let needed = self.stats.overlay_primitives.saturating_add(more);
-        if needed > self.opts.max_triangles {
-            return Err(LowerError::TooLarge {
-                what: "line segments and points",
-                needed,
-                limit: self.opts.max_triangles,
-            });
-        }
-        Ok(())
+        within_budget(
+            "line segments and points",
+            self.stats.overlay_primitives.saturating_add(more),
+            self.opts.max_triangles,
+        )
     }
 
     /// Places a wire under the current transform and adds it to the overlay with the state's
