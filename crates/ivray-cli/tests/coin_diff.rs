@@ -34,6 +34,9 @@
 //! The quick tests at the bottom (PFM reading, the comparison arithmetic) run in the normal
 //! suite.
 
+mod common;
+
+use common::{model_name, sample_files, stamp, tool_identity, workspace_root};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::fs;
@@ -41,7 +44,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
-use std::time::{Instant, SystemTime};
+use std::time::Instant;
 
 /// Agreement needed on every model and view, in percent of the pixels where either side hits.
 const REQUIRED_AGREEMENT_PCT: f64 = 99.5;
@@ -403,11 +406,6 @@ fn class_name(c: u8) -> &'static str {
     CLASS_NAMES.get(usize::from(c)).copied().unwrap_or("?")
 }
 
-fn workspace_root() -> PathBuf {
-    // crates/ivray-cli → the workspace root two levels up.
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn models_dir() -> PathBuf {
     let dir = std::env::var_os("IVRAY_MODELS")
         .map(PathBuf::from)
@@ -418,61 +416,6 @@ fn models_dir() -> PathBuf {
         dir.display()
     );
     dir
-}
-
-/// Every `.iv` file under `dir`, sorted.
-fn sample_files(dir: &Path) -> Vec<PathBuf> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-        let Ok(rd) = fs::read_dir(dir) else { return };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, out);
-            } else if p.extension().is_some_and(|x| x == "iv") {
-                out.push(p);
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk(dir, &mut out);
-    out.sort();
-    out
-}
-
-/// `chess/king.iv` → `chess_king`.
-fn model_name(models: &Path, file: &Path) -> String {
-    let rel = file.strip_prefix(models).unwrap_or(file);
-    rel.with_extension("").to_string_lossy().replace('/', "_")
-}
-
-fn stamp(p: &Path) -> String {
-    match fs::metadata(p) {
-        Ok(m) => {
-            let t = m
-                .modified()
-                .ok()
-                .and_then(|t| t.duration_since(SystemTime::UNIX_EPOCH).ok())
-                .map_or(0, |d| d.as_nanos());
-            format!("{}:{}:{}", p.display(), m.len(), t)
-        }
-        Err(_) => format!("{}:missing", p.display()),
-    }
-}
-
-/// What identifies coinpick's behaviour: a hash of its source next to the workspace (so a
-/// rebuild of the same source keeps the cache), else the binary's size and time.
-fn coinpick_identity(coinpick: &Path) -> String {
-    let src = workspace_root().join("tools/coinpick/coinpick.cpp");
-    match fs::read(&src) {
-        Ok(bytes) => {
-            // FNV-1a: a cache key, not a security boundary.
-            let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-                (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-            });
-            format!("coinpick-src:{h:016x}")
-        }
-        Err(_) => stamp(coinpick),
-    }
 }
 
 /// Runs coinpick on one model for all views, or reuses its earlier output: Coin's answer
@@ -488,7 +431,7 @@ fn coin_pick(
     let specs: Vec<String> = views.iter().map(|(n, s)| format!("{n}:{s}")).collect();
     let key = format!(
         "{}\n{}\n{}\n{}\n",
-        coinpick_identity(coinpick),
+        tool_identity("coinpick", "tools/coinpick/coinpick.cpp", coinpick),
         stamp(scene),
         specs.join(" "),
         flags.join(" ")

@@ -46,13 +46,15 @@
 //! The small tests at the bottom (PPM reading, coverage, IoU, medians) run in the normal
 //! suite.
 
+mod common;
+
+use common::{model_name, sample_files, stamp, tool_identity, workspace_root};
 use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
-use std::time::SystemTime;
 
 const SIZE: usize = 256;
 /// Silhouette agreement needed per model.
@@ -284,61 +286,6 @@ fn parse_counts(stdout: &str) -> (u32, u32, u32) {
     (get("text"), get("lines"), get("textures"))
 }
 
-fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn sample_files(dir: &Path) -> Vec<PathBuf> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-        let Ok(rd) = fs::read_dir(dir) else { return };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, out);
-            } else if p.extension().is_some_and(|x| x == "iv") {
-                out.push(p);
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk(dir, &mut out);
-    out.sort();
-    out
-}
-
-fn model_name(models: &Path, file: &Path) -> String {
-    let rel = file.strip_prefix(models).unwrap_or(file);
-    rel.with_extension("").to_string_lossy().replace('/', "_")
-}
-
-fn stamp(p: &Path) -> String {
-    match fs::metadata(p) {
-        Ok(m) => {
-            let t = m
-                .modified()
-                .ok()
-                .and_then(|t| t.duration_since(SystemTime::UNIX_EPOCH).ok())
-                .map_or(0, |d| d.as_nanos());
-            format!("{}:{}:{}", p.display(), m.len(), t)
-        }
-        Err(_) => format!("{}:missing", p.display()),
-    }
-}
-
-/// A hash of coingl's source (a rebuild of the same source keeps the cache valid).
-fn coingl_identity(bin: &Path) -> String {
-    match fs::read(workspace_root().join("tools/coingl/coingl.cpp")) {
-        Ok(bytes) => {
-            // FNV-1a: a cache key, nothing more.
-            let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-                (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-            });
-            format!("coingl-src:{h:016x}")
-        }
-        Err(_) => stamp(bin),
-    }
-}
-
 const COIN_FILES: [&str; 4] = [
     "coin.black.ppm",
     "coin.white.ppm",
@@ -361,7 +308,7 @@ fn coin_render(coingl: &Path, scene: &Path, dir: &Path) -> Result<String, String
     }
     let key = format!(
         "{}\n{}\n{}\n",
-        coingl_identity(coingl),
+        tool_identity("coingl", "tools/coingl/coingl.cpp", coingl),
         stamp(scene),
         flags.join(" ")
     );

@@ -72,3 +72,66 @@ impl Drop for Scratch {
         }
     }
 }
+
+/// The workspace root (crates/ivray-cli is two levels down).
+pub fn workspace_root() -> PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// Every `.iv` file under `dir`, sorted.
+pub fn sample_files(dir: &std::path::Path) -> Vec<PathBuf> {
+    fn walk(dir: &std::path::Path, out: &mut Vec<PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else if p.extension().is_some_and(|x| x == "iv") {
+                out.push(p);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(dir, &mut out);
+    out.sort();
+    out
+}
+
+/// `chess/king.iv` → `chess_king`.
+pub fn model_name(models: &std::path::Path, file: &std::path::Path) -> String {
+    let rel = file.strip_prefix(models).unwrap_or(file);
+    rel.with_extension("").to_string_lossy().replace('/', "_")
+}
+
+/// A file's path, size and modification time, as a cache key.
+pub fn stamp(p: &std::path::Path) -> String {
+    match std::fs::metadata(p) {
+        Ok(m) => {
+            let t = m
+                .modified()
+                .ok()
+                .and_then(|t| t.duration_since(std::time::SystemTime::UNIX_EPOCH).ok())
+                .map_or(0, |d| d.as_nanos());
+            format!("{}:{}:{}", p.display(), m.len(), t)
+        }
+        Err(_) => format!("{}:missing", p.display()),
+    }
+}
+
+/// What identifies a Coin tool's behaviour for a cache: `NAME-src:` and a hash of its source
+/// `src` (relative to the workspace; a rebuild of the same source keeps the cache valid),
+/// else the binary's [`stamp`].
+pub fn tool_identity(name: &str, src: &str, bin: &std::path::Path) -> String {
+    match std::fs::read(workspace_root().join(src)) {
+        Ok(bytes) => {
+            // FNV-1a: a cache key, not a security boundary.
+            let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+            });
+            format!("{name}-src:{h:016x}")
+        }
+        Err(_) => stamp(bin),
+    }
+}
