@@ -24,7 +24,7 @@ use std::collections::HashSet;
 use glam::Vec3;
 use render::{Cone, Cylinder, Mesh, Shape};
 
-use super::shapes::{Attrs, Issues, Soup};
+use super::shapes::{non_indexed, Attrs, Issues, Soup};
 use super::state::{Binding, Coords};
 
 /// One line end or point in object space.
@@ -97,15 +97,6 @@ impl LineBind<'_> {
             return Some(if raw < 0 { 0 } else { self.len - 1 });
         }
         Some(raw as usize)
-    }
-}
-
-fn non_indexed(b: Binding) -> Binding {
-    match b {
-        Binding::PerPartIndexed => Binding::PerPart,
-        Binding::PerFaceIndexed => Binding::PerFace,
-        Binding::PerVertexIndexed => Binding::PerVertex,
-        other => other,
     }
 }
 

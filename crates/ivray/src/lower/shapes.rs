@@ -179,7 +179,7 @@ fn effective_index<'a>(list: &'a [i32], coord_index: &'a [i32]) -> &'a [i32] {
 }
 
 /// Non-indexed shapes treat every *_INDEXED binding as the non-indexed one.
-fn non_indexed(b: Binding) -> Binding {
+pub(super) fn non_indexed(b: Binding) -> Binding {
     match b {
         Binding::PerPartIndexed => Binding::PerPart,
         Binding::PerFaceIndexed => Binding::PerFace,
