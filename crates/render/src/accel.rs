@@ -1073,6 +1073,40 @@ impl Scene {
         self.occluded_from(ray, t_min, t_max, Filter::ALL)
     }
 
+    /// [`Scene::intersect`] for each ray of a batch: `hits[i]` is the closest hit of `rays[i]`
+    /// with `t_min < t < t_max`, the same answer (hit, `t` bit for bit, ties) as tracing it
+    /// alone. Neighbouring rays (a tile's camera rays, shadow rays toward one light) should be
+    /// neighbours in the slice: coherent runs are what the batch can trace together.
+    ///
+    /// # Panics
+    /// When `hits` is shorter than `rays`.
+    pub fn intersect_many(&self, rays: &[Ray], t_min: f32, t_max: f32, hits: &mut [Option<Hit>]) {
+        assert!(
+            hits.len() >= rays.len(),
+            "intersect_many: fewer hit slots than rays"
+        );
+        for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
+            *hit = self.intersect(ray, t_min, t_max);
+        }
+    }
+
+    /// [`Scene::occluded`] for each ray of a batch: `blocked[i]` is true when anything is hit
+    /// by `rays[i]` with `t_min < t < t_max` (an any-hit query: the first opaque hit found ends
+    /// that ray's walk). For shadow rays toward a point light, give `dir = light − origin` and
+    /// `t_max = 1`.
+    ///
+    /// # Panics
+    /// When `blocked` is shorter than `rays`.
+    pub fn occluded_many(&self, rays: &[Ray], t_min: f32, t_max: f32, blocked: &mut [bool]) {
+        assert!(
+            blocked.len() >= rays.len(),
+            "occluded_many: fewer answer slots than rays"
+        );
+        for (ray, b) in rays.iter().zip(blocked.iter_mut()) {
+            *b = self.occluded(ray, t_min, t_max);
+        }
+    }
+
     /// [`Scene::intersect_no_uv`] testing only the instances `filter` admits (from
     /// [`Scene::leaves_convex`]: not a convex instance the ray leaves outward, which it cannot
     /// meet again).
