@@ -122,9 +122,26 @@ pub struct Prepared {
     /// The scene box `[min, max]` the view-all frames ([`crate::Lowered::view_box`], or the
     /// BVH's box when the lowering has none).
     pub scene_box: (Vec3, Vec3),
+    /// The env file's camera, else the scene's first: what [`Prepared::camera_for`] starts
+    /// from when no eye is given.
+    pub file_camera: Option<Camera>,
 }
 
 impl Prepared {
+    /// The camera for another view of the same prepared scene, chosen by the rules `prepare`
+    /// used for [`Prepared::camera`] (`over`'s eye, else the file's camera, else the view-all
+    /// of [`Prepared::scene_box`]; an orbit turns it about the view-all target) for an image
+    /// of aspect ratio `aspect`. Lets one loaded scene render many views (orbits, a viewer,
+    /// animation frames) without being read, lowered or built again.
+    ///
+    /// # Errors
+    /// [`Error::Camera`] for a degenerate eye/look-at/up or orbit.
+    pub fn camera_for(&self, over: &CameraOverride, aspect: f32) -> Result<Camera, Error> {
+        let (min, max) = self.scene_box;
+        let (camera, _) = choose_camera(self.file_camera, None, over, min, max, aspect)?;
+        Ok(camera)
+    }
+
     /// Names instance `instance` (as a ray hit reports it) by its node in `doc`, the document
     /// this scene was prepared from: `Sphere "ball"` (the shape's DEF name), `Cube in Separator
     /// "table"` (its nearest named ancestor on the path that reached it) or `Cone` (nothing
@@ -235,6 +252,7 @@ pub fn prepare(
         .view_box
         .filter(|(lo, hi)| lo.is_finite() && hi.is_finite())
         .unwrap_or((bounds.min, bounds.max));
+    let file_camera = env.as_ref().and_then(|e| e.camera).or(lowered.camera);
     let (camera, camera_source) = choose_camera(
         env.as_ref().and_then(|e| e.camera),
         lowered.camera,
@@ -256,6 +274,7 @@ pub fn prepare(
         timings,
         instance_sources: lowered.instance_sources,
         scene_box: (min, max),
+        file_camera,
     })
 }
 
@@ -373,6 +392,57 @@ mod tests {
             p.instance_label(&Document::default(), 0),
             "instance 0 (unknown)"
         );
+    }
+
+    #[test]
+    fn camera_for_gives_the_camera_prepare_would_choose() {
+        let text = "#Inventor V2.1 ascii\nSeparator { Cube { } Translation { translation 4 0 0 } Sphere { } }";
+        let doc = inventor::parse(text.as_bytes(), &ReadOptions::default())
+            .unwrap_or_else(|e| panic!("test scene does not parse: {e}"));
+        let views = [
+            CameraOverride::default(),
+            CameraOverride {
+                azimuth: Some(30.0),
+                elevation: Some(-20.0),
+                ..CameraOverride::default()
+            },
+            CameraOverride {
+                eye: Some(Vec3::new(1.0, 2.0, 9.0)),
+                fov_deg: Some(30.0),
+                ..CameraOverride::default()
+            },
+        ];
+        let base = prepare(&doc, None, &PrepareOptions::default(), 1.5)
+            .unwrap_or_else(|e| panic!("prepare failed: {e}"));
+        for over in views {
+            let opts = PrepareOptions {
+                camera: over,
+                ..PrepareOptions::default()
+            };
+            let direct = prepare(&doc, None, &opts, 1.5)
+                .unwrap_or_else(|e| panic!("prepare failed: {e}"))
+                .camera;
+            let again = base
+                .camera_for(&over, 1.5)
+                .unwrap_or_else(|e| panic!("camera_for failed: {e}"));
+            assert_eq!(format!("{direct:?}"), format!("{again:?}"), "{over:?}");
+        }
+        // A view differs from another: the orbit is not ignored.
+        let turned = base
+            .camera_for(&views[1], 1.5)
+            .unwrap_or_else(|e| panic!("camera_for failed: {e}"));
+        assert_ne!(format!("{:?}", base.camera), format!("{turned:?}"));
+        // The file's own camera is kept when no eye is given.
+        let with_cam =
+            "#Inventor V2.1 ascii\nSeparator { PerspectiveCamera { position 0 0 20 } Cube { } }";
+        let doc = inventor::parse(with_cam.as_bytes(), &ReadOptions::default())
+            .unwrap_or_else(|e| panic!("test scene does not parse: {e}"));
+        let p = prepare(&doc, None, &PrepareOptions::default(), 1.0)
+            .unwrap_or_else(|e| panic!("prepare failed: {e}"));
+        let again = p
+            .camera_for(&CameraOverride::default(), 1.0)
+            .unwrap_or_else(|e| panic!("camera_for failed: {e}"));
+        assert_eq!(format!("{:?}", p.camera), format!("{again:?}"));
     }
 
     #[test]
