@@ -414,9 +414,8 @@ fn nonempty_f(v: Option<&Value>) -> Option<&[f32]> {
 /// ignore flags.
 fn apply_vertex_property<'a>(v: &View<'a>, st: &mut State<'a>) {
     let id = v.id.0;
-    let vertex = v.mvec3("vertex");
-    if !vertex.is_empty() {
-        st.coords = Coords::V3(vertex);
+    if let Some(coords) = vertex_property_coords(v) {
+        st.coords = coords;
         st.coords_src = id;
     }
     let normal = v.mvec3("normal");
@@ -443,6 +442,12 @@ fn apply_vertex_property<'a>(v: &View<'a>, st: &mut State<'a>) {
             .and_then(|n| Binding::from_name(n, Binding::Overall))
             .unwrap_or(Binding::Overall);
     }
+}
+
+/// The points a VertexProperty gives its shape, when it gives any.
+fn vertex_property_coords<'a>(v: &View<'a>) -> Option<Coords<'a>> {
+    let vertex = v.mvec3("vertex");
+    (!vertex.is_empty()).then_some(Coords::V3(vertex))
 }
 
 impl<'a> Lowerer<'a> {
@@ -751,11 +756,21 @@ impl<'a> Lowerer<'a> {
         let b = if analytic {
             bbox::object_box(v, kind, &st.coords)
         } else {
-            let sa = self.shape_attrs(v, st);
+            // The points the shape uses: its VertexProperty's, else the state's (what
+            // `shape_attrs` would give, without copying the whole state for it).
+            let vp = v
+                .node("vertexProperty")
+                .and_then(|vp| match resolve(self.doc, vp) {
+                    Resolved::Node(vpv, Kind::VertexProperty) => {
+                        vertex_property_coords(&vpv).map(|c| (c, vpv.id.0))
+                    }
+                    _ => None,
+                });
+            let (coords, coords_src) = vp.unwrap_or((st.coords, st.coords_src));
             *self
                 .object_boxes
-                .entry((v.id.0, sa.coords_src))
-                .or_insert_with(|| bbox::object_box(v, kind, &sa.attrs.coords))
+                .entry((v.id.0, coords_src))
+                .or_insert_with(|| bbox::object_box(v, kind, &coords))
         };
         if let bbox::ObjectBox::Box(min, max) = b {
             self.bbox.shape(min, max, st.model);
