@@ -12,6 +12,7 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
+. tools/lib.sh
 
 if [ $# -gt 0 ]; then
   export IVRAY_COIN_DIFF_FILTER="$1"
@@ -25,15 +26,4 @@ IVRAY_COINPICK="$(tools/coinpick/build.sh)"
 export IVRAY_COINPICK
 
 test_cmd=(cargo test -p ivray-cli --test coin_diff -- --ignored --nocapture --test-threads 1)
-
-# Coin tessellates NURBS surfaces through GLU, which needs a GL context: without an X display
-# it crashes on household/teapot.iv and scenes/glider.iv.
-if [ -n "${DISPLAY:-}" ]; then
-  "${test_cmd[@]}"
-else
-  if ! command -v xvfb-run >/dev/null; then
-    echo "coin-diff: no DISPLAY and no xvfb-run: apt-get install -y xvfb xauth" >&2
-    exit 1
-  fi
-  xvfb-run -a -s "-screen 0 640x480x24 +iglx" "${test_cmd[@]}"
-fi
+with_display coin-diff "${test_cmd[@]}"

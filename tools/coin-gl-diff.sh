@@ -25,6 +25,7 @@
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
+. tools/lib.sh
 
 if [ $# -gt 0 ]; then
   export IVRAY_COIN_GL_FILTER="$1"
@@ -42,12 +43,4 @@ fi
 export IVRAY_BIN
 
 test_cmd=(cargo test -p ivray-cli --test coin_gl -- --ignored --nocapture --test-threads 1)
-if [ -n "${DISPLAY:-}" ]; then
-  "${test_cmd[@]}"
-else
-  if ! command -v xvfb-run >/dev/null; then
-    echo "coin-gl-diff: no DISPLAY and no xvfb-run: apt-get install -y xvfb xauth" >&2
-    exit 1
-  fi
-  xvfb-run -a -s "-screen 0 640x480x24 +iglx" "${test_cmd[@]}"
-fi
+with_display coin-gl-diff "${test_cmd[@]}"
