@@ -44,11 +44,8 @@ THREADS=${THREADS:-2}
 SPP=16
 MAX_DEPTH=5
 
-command -v povray >/dev/null || { echo "povray is not installed (apt-get install povray)" >&2; exit 1; }
-if [ "${NO_BUILD:-0}" != 1 ]; then
-  (cd "$ROOT" && cargo build --release -p ivray-cli >&2)
-fi
-[ -x "$IVRAY" ] || { echo "$IVRAY missing: cargo build --release -p ivray-cli" >&2; exit 1; }
+. "$ROOT/bench/lib.sh"
+need_povray_and_ivray
 mkdir -p "$OUT"
 # POV-Ray resolves the scene relative to the working folder; copy it so that the shared folder
 # may stay read-only.
@@ -72,11 +69,7 @@ cmds=(
 )
 
 echo "# machine: $(nproc) CPUs, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg) at start"
-if commit=$(git -C "$ROOT" rev-parse --short HEAD 2>/dev/null); then
-  git -C "$ROOT" diff --quiet HEAD -- crates || commit="$commit + uncommitted changes in crates/"
-else
-  commit=$(cat "$ROOT/SNAP_COMMIT" 2>/dev/null || echo '?') # an exported snapshot (git archive)
-fi
+commit=$(ivray_commit)
 echo "# $(povray --version 2>&1 | grep -m1 POV-Ray); ivray at $commit; ${SIZE}², $SPP spp, $THREADS threads"
 
 # Round 0: warm-up, each command once with its own statistics kept.
@@ -89,42 +82,12 @@ for i in "${!names[@]}"; do
 done
 echo "round 0 (warm-up) of $RUNS done" >&2
 
-rm -f "$OUT"/round_*.json
-for ((r = 1; r <= RUNS; r++)); do
-  if command -v hyperfine >/dev/null; then
-    args=()
-    for i in "${!names[@]}"; do args+=(-n "${names[$i]}" "${cmds[$i]}"); done
-    hyperfine -N --runs 1 --style none --export-json "$OUT/round_$r.json" "${args[@]}" >/dev/null
-  else
-    echo '{"results": [' >"$OUT/round_$r.json"
-    for i in "${!names[@]}"; do
-      # shellcheck disable=SC2086
-      /usr/bin/time -f "%e %U %S" -o "$OUT/time.txt" ${cmds[$i]} >/dev/null 2>&1
-      read -r e u s <"$OUT/time.txt"
-      [ "$i" -gt 0 ] && echo , >>"$OUT/round_$r.json"
-      echo "{\"command\": \"${names[$i]}\", \"times\": [$e], \"user\": $u, \"system\": $s}" >>"$OUT/round_$r.json"
-    done
-    echo ']}' >>"$OUT/round_$r.json"
-  fi
-  echo "round $r of $RUNS done" >&2
-done
-echo "# load $(cut -d' ' -f1-3 /proc/loadavg) at the end of the timed rounds"
+timed_rounds 1 "$RUNS"
 
-python3 - "$OUT" "$RUNS" <<'PY'
-import json, statistics, sys
-out, runs = sys.argv[1], int(sys.argv[2])
-wall, cpu = {}, {}
-for r in range(1, runs + 1):
-    for res in json.load(open(f"{out}/round_{r}.json"))["results"]:
-        wall.setdefault(res["command"], []).append(res["times"][0])
-        cpu.setdefault(res["command"], []).append(res["user"] + res["system"])
-med = {k: statistics.median(v) for k, v in wall.items()}
-cmed = {k: statistics.median(v) for k, v in cpu.items()}
-print("| command | runs | wall median s | wall min–max s | CPU (user+sys) median s |")
-print("|---|---:|---:|---:|---:|")
-for k, v in wall.items():
-    print(f"| {k} | {len(v)} | {med[k]:.3f} | {min(v):.3f}–{max(v):.3f} | {cmed[k]:.3f} |")
-print()
+PYTHONPATH="$ROOT/bench" python3 - "$OUT" "$RUNS" <<'PY'
+import sys
+from rounds import load
+wall, cpu, med, cmed = load(sys.argv[1], int(sys.argv[2]))
 for scene in ("spheres", "glass"):
     for suffix, what in (("", "headlight + point light"), ("_1light", "point light only")):
         p, i = f"pov_{scene}", f"ivray_{scene}{suffix}"
