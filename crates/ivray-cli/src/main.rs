@@ -39,6 +39,8 @@ subcommands! {
     Cat => cat,
     /// Describe a scene: header, encoding, node counts by class, DEF/USE, shapes, includes.
     Info => info,
+    /// Look around a scene in the browser: a local page that renders the view the mouse moves.
+    View => view,
 }
 
 /// Ray caster for Open Inventor (.iv) scene files.
