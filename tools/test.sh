@@ -15,4 +15,6 @@ if [ ! -d /usr/share/inventor/data/models ] || ! command -v ivcat >/dev/null 2>&
     $sudo apt-get install -y inventor-data inventor-clients
 fi
 
-exec cargo test --workspace "$@"
+cargo test --workspace "$@"
+# The browser test of `ivray view` (installs chromium when missing), on the binary just built.
+crates/ivray-cli/src/view/test/run.sh

@@ -153,7 +153,12 @@
       });
   }
 
+  // Every image shown, oldest first (for the browser test and a curious console).
+  const frames = [];
+  window.ivrayFrames = frames;
+
   function show(job, res, shading) {
+    frames.push({ gen: job.gen, w: job.w, h: job.h, spp: res.spp, preview: job.preview, ms: res.ms });
     const url = URL.createObjectURL(res.blob);
     const before = [imgUrl, lastFull && lastFull.url];
     imgUrl = url;
@@ -296,11 +301,16 @@
     initialView = true;
     changed(false);
   });
+  // A new size of the view area (window, toolbar wrapping) renders anew at that size.
   let resizeTimer = 0;
-  window.addEventListener('resize', () => {
+  let areaSize = '';
+  new ResizeObserver(() => {
+    const size = `${area.clientWidth}x${area.clientHeight}`;
+    if (size === areaSize) return;
+    areaSize = size;
     clearTimeout(resizeTimer);
-    resizeTimer = setTimeout(() => changed(false), 150);
-  });
+    resizeTimer = setTimeout(() => { if (scene) changed(false); }, 150);
+  }).observe(area);
 
   // --- copy camera ---
 
@@ -395,6 +405,13 @@
         o.value = name;
         o.textContent = name;
         select.appendChild(o);
+      }
+      // `?shading=NAME&samples=N` in the page's address picks the menus' first choices.
+      const params = new URLSearchParams(location.search);
+      for (const [key, id] of [['shading', 'shading'], ['samples', 'samples']]) {
+        const want = params.get(key);
+        const menu = $(id);
+        if (want && [...menu.options].some((o) => o.value === want)) menu.value = want;
       }
       setCamera(s.camera);
       changed(false);
