@@ -460,3 +460,58 @@ fn a_port_in_use_is_a_clear_error() {
         "{err}"
     );
 }
+
+// A fake xdg-open is a shell script with the executable bit: Unix only.
+#[cfg(unix)]
+#[test]
+fn open_starts_xdg_open_with_the_url_and_says_when_it_cannot() {
+    use std::os::unix::fs::PermissionsExt;
+    let scratch = Scratch::new("view", "open");
+    let bin_dir = scratch.join("bin");
+    std::fs::create_dir_all(&bin_dir).expect("create bin dir");
+    let opened = scratch.join("opened.txt");
+    let fake = bin_dir.join("xdg-open");
+    std::fs::write(
+        &fake,
+        format!("#!/bin/sh\necho \"$1\" > '{}'\nexit 3\n", opened.display()),
+    )
+    .expect("write a fake xdg-open");
+    std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+
+    let run = |path: &std::path::Path| {
+        let mut child = Command::new(BIN)
+            .args(["view", LECTURE, "--port", "0", "--open"])
+            .current_dir(workspace_root())
+            .env("PATH", path)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("run ivray view");
+        let mut line = String::new();
+        let _ = BufReader::new(child.stdout.take().expect("piped")).read_line(&mut line);
+        // The note comes from a thread that waits for xdg-open; give it a moment.
+        std::thread::sleep(Duration::from_millis(1500));
+        let _ = child.kill();
+        let out = child.wait_with_output().expect("ivray view ends");
+        (line, String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+
+    let (line, err) = run(&bin_dir);
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap_or_else(|| panic!("no URL in `{line}`"));
+    assert!(
+        err.contains(&format!("opening {url} with xdg-open")),
+        "{err}"
+    );
+    assert!(err.contains("xdg-open could not open a browser"), "{err}");
+    let got = std::fs::read_to_string(&opened).expect("the fake xdg-open ran");
+    assert_eq!(got.trim(), url);
+
+    let empty = scratch.join("empty");
+    std::fs::create_dir_all(&empty).expect("create an empty dir");
+    let (line, err) = run(&empty);
+    assert!(line.contains("http://127.0.0.1:"), "still serves: {line}");
+    assert!(err.contains("cannot start xdg-open"), "{err}");
+}
