@@ -10,7 +10,7 @@
 // Screenshots go to target/view-test/; UPDATE_SCREENSHOT=1 also writes the committed
 // crates/ivray-cli/src/view/screenshot.png.
 //
-// Environment: IVRAY_BIN (default target/debug/ivray), CHROMIUM (default /usr/bin/chromium).
+// Environment: IVRAY_BIN (default $CARGO_TARGET_DIR/debug/ivray, target/debug/ivray), CHROMIUM (default /usr/bin/chromium).
 import { spawn, spawnSync } from 'node:child_process';
 import { mkdtempSync, mkdirSync, readFileSync, writeFileSync, rmSync, existsSync } from 'node:fs';
 import { tmpdir } from 'node:os';
@@ -21,7 +21,9 @@ import { chromium } from 'playwright-core';
 
 const here = dirname(fileURLToPath(import.meta.url));
 const root = resolve(here, '../../../../..');
-const bin = process.env.IVRAY_BIN || join(root, 'target/debug/ivray');
+// Where cargo put its build: CARGO_TARGET_DIR (relative to the workspace root) when set.
+const targetDir = resolve(root, process.env.CARGO_TARGET_DIR || 'target');
+const bin = process.env.IVRAY_BIN || join(targetDir, 'debug/ivray');
 const browserPath = process.env.CHROMIUM || '/usr/bin/chromium';
 const outDir = join(root, 'target/view-test');
 const scene = 'examples/lecture.iv';

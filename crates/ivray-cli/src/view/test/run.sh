@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The browser test of `ivray view` (browser-test.mjs): installs what it needs when missing
 # (Debian's chromium, with sudo unless root; playwright-core from package-lock.json), then runs
-# it against target/debug/ivray (or $IVRAY_BIN). tools/test.sh runs it after `cargo test`,
+# it against $CARGO_TARGET_DIR/debug/ivray (default target/; or $IVRAY_BIN). tools/test.sh runs it after `cargo test`,
 # which builds that binary. Skipped, loudly, only where chromium cannot be installed.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
