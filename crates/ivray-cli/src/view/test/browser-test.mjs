@@ -27,9 +27,13 @@ const outDir = join(root, 'target/view-test');
 const scene = 'examples/lecture.iv';
 const started = Date.now();
 
+let viewer;
+
 // The whole test stops itself: a hung page or server fails it instead of hanging CI.
+// (`viewer` is set below; the server must not outlive the test.)
 const deadline = setTimeout(() => {
   console.error('view browser test: FAILED: still running after 120 s');
+  if (viewer) viewer.child.kill();
   process.exit(1);
 }, 120_000);
 
@@ -133,7 +137,6 @@ async function drag(page, from, by, { shift = false, steps = 12 } = {}) {
   };
 }
 
-let viewer;
 let context;
 let checks = 0;
 const check = (cond, msg) => {
