@@ -305,14 +305,16 @@ fn handle(request: Request, addr: SocketAddr, viewer: &Viewer, mailbox: &Mailbox
         },
         "/render" => match query::parse_render_query(query) {
             Ok(q) => {
-                let mut slot = mailbox.slot.lock().unwrap_or_else(|p| p.into_inner());
-                if let Some((old, _)) = slot.replace((request, q)) {
-                    respond(
-                        old,
-                        text(409, "superseded by a newer render request\n"),
-                    );
+                let superseded = {
+                    let mut slot = mailbox.slot.lock().unwrap_or_else(|p| p.into_inner());
+                    let old = slot.replace((request, q));
+                    mailbox.ready.notify_one();
+                    old
+                };
+                // Answered after the lock is let go: a slow client must not hold the worker.
+                if let Some((old, _)) = superseded {
+                    respond(old, text(409, "superseded by a newer render request\n"));
                 }
-                mailbox.ready.notify_one();
             }
             Err(msg) => respond(request, text(400, &format!("{msg}\n"))),
         },
