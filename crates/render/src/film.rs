@@ -233,6 +233,13 @@ pub enum RenderError {
         width: u32,
         height: u32,
     },
+    /// A window asked for ([`crate::render_region`]) is empty or reaches past the image;
+    /// bounds are half-open, `x0..x1` × `y0..y1`.
+    WindowOutside {
+        window: crate::integrator::Window,
+        width: u32,
+        height: u32,
+    },
 }
 
 impl fmt::Display for RenderError {
@@ -264,6 +271,16 @@ impl fmt::Display for RenderError {
             RenderError::DepthTooLarge { depth, max } => write!(
                 f,
                 "ray depth {depth} is too deep: at most {max} reflections or refractions a path"
+            ),
+            RenderError::WindowOutside {
+                window: w,
+                width,
+                height,
+            } => write!(
+                f,
+                "window {},{},{},{} is not a non-empty part of the {width}×{height} image \
+                 (pixel bounds X0,Y0,X1,Y1 with X0 < X1 ≤ {width} and Y0 < Y1 ≤ {height})",
+                w.x0, w.y0, w.x1, w.y1
             ),
             RenderError::Camera(e) => write!(f, "camera: {e}"),
             RenderError::Sampler(e) => write!(f, "sampler: {e}"),

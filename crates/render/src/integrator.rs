@@ -4,6 +4,7 @@
 //! dimension) (see [`crate::sampler`]), each pixel's samples are summed in index order, and
 //! tiles are assembled in a fixed order, so a frame is bit-identical for any thread count.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use glam::{Vec2, Vec3};
@@ -12,7 +13,7 @@ use rayon::prelude::*;
 use crate::accel::{Beam, Filter, Scene};
 use crate::camera::RayGenerator;
 use crate::film::{blit, check_size, tiles, try_filled, Frame, RenderError, RenderSettings};
-use crate::film::{RenderStats, Tile, TileBuffer};
+use crate::film::{RenderStats, Tile, TileBuffer, TILE};
 use crate::overlay::{FrameOverlay, SurfaceAt};
 use crate::ray::{Hit, Interaction, Ray};
 use crate::raytrace::{BlockScratch, RayCounts, Tracer};
@@ -332,13 +333,131 @@ fn block_side(spp: usize) -> u32 {
     }
 }
 
+/// A rectangle of pixels of the full image: columns `x0..x1`, rows `y0..y1` (half-open, so
+/// `Window::full(w, h)` is `0, 0, w, h`), row 0 at the top.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct Window {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+impl Window {
+    /// The whole `width × height` image.
+    pub fn full(width: u32, height: u32) -> Window {
+        Window {
+            x0: 0,
+            y0: 0,
+            x1: width,
+            y1: height,
+        }
+    }
+
+    /// Columns in the window (0 when it is empty or inverted).
+    pub fn width(&self) -> u32 {
+        self.x1.saturating_sub(self.x0)
+    }
+
+    /// Rows in the window (0 when it is empty or inverted).
+    pub fn height(&self) -> u32 {
+        self.y1.saturating_sub(self.y0)
+    }
+
+    /// Pixels in the window.
+    pub fn pixels(&self) -> u64 {
+        u64::from(self.width()) * u64::from(self.height())
+    }
+
+    /// Whether the window holds pixels and lies inside a `width × height` image.
+    pub fn fits(&self, width: u32, height: u32) -> bool {
+        self.x0 < self.x1 && self.y0 < self.y1 && self.x1 <= width && self.y1 <= height
+    }
+
+    /// Shard `index` of `count` of a `width × height` image: the image's rows of 16-pixel
+    /// tiles split into `count` runs as even as whole tile rows allow (earlier shards get the
+    /// shorter runs), each the full width. Whole tile rows keep every shard's tiles the
+    /// tiles of the full render, and `count` shards of rows need no seams across columns.
+    /// `None` when `index ≥ count`, `count` is 0, or there are fewer tile rows than shards.
+    pub fn shard(index: u32, count: u32, width: u32, height: u32) -> Option<Window> {
+        let rows = height.div_ceil(TILE);
+        if index >= count || count > rows || width == 0 {
+            return None;
+        }
+        // u64: rows · count can pass u32 for huge counts.
+        let edge = |i: u32| (u64::from(i) * u64::from(rows) / u64::from(count)) as u32;
+        let (r0, r1) = (edge(index), edge(index + 1));
+        Some(Window {
+            x0: 0,
+            y0: r0 * TILE,
+            x1: width,
+            y1: (r1 * TILE).min(height),
+        })
+    }
+
+    /// Rows of 16-pixel tiles in an image `height` pixels tall: the most shards
+    /// [`Window::shard`] splits it into.
+    pub fn tile_rows(height: u32) -> u32 {
+        height.div_ceil(TILE)
+    }
+
+    /// The part of `tile` inside the window, as an empty window when they do not meet.
+    fn clip(&self, tile: &Tile) -> Window {
+        Window {
+            x0: self.x0.max(tile.x0),
+            y0: self.y0.max(tile.y0),
+            x1: self.x1.min(tile.x0 + tile.w),
+            y1: self.y1.min(tile.y0 + tile.h),
+        }
+    }
+}
+
+/// What [`render_region`] renders and how it reports: the window, a flag that stops it, and
+/// progress.
+pub struct RenderControl<'a> {
+    /// The part of the image to render; `None` renders all of it.
+    pub window: Option<Window>,
+    /// Set (from any thread, e.g. a signal handler) to stop: tiles already started finish,
+    /// no new tile starts, and the frame comes back with what was finished.
+    pub cancel: &'a AtomicBool,
+    /// Called from the workers with the number of window pixels each finished tile held;
+    /// the calls add up to the window's pixels when nothing is cancelled.
+    pub progress: &'a (dyn Fn(u64) + Sync),
+}
+
+/// What [`render_region`] produced: the window's pixels as a [`Frame`] of the window's size,
+/// where it lies in the full image, and whether every tile was rendered.
+#[derive(Clone, Debug)]
+pub struct RegionFrame {
+    /// The window's pixels, `frame.width × frame.height` = the window's size, row-major from
+    /// the window's top row. Pixels of tiles a cancel left unrendered keep the values the
+    /// buffers start with: colour, normal and albedo 0, depth +∞, id −1 (a miss).
+    pub frame: Frame,
+    /// Where the frame lies in the full image.
+    pub window: Window,
+    /// The full image's size, as in the settings.
+    pub full_width: u32,
+    pub full_height: u32,
+    /// Tiles rendered, of those that meet the window.
+    pub tiles_done: u32,
+    pub tiles_total: u32,
+}
+
+impl RegionFrame {
+    /// Whether every tile of the window was rendered (no cancel, or one after the last tile).
+    pub fn is_complete(&self) -> bool {
+        self.tiles_done == self.tiles_total
+    }
+}
+
 /// Renders a frame of `scene` seen through `camera`.
 ///
 /// Tiles of 16×16 pixels are rendered in parallel on a dedicated pool of
 /// `settings.threads` workers (all cores when `None`) and assembled in a fixed order; each
 /// pixel is the mean of its samples (box filter). AOVs come from the single ray through the
 /// pixel centre. `progress` is called from the workers with the number of pixels each
-/// finished tile held; the calls add up to width·height.
+/// finished tile held; the calls add up to width·height. The whole image through
+/// [`render_region`].
 ///
 /// # Errors
 /// An empty or too large image (checked before anything is allocated), an unusable camera
@@ -349,9 +468,47 @@ pub fn render(
     settings: &RenderSettings,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Frame, RenderError> {
+    let never = AtomicBool::new(false);
+    let control = RenderControl {
+        window: None,
+        cancel: &never,
+        progress,
+    };
+    render_region(scene, camera, settings, &control).map(|r| r.frame)
+}
+
+/// Renders the part `control.window` of the `settings.width × settings.height` frame of
+/// `scene` seen through `camera`, stopping early when `control.cancel` is set.
+///
+/// Every pixel comes out bit-identical to the same pixel of the full render: the camera,
+/// overlay and samplers are set up for the full image, sample seeds follow the pixel, and
+/// each tile that meets the window is the full render's tile, traced whole (its blocks, and
+/// so the bundles rays are traced in, are the same) and then cut to the window. A window
+/// on whole tile rows ([`Window::shard`]) traces nothing outside itself; another crop
+/// traces at most the rest of the tiles along its border.
+///
+/// # Errors
+/// As [`render`], and [`RenderError::WindowOutside`] for an empty window or one that
+/// reaches past the image.
+pub fn render_region(
+    scene: &Scene,
+    camera: &Camera,
+    settings: &RenderSettings,
+    control: &RenderControl<'_>,
+) -> Result<RegionFrame, RenderError> {
     let start = Instant::now();
     let (width, height) = (settings.width, settings.height);
-    let pixels = check_size(width, height, &settings.aovs)?;
+    check_size(width, height, &settings.aovs)?;
+    let window = control.window.unwrap_or(Window::full(width, height));
+    if !window.fits(width, height) {
+        return Err(RenderError::WindowOutside {
+            window,
+            width,
+            height,
+        });
+    }
+    // The window fits a checked image, so its pixel count fits the buffers too.
+    let pixels = window.pixels() as usize;
     let view = camera.ray_generator(width, height)?;
     let sampler = Sampler::new(settings.sampler, settings.spp, settings.seed)?;
     settings.check_depth()?;
@@ -399,43 +556,57 @@ pub fn render(
         centre_is_sample: !recursive
             && sampler.kind() == SamplerKind::Regular
             && sampler.spp() == 1,
+        // The overlay is binned over the full image, as the full render bins it.
         overlay: FrameOverlay::new(&scene.desc().overlay, &ctx, &view, width, height),
     };
-    let tile_list = tiles(width, height);
-    let buffers: Vec<TileBuffer> = pool.install(|| {
+    // The full render's tiles, those that meet the window, in the full render's order.
+    let tile_list: Vec<Tile> = tiles(width, height)
+        .into_iter()
+        .filter(|t| window.clip(t).pixels() > 0)
+        .collect();
+    let cancel = control.cancel;
+    let buffers: Vec<Option<TileBuffer>> = pool.install(|| {
         tile_list
             .par_iter()
             .map(|tile| {
+                // Relaxed: the flag only asks to stop soon; nothing is published through it.
+                if cancel.load(Ordering::Relaxed) {
+                    return None;
+                }
                 let buf = job.render_tile(tile);
-                progress(u64::from(tile.w) * u64::from(tile.h));
-                buf
+                (control.progress)(window.clip(tile).pixels());
+                Some(buf)
             })
             .collect()
     });
 
     let mut rays = 0;
     let mut ray_counts = RayCounts::default();
+    let mut tiles_done = 0u32;
     for (tile, buf) in tile_list.iter().zip(&buffers) {
+        let Some(buf) = buf else { continue };
+        tiles_done += 1;
         rays += buf.rays;
         ray_counts.add(&buf.counts);
-        blit(&mut color, width, tile, &buf.color);
+        blit_window(&mut color, &window, tile, &buf.color);
         if let Some(d) = depth.as_mut() {
-            blit(d, width, tile, &buf.depth);
+            blit_window(d, &window, tile, &buf.depth);
         }
         if let Some(n) = normal.as_mut() {
-            blit(n, width, tile, &buf.normal);
+            blit_window(n, &window, tile, &buf.normal);
         }
         if let Some(i) = id.as_mut() {
-            blit(i, width, tile, &buf.id);
+            blit_window(i, &window, tile, &buf.id);
         }
         if let Some(a) = albedo.as_mut() {
-            blit(a, width, tile, &buf.albedo);
+            blit_window(a, &window, tile, &buf.albedo);
         }
     }
+    let tiles_total = u32::try_from(tile_list.len()).unwrap_or(u32::MAX);
 
-    Ok(Frame {
-        width,
-        height,
+    let frame = Frame {
+        width: window.width(),
+        height: window.height(),
         color,
         color_mode: settings.color,
         depth,
@@ -450,10 +621,47 @@ pub fn render(
             requested_spp: sampler.requested(),
             sampler: sampler.kind(),
             threads: pool.current_num_threads(),
-            tiles: u32::try_from(tile_list.len()).unwrap_or(u32::MAX),
+            tiles: tiles_total,
             color_mode: settings.color,
         },
+    };
+    Ok(RegionFrame {
+        frame,
+        window,
+        full_width: width,
+        full_height: height,
+        tiles_done,
+        tiles_total,
     })
+}
+
+/// Copies the part of a tile's buffer (row-major within `tile`) inside `window` into a
+/// window-sized buffer (row-major within the window); `get` bounds every range.
+fn blit_window<T: Copy>(dst: &mut [T], window: &Window, tile: &Tile, src: &[T]) {
+    let part = window.clip(tile);
+    if src.is_empty() || part.pixels() == 0 {
+        return;
+    }
+    if part.width() == tile.w && part.height() == tile.h {
+        // The whole tile: its rows, moved to the window's origin.
+        let moved = Tile {
+            x0: tile.x0 - window.x0,
+            y0: tile.y0 - window.y0,
+            w: tile.w,
+            h: tile.h,
+        };
+        blit(dst, window.width(), &moved, src);
+        return;
+    }
+    let (tw, ww) = (tile.w as usize, window.width() as usize);
+    let n = part.width() as usize;
+    for y in part.y0..part.y1 {
+        let s = (y - tile.y0) as usize * tw + (part.x0 - tile.x0) as usize;
+        let d = (y - window.y0) as usize * ww + (part.x0 - window.x0) as usize;
+        if let (Some(from), Some(to)) = (src.get(s..s + n), dst.get_mut(d..d + n)) {
+            to.copy_from_slice(from);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -945,5 +1153,241 @@ mod tests {
         assert_eq!(f2.color_mode, ColorMode::Linear);
         let f1 = render(&scene, &cam, &settings(3, 3, Shading::Phong), &no_progress).unwrap();
         assert_eq!(f1.color, f2.color);
+    }
+
+    /// The pixels of `full` (a whole-image frame) inside `w`, row-major.
+    fn cut<T: Copy>(full: &[T], width: u32, w: &Window) -> Vec<T> {
+        let mut out = Vec::new();
+        for y in w.y0..w.y1 {
+            for x in w.x0..w.x1 {
+                out.push(full[(y * width + x) as usize]);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_region_is_the_full_render_cut_to_it_bit_for_bit() {
+        // 37×41 (edge tiles clipped both ways), jittered and random 4 spp with AOVs: every
+        // window's pixels equal the full render's, whatever the window.
+        let scene = build(lit_unit_sphere_desc());
+        let cam = camera_at_z(4.0, Projection::Perspective { height_angle: 0.6 });
+        for sampler in [
+            SamplerKind::Regular,
+            SamplerKind::Jittered,
+            SamplerKind::Random,
+        ] {
+            let s = RenderSettings {
+                spp: 4,
+                sampler,
+                seed: 7,
+                aovs: Aovs {
+                    depth: true,
+                    normal: true,
+                    id: true,
+                    albedo: true,
+                },
+                ..settings(37, 41, Shading::Phong)
+            };
+            let full = render(&scene, &cam, &s, &no_progress).unwrap();
+            let never = AtomicBool::new(false);
+            let windows = [
+                Window::full(37, 41),
+                Window {
+                    x0: 5,
+                    y0: 3,
+                    x1: 30,
+                    y1: 40,
+                },
+                Window {
+                    x0: 16,
+                    y0: 16,
+                    x1: 32,
+                    y1: 32,
+                },
+                Window {
+                    x0: 36,
+                    y0: 40,
+                    x1: 37,
+                    y1: 41,
+                },
+                Window::shard(1, 3, 37, 41).unwrap(),
+            ];
+            for w in windows {
+                let done = AtomicU64::new(0);
+                let progress = |n| {
+                    done.fetch_add(n, Ordering::Relaxed);
+                };
+                let control = RenderControl {
+                    window: Some(w),
+                    cancel: &never,
+                    progress: &progress,
+                };
+                let r = render_region(&scene, &cam, &s, &control).unwrap();
+                assert!(r.is_complete(), "{w:?}");
+                assert_eq!((r.frame.width, r.frame.height), (w.width(), w.height()));
+                assert_eq!(done.load(Ordering::Relaxed), w.pixels(), "{w:?}");
+                let bits =
+                    |v: &[[f32; 3]]| v.iter().flatten().map(|c| c.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&r.frame.color),
+                    bits(&cut(&full.color, 37, &w)),
+                    "{sampler:?} {w:?}"
+                );
+                let depth = |v: &[f32]| v.iter().map(|c| c.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    depth(r.frame.depth.as_ref().unwrap()),
+                    depth(&cut(full.depth.as_ref().unwrap(), 37, &w))
+                );
+                assert_eq!(
+                    bits(r.frame.normal.as_ref().unwrap()),
+                    bits(&cut(full.normal.as_ref().unwrap(), 37, &w))
+                );
+                assert_eq!(
+                    r.frame.id.as_ref().unwrap(),
+                    &cut(full.id.as_ref().unwrap(), 37, &w)
+                );
+                assert_eq!(
+                    bits(r.frame.albedo.as_ref().unwrap()),
+                    bits(&cut(full.albedo.as_ref().unwrap(), 37, &w))
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn shards_split_on_whole_tile_rows_and_cover_the_image_once() {
+        for (w, h, n) in [
+            (37, 41, 3),
+            (512, 512, 4),
+            (64, 17, 2),
+            (10, 100, 7),
+            (5, 16, 1),
+        ] {
+            let mut seen = vec![0u8; (w * h) as usize];
+            for i in 0..n {
+                let s = Window::shard(i, n, w, h).unwrap();
+                assert!(s.fits(w, h), "{s:?}");
+                assert!(s.y0.is_multiple_of(TILE));
+                assert!(s.y1.is_multiple_of(TILE) || s.y1 == h);
+                for y in s.y0..s.y1 {
+                    for x in s.x0..s.x1 {
+                        seen[(y * w + x) as usize] += 1;
+                    }
+                }
+            }
+            assert!(seen.iter().all(|&c| c == 1), "{w}×{h} in {n}");
+        }
+        assert_eq!(Window::shard(4, 4, 64, 64), None);
+        assert_eq!(Window::shard(0, 0, 64, 64), None);
+        // 17 rows are two tile rows: three shards cannot each get one.
+        assert_eq!(Window::shard(0, 3, 64, 17), None);
+        assert_eq!(Window::tile_rows(17), 2);
+    }
+
+    #[test]
+    fn a_window_outside_the_image_is_an_error() {
+        let scene = build(lit_unit_sphere_desc());
+        let cam = camera_at_z(4.0, NARROW);
+        let never = AtomicBool::new(false);
+        for w in [
+            Window {
+                x0: 0,
+                y0: 0,
+                x1: 9,
+                y1: 4,
+            },
+            Window {
+                x0: 2,
+                y0: 0,
+                x1: 2,
+                y1: 4,
+            },
+            Window {
+                x0: 3,
+                y0: 1,
+                x1: 1,
+                y1: 4,
+            },
+        ] {
+            let control = RenderControl {
+                window: Some(w),
+                cancel: &never,
+                progress: &no_progress,
+            };
+            let e =
+                render_region(&scene, &cam, &settings(8, 4, Shading::Phong), &control).unwrap_err();
+            assert!(matches!(e, RenderError::WindowOutside { .. }), "{e}");
+            assert!(e.to_string().contains("8×4"), "{e}");
+        }
+    }
+
+    #[test]
+    fn a_cancelled_render_keeps_finished_tiles_and_leaves_the_rest_at_miss_values() {
+        let scene = build(lit_unit_sphere_desc());
+        let cam = camera_at_z(4.0, Projection::Perspective { height_angle: 0.6 });
+        let s = RenderSettings {
+            threads: Some(1),
+            aovs: Aovs {
+                depth: true,
+                ..Aovs::default()
+            },
+            ..settings(64, 64, Shading::Phong)
+        };
+        let full = render(&scene, &cam, &s, &no_progress).unwrap();
+        // Cancelled before it starts: no tile, every pixel as the buffers start.
+        let stop = AtomicBool::new(true);
+        let control = RenderControl {
+            window: None,
+            cancel: &stop,
+            progress: &no_progress,
+        };
+        let r = render_region(&scene, &cam, &s, &control).unwrap();
+        assert_eq!((r.tiles_done, r.tiles_total), (0, 16));
+        assert!(!r.is_complete());
+        assert!(r.frame.color.iter().all(|c| *c == [0.0; 3]));
+        assert!(r
+            .frame
+            .depth
+            .as_ref()
+            .unwrap()
+            .iter()
+            .all(|d| *d == f32::INFINITY));
+        // Cancelled by the progress of the third tile (one worker: tiles in order): the
+        // finished tiles are the full render's, the others untouched.
+        let stop = AtomicBool::new(false);
+        let done = AtomicU64::new(0);
+        let progress = |n| {
+            if done.fetch_add(n, Ordering::Relaxed) + n >= 3 * 256 {
+                stop.store(true, Ordering::Relaxed);
+            }
+        };
+        let control = RenderControl {
+            window: None,
+            cancel: &stop,
+            progress: &progress,
+        };
+        let r = render_region(&scene, &cam, &s, &control).unwrap();
+        assert!(r.tiles_done >= 3 && r.tiles_done < 16, "{}", r.tiles_done);
+        let mut finished = 0;
+        for t in tiles(64, 64) {
+            let w = Window {
+                x0: t.x0,
+                y0: t.y0,
+                x1: t.x0 + t.w,
+                y1: t.y0 + t.h,
+            };
+            let got = cut(&r.frame.color, 64, &w);
+            if got == cut(&full.color, 64, &w) && got.iter().any(|c| *c != [0.0; 3]) {
+                finished += 1;
+            } else {
+                assert!(
+                    got.iter().all(|c| *c == [0.0; 3]),
+                    "tile {w:?} half written"
+                );
+            }
+        }
+        // Corner tiles of the full render may be background (0) too, so at least as many.
+        assert!(finished <= r.tiles_done, "{finished} > {}", r.tiles_done);
     }
 }

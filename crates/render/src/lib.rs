@@ -25,7 +25,7 @@ pub use film::{
     quantize, srgb_encode, Aovs, ColorMode, Frame, RenderError, RenderSettings, RenderStats,
     MAX_PIXELS,
 };
-pub use integrator::{render, MAX_LAYERS};
+pub use integrator::{render, render_region, RegionFrame, RenderControl, Window, MAX_LAYERS};
 pub use overlay::{gl_width, MAX_WIDTH};
 pub use ray::{Hit, Interaction, Ray};
 pub use raytrace::{
