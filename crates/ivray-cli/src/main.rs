@@ -16,6 +16,8 @@ macro_rules! subcommands {
     ($($(#[$doc:meta])* $variant:ident => $module:ident),* $(,)?) => {
         $(mod $module;)*
 
+        // One value a run: the size of its largest variant costs nothing worth boxing for.
+        #[allow(clippy::large_enum_variant)]
         #[derive(clap::Subcommand, Debug)]
         enum Command {
             $($(#[$doc])* $variant($module::Args),)*
@@ -39,6 +41,8 @@ subcommands! {
     Cat => cat,
     /// Describe a scene: header, encoding, node counts by class, DEF/USE, shapes, includes.
     Info => info,
+    /// Put the shards of `render --tile/--crop` back into one image (any output format).
+    Merge => merge,
 }
 
 /// Ray caster for Open Inventor (.iv) scene files.
