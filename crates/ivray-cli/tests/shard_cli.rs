@@ -626,7 +626,7 @@ fn sigint_writes_the_finished_tiles_as_a_partial_file_and_fails() {
     assert_eq!(end["event"], "end");
     assert_eq!(end["status"], "interrupted");
     let done = end["tiles_done"].as_u64().expect("tiles_done");
-    assert!(done >= 1 && done < 1024, "{end}");
+    assert!((1..1024).contains(&done), "{end}");
     // The depth AOV says, inside the file, that it is partial.
     let z = read(d.join("z.partial.exr"));
     let z_text = String::from_utf8_lossy(&z[..z.len().min(4096)]).into_owned();
