@@ -334,7 +334,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         // A shard records its window, which only EXR can; a frame needs its number in the name.
         let all = std::iter::once(out).chain(args.aovs.iter().map(|(_, p)| p));
         for path in all {
-            if window.is_some() && output::ImageFormat::from_path(path).ok() != Some(output::ImageFormat::Exr) {
+            let exr = output::ImageFormat::from_path(path).ok() == Some(output::ImageFormat::Exr);
+            if window.is_some() && !exr {
                 return Err(Failure(
                     output::OutputError::WindowNeedsExr { path: path.clone() }.to_string(),
                 ));
@@ -465,10 +466,9 @@ fn shard_window(args: &Args) -> Result<Option<Window>, Failure> {
     if let Some((i, n)) = args.tile {
         let w = Window::shard(i, n, width, height).ok_or_else(|| {
             Failure(format!(
-                "--tile {i}/{n}: shards are whole rows of 16-pixel tiles, and a {height}-pixel-tall \
-                 image has {} of them, so N can be at most {}",
-                Window::tile_rows(height),
-                Window::tile_rows(height)
+                "--tile {i}/{n}: shards are whole rows of 16-pixel tiles, and a \
+                 {height}-pixel-tall image has {rows} of them, so N can be at most {rows}",
+                rows = Window::tile_rows(height)
             ))
         })?;
         return Ok(Some(w));
@@ -476,7 +476,8 @@ fn shard_window(args: &Args) -> Result<Option<Window>, Failure> {
     if let Some(w) = args.crop {
         if !w.fits(width, height) {
             return Err(Failure(format!(
-                "--crop {},{},{},{} reaches past the {width}×{height} image (X1 ≤ {width}, Y1 ≤ {height})",
+                "--crop {},{},{},{} reaches past the {width}×{height} image \
+                 (X1 ≤ {width}, Y1 ≤ {height})",
                 w.x0, w.y0, w.x1, w.y1
             )));
         }
@@ -508,7 +509,9 @@ fn frame_path(pattern: &Path, frame: u32, flag: &str) -> Result<PathBuf, Failure
                     )));
                 }
                 if width > 9 {
-                    return Err(Failure(format!("{flag} `{text}`: a frame number is at most 9 digits wide")));
+                    return Err(Failure(format!(
+                        "{flag} `{text}`: a frame number is at most 9 digits wide"
+                    )));
                 }
                 found = Some((i, j + 1, width));
                 i = j;
@@ -647,7 +650,10 @@ impl Job<'_> {
                 Some((i, n)) => {
                     let over = CameraOverride {
                         // f64: 360·i/N exactly rounded once, the same in every process.
-                        azimuth: Some(args.azimuth.unwrap_or(0.0) + (360.0 * f64::from(i) / f64::from(n)) as f32),
+                        azimuth: Some(
+                            args.azimuth.unwrap_or(0.0)
+                                + (360.0 * f64::from(i) / f64::from(n)) as f32,
+                        ),
                         elevation: args.elevation,
                         eye: None,
                         look_at: None,
@@ -676,12 +682,17 @@ impl Job<'_> {
                     "output": out.to_string_lossy(),
                 }));
             }
-            let bar = if args.quiet || args.progress != ProgressArg::Bar || !std::io::stderr().is_terminal() {
+            let show_bar = !args.quiet
+                && args.progress == ProgressArg::Bar
+                && std::io::stderr().is_terminal();
+            let bar = if !show_bar {
                 ProgressBar::hidden()
             } else {
                 let bar = ProgressBar::new(pixels);
                 bar.set_style(
-                    ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {percent}% eta {eta} {msg}")
+                    ProgressStyle::with_template(
+                        "{spinner} [{elapsed_precise}] {wide_bar} {percent}% eta {eta} {msg}",
+                    )
                         .unwrap_or_else(|_| ProgressStyle::default_bar()),
                 );
                 if let Some((i, n)) = frame {
@@ -733,7 +744,8 @@ impl Job<'_> {
                 .map_err(|e| Failure(e.to_string()))?;
             for (aov, path) in &aovs {
                 let path = final_path(path);
-                output::save_aov_at(frame_img, *aov, &placement, &path).map_err(|e| Failure(e.to_string()))?;
+                output::save_aov_at(frame_img, *aov, &placement, &path)
+                    .map_err(|e| Failure(e.to_string()))?;
                 written.push(path);
             }
             let write_time = t_write.elapsed();

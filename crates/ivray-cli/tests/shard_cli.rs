@@ -540,7 +540,7 @@ fn progress_json_lines_parse_and_add_up() {
 /// signal took to stop it.
 fn interrupt(
     dir: &Path,
-    signal: &str,
+    signal: libc::c_int,
     extra: &[&str],
 ) -> (std::process::ExitStatus, String, Duration) {
     let scene = example("lecture.iv");
@@ -576,11 +576,11 @@ fn interrupt(
         }
     }
     let sent = Instant::now();
-    let kill = Command::new("kill")
-        .args([&format!("-{signal}"), &child.id().to_string()])
-        .status()
-        .expect("run kill");
-    assert!(kill.success(), "kill -{signal} failed");
+    let pid = libc::pid_t::try_from(child.id()).expect("a pid fits pid_t");
+    // SAFETY: kill(2) only sends a signal; `pid` is our own child, still running (not
+    // waited for, so its id cannot have been reused).
+    let sent_ok = unsafe { libc::kill(pid, signal) } == 0;
+    assert!(sent_ok, "kill({pid}, {signal}) failed");
     let mut rest = String::new();
     std::io::Read::read_to_string(&mut reader, &mut rest).expect("read stderr");
     text.push_str(&rest);
@@ -592,7 +592,8 @@ fn interrupt(
 fn sigint_writes_the_finished_tiles_as_a_partial_file_and_fails() {
     let dir = Scratch::new("shard", "sigint");
     let d = &dir.0;
-    let (status, text, took) = interrupt(d, "INT", &["-o", "out.pfm", "--aov", "depth=z.exr"]);
+    let (status, text, took) =
+        interrupt(d, libc::SIGINT, &["-o", "out.pfm", "--aov", "depth=z.exr"]);
     assert_eq!(status.code(), Some(1), "{text}");
     assert!(took < Duration::from_secs(30), "took {took:?} to stop");
     assert!(
@@ -640,7 +641,7 @@ fn sigint_writes_the_finished_tiles_as_a_partial_file_and_fails() {
 fn sigterm_of_a_shard_writes_a_partial_shard_that_merge_refuses() {
     let dir = Scratch::new("shard", "sigterm");
     let d = &dir.0;
-    let (status, text, _) = interrupt(d, "TERM", &["--tile", "0/2", "-o", "s0.exr"]);
+    let (status, text, _) = interrupt(d, libc::SIGTERM, &["--tile", "0/2", "-o", "s0.exr"]);
     assert_eq!(status.code(), Some(1), "{text}");
     assert!(text.contains("interrupted"), "{text}");
     assert_eq!(dir.entries(), ["s0.partial.exr"]);

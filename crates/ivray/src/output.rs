@@ -1006,7 +1006,8 @@ fn parse_shard(bytes: &[u8]) -> Result<Shard, String> {
     let (full_width, full_height) = (display.x1, display.y1);
     if !window.fits(full_width, full_height) {
         return Err(format!(
-            "its dataWindow {},{},{},{} is not inside its {full_width}×{full_height} displayWindow",
+            "its dataWindow {},{},{},{} is not inside its {full_width}×{full_height} \
+             displayWindow",
             window.x0, window.y0, window.x1, window.y1
         ));
     }
