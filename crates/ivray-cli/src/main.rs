@@ -16,6 +16,8 @@ macro_rules! subcommands {
     ($($(#[$doc:meta])* $variant:ident => $module:ident),* $(,)?) => {
         $(mod $module;)*
 
+        // One value a run: the size of its largest variant costs nothing worth boxing for.
+        #[allow(clippy::large_enum_variant)]
         #[derive(clap::Subcommand, Debug)]
         enum Command {
             $($(#[$doc])* $variant($module::Args),)*
@@ -41,6 +43,8 @@ subcommands! {
     Info => info,
     /// Look around a scene in the browser: a local page that renders the view the mouse moves.
     View => view,
+    /// Put the shards of `render --tile/--crop` back into one image (any output format).
+    Merge => merge,
 }
 
 /// Ray caster for Open Inventor (.iv) scene files.
