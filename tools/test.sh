@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole test suite with what it needs: installs SGI's sample models and tools
 # (inventor-data, inventor-clients) when they are missing, then runs `cargo test --workspace`
-# (extra arguments are passed on). README's test command; .ci/run calls it.
+# (extra arguments are passed on) and the Python module's tests (tools/test-python.sh).
+# README's test command; .ci/run calls it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -15,4 +16,5 @@ if [ ! -d /usr/share/inventor/data/models ] || ! command -v ivcat >/dev/null 2>&
     $sudo apt-get install -y inventor-data inventor-clients
 fi
 
-exec cargo test --workspace "$@"
+cargo test --workspace "$@"
+exec tools/test-python.sh
