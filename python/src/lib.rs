@@ -657,6 +657,92 @@ fn frame_to_python<'py>(
     Ok(PyTuple::new(py, [color, dict.into_any()])?.into_any())
 }
 
+/// A render's options, checked: the settings, the AOVs asked for and the camera.
+struct RenderRequest {
+    settings: RenderSettings,
+    aovs: Vec<Aov>,
+    camera: CameraOverride,
+}
+
+/// Checks the render options (each `None` is the CLI's default).
+#[allow(clippy::too_many_arguments)]
+fn render_request<'py>(
+    py: Python<'py>,
+    size: Option<&Bound<'py, PyAny>>,
+    spp: Option<&Bound<'py, PyAny>>,
+    shading: Option<&Bound<'py, PyAny>>,
+    camera: Option<&Bound<'py, PyAny>>,
+    aovs: Option<&Bound<'py, PyAny>>,
+    sampler: Option<&Bound<'py, PyAny>>,
+    seed: Option<&Bound<'py, PyAny>>,
+    threads: Option<&Bound<'py, PyAny>>,
+    color: Option<&Bound<'py, PyAny>>,
+    background: Option<&Bound<'py, PyAny>>,
+    max_depth: Option<&Bound<'py, PyAny>>,
+    min_weight: Option<&Bound<'py, PyAny>>,
+) -> PyResult<RenderRequest> {
+    let aovs = aovs_arg(aovs)?;
+    let or = |v: Option<&Bound<'py, PyAny>>, default: Bound<'py, PyAny>| {
+        v.filter(|v| !v.is_none()).cloned().unwrap_or(default)
+    };
+    let size = or(size, PyTuple::new(py, [512, 512])?.into_any());
+    let spp = or(spp, 1i32.into_pyobject(py)?.into_any());
+    let shading = or(shading, PyString::new(py, "phong").into_any());
+    let sampler = or(sampler, PyString::new(py, "regular").into_any());
+    let seed = or(seed, 0i32.into_pyobject(py)?.into_any());
+    let color = or(color, PyString::new(py, "display").into_any());
+    let background = or(background, PyTuple::new(py, [0.0, 0.0, 0.0])?.into_any());
+    let max_depth = or(
+        max_depth,
+        RenderSettings::DEFAULT_MAX_DEPTH
+            .into_pyobject(py)?
+            .into_any(),
+    );
+    let min_weight = or(
+        min_weight,
+        PyFloat::new(py, f64::from(RenderSettings::DEFAULT_MIN_WEIGHT)).into_any(),
+    );
+    let settings = settings_arg(
+        &size,
+        &spp,
+        &shading,
+        &aovs,
+        &sampler,
+        &seed,
+        threads,
+        &color,
+        &background,
+        &max_depth,
+        &min_weight,
+    )?;
+    let over = camera_arg(camera)?;
+    Ok(RenderRequest {
+        settings,
+        aovs,
+        camera: over,
+    })
+}
+
+impl Scene {
+    /// Renders one checked request (the GIL released meanwhile).
+    fn render_view<'py>(
+        &self,
+        py: Python<'py>,
+        request: &RenderRequest,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let settings = &request.settings;
+        let aspect = settings.width as f32 / settings.height as f32;
+        let camera = self
+            .prepared
+            .camera_for(&request.camera, aspect)
+            .map_err(|e| facade_error(py, &e))?;
+        let frame = py
+            .detach(|| core::render(&self.prepared.scene, &camera, settings, &|_| {}))
+            .map_err(|e| render_error(&e))?;
+        frame_to_python(py, &frame, &request.aovs)
+    }
+}
+
 /// A scene read, lowered and built once, ready to render many views.
 ///
 /// Make one with ``Scene.load(path)`` (or ``Scene.load(text)``); ``scene.render(...)`` then
@@ -786,50 +872,11 @@ impl Scene {
         max_depth: Option<&Bound<'py, PyAny>>,
         min_weight: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let aovs = aovs_arg(aovs)?;
-        let or = |v: Option<&Bound<'py, PyAny>>, default: Bound<'py, PyAny>| {
-            v.filter(|v| !v.is_none()).cloned().unwrap_or(default)
-        };
-        let size = or(size, PyTuple::new(py, [512, 512])?.into_any());
-        let spp = or(spp, 1i32.into_pyobject(py)?.into_any());
-        let shading = or(shading, PyString::new(py, "phong").into_any());
-        let sampler = or(sampler, PyString::new(py, "regular").into_any());
-        let seed = or(seed, 0i32.into_pyobject(py)?.into_any());
-        let color = or(color, PyString::new(py, "display").into_any());
-        let background = or(background, PyTuple::new(py, [0.0, 0.0, 0.0])?.into_any());
-        let max_depth = or(
-            max_depth,
-            RenderSettings::DEFAULT_MAX_DEPTH
-                .into_pyobject(py)?
-                .into_any(),
-        );
-        let min_weight = or(
-            min_weight,
-            PyFloat::new(py, f64::from(RenderSettings::DEFAULT_MIN_WEIGHT)).into_any(),
-        );
-        let settings = settings_arg(
-            &size,
-            &spp,
-            &shading,
-            &aovs,
-            &sampler,
-            &seed,
-            threads,
-            &color,
-            &background,
-            &max_depth,
-            &min_weight,
+        let request = render_request(
+            py, size, spp, shading, camera, aovs, sampler, seed, threads, color, background,
+            max_depth, min_weight,
         )?;
-        let over = camera_arg(camera)?;
-        let aspect = settings.width as f32 / settings.height as f32;
-        let camera = self
-            .prepared
-            .camera_for(&over, aspect)
-            .map_err(|e| facade_error(py, &e))?;
-        let frame = py
-            .detach(|| core::render(&self.prepared.scene, &camera, &settings, &|_| {}))
-            .map_err(|e| render_error(&e))?;
-        frame_to_python(py, &frame, &aovs)
+        self.render_view(py, &request)
     }
 
     /// The node an ``id`` AOV value names: ``Sphere "ball"`` (a shape's DEF name), ``Cube in
@@ -935,8 +982,10 @@ fn render<'py>(
     search_paths: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyAny>> {
     // Check the render options before the scene is read, so a typo costs no load.
-    let _ = aovs_arg(aovs)?;
-    let _ = camera_arg(camera)?;
+    let request = render_request(
+        py, size, spp, shading, camera, aovs, sampler, seed, threads, color, background, max_depth,
+        min_weight,
+    )?;
     let loaded = Scene::load(
         py,
         scene,
@@ -948,10 +997,7 @@ fn render<'py>(
         allow_outside_includes,
         search_paths,
     )?;
-    loaded.render(
-        py, size, spp, shading, camera, aovs, sampler, seed, threads, color, background, max_depth,
-        min_weight,
-    )
+    loaded.render_view(py, &request)
 }
 
 /// One node of a document read by ``ivray.read``: its class, DEF name, the fields written in

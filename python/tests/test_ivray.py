@@ -402,6 +402,17 @@ def test_bad_arguments_raise_type_or_value_errors_naming_them(kwargs, error, wor
         ivray.render(LECTURE, **kwargs)
 
 
+def test_render_options_are_checked_before_the_scene_is_read(tmp_path):
+    # A typo in an option is reported before the load (a missing file would say otherwise).
+    missing = tmp_path / "missing.iv"
+    with pytest.raises(ValueError, match="width"):
+        ivray.render(missing, size=(0, 4))
+    with pytest.raises(ValueError, match="shading"):
+        ivray.render(missing, shading="phongg")
+    with pytest.raises(FileNotFoundError):
+        ivray.render(missing, size=(4, 4))
+
+
 def test_bad_scene_arguments():
     for bad in (42, None, 3.5, ["examples/lecture.iv"]):
         with pytest.raises(TypeError, match="scene"):
