@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # The whole test suite with what it needs: installs SGI's sample models and tools
 # (inventor-data, inventor-clients) when they are missing, then runs `cargo test --workspace`
-# (extra arguments are passed on). README's test command; .ci/run calls it.
+# (extra arguments are passed on), the browser test of `ivray view` and the Python module's
+# tests (tools/test-python.sh).
+# README's test command; .ci/run calls it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -18,3 +20,4 @@ fi
 cargo test --workspace "$@"
 # The browser test of `ivray view` (installs chromium when missing), on the binary just built.
 crates/ivray-cli/src/view/test/run.sh
+exec tools/test-python.sh
