@@ -20,13 +20,14 @@ use crate::render::{ColorArg, ShortPolygonsArg};
 use glam::Vec3;
 use ivray::output::{self, ImageFormat};
 use ivray::render::{
-    Camera, ColorMode, Projection, RenderSettings, SamplerKind,
+    render_region, Camera, ColorMode, Projection, RenderControl, RenderSettings, SamplerKind,
 };
 use ivray::{CameraOverride, PrepareOptions, Prepared, ShortPolygons};
 use query::{RenderQuery, ViewCamera};
 use std::io::Write as _;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 use tiny_http::{Header, Method, Request, Response, Server};
@@ -252,16 +253,22 @@ fn open_browser(url: &str) {
     }
 }
 
-/// The render request waiting for the worker, if any.
+/// The render request waiting for the worker, if any, and the flag that stops the render
+/// the worker is busy with when a newer request arrives.
 struct Mailbox {
     slot: Mutex<Option<(Request, RenderQuery)>>,
     ready: Condvar,
+    /// Set (under `slot`'s lock) by every new render request; cleared (under the same lock)
+    /// when the worker takes a request. A render sees it between tiles and stops, so a drag
+    /// never waits for the refinement step of a camera that has moved on.
+    cancel: AtomicBool,
 }
 
 fn serve(server: &Server, addr: SocketAddr, viewer: Arc<Viewer>) -> Result<(), Failure> {
     let mailbox = Arc::new(Mailbox {
         slot: Mutex::new(None),
         ready: Condvar::new(),
+        cancel: AtomicBool::new(false),
     });
     {
         let mailbox = Arc::clone(&mailbox);
@@ -308,6 +315,7 @@ fn handle(request: Request, addr: SocketAddr, viewer: &Viewer, mailbox: &Mailbox
                 let superseded = {
                     let mut slot = mailbox.slot.lock().unwrap_or_else(|p| p.into_inner());
                     let old = slot.replace((request, q));
+                    mailbox.cancel.store(true, Ordering::SeqCst);
                     mailbox.ready.notify_one();
                     old
                 };
@@ -358,6 +366,7 @@ fn render_worker(viewer: &Viewer, mailbox: &Mailbox) {
             let mut slot = mailbox.slot.lock().unwrap_or_else(|p| p.into_inner());
             loop {
                 if let Some(job) = slot.take() {
+                    mailbox.cancel.store(false, Ordering::SeqCst);
                     break job;
                 }
                 slot = mailbox.ready.wait(slot).unwrap_or_else(|p| p.into_inner());
@@ -366,10 +375,11 @@ fn render_worker(viewer: &Viewer, mailbox: &Mailbox) {
         // A render never panics on checked input; should one all the same, the request gets
         // a 500 and the viewer keeps serving.
         let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            render_png(viewer, &q)
+            render_png(viewer, &q, &mailbox.cancel)
         }));
         let response = match result {
-            Ok(Ok((png, spp, ms))) => {
+            Ok(Ok(None)) => text(409, "superseded by a newer render request\n"),
+            Ok(Ok(Some((png, spp, ms)))) => {
                 let r = Response::from_data(png).with_status_code(200);
                 let r = with_header(r, "Content-Type", "image/png");
                 let r = with_header(r, "Cache-Control", "no-store");
@@ -403,9 +413,16 @@ fn camera_for(viewer: &Viewer, cam: &ViewCamera, aspect: f32) -> Result<Camera, 
         .map_err(|e| e.to_string())
 }
 
-/// Renders one request to PNG bytes; also the spp used (the regular sampler rounds up to a
-/// square) and the render time in milliseconds.
-fn render_png(viewer: &Viewer, q: &RenderQuery) -> Result<(Vec<u8>, u32, f64), String> {
+/// A rendered request: PNG bytes, the spp used (the regular sampler rounds up to a square) and
+/// the render time in milliseconds.
+type Rendered = (Vec<u8>, u32, f64);
+
+/// Renders one request to PNG bytes, or `None` when `cancel` stopped it (a newer request came).
+fn render_png(
+    viewer: &Viewer,
+    q: &RenderQuery,
+    cancel: &AtomicBool,
+) -> Result<Option<Rendered>, String> {
     let camera = camera_for(viewer, &q.camera, q.width as f32 / q.height as f32)?;
     let settings = RenderSettings {
         width: q.width,
@@ -422,13 +439,22 @@ fn render_png(viewer: &Viewer, q: &RenderQuery) -> Result<(Vec<u8>, u32, f64), S
         ..RenderSettings::default()
     };
     let start = Instant::now();
-    let frame = ivray::render::render(&viewer.prepared.scene, &camera, &settings, &|_| {})
+    let control = RenderControl {
+        window: None,
+        cancel,
+        progress: &|_| {},
+    };
+    let region = render_region(&viewer.prepared.scene, &camera, &settings, &control)
         .map_err(|e| e.to_string())?;
+    if !region.is_complete() {
+        return Ok(None);
+    }
+    let frame = region.frame;
     let ms = start.elapsed().as_secs_f64() * 1e3;
     let mut png = Vec::new();
     output::write_color(&frame, ImageFormat::Png, &mut png)
         .map_err(|e| format!("cannot encode the PNG: {e}"))?;
-    Ok((png, frame.stats.spp, ms))
+    Ok(Some((png, frame.stats.spp, ms)))
 }
 
 /// `/scene`: what the page needs before its first render, for its aspect ratio.

@@ -353,7 +353,7 @@ fn another_site_naming_its_own_host_is_refused() {
 }
 
 #[test]
-fn a_render_request_waiting_behind_a_newer_one_is_superseded() {
+fn a_newer_render_request_stops_the_running_one() {
     let v = Viewer::start(&[LECTURE, "--port", "0", "--threads", "1"]);
     let addr = v.addr;
     let get = move |path: String| {
@@ -361,20 +361,22 @@ fn a_render_request_waiting_behind_a_newer_one_is_superseded() {
             request_to(addr, &format!("GET {path} HTTP/1.1\r\nHost: {addr}\r\n"))
         })
     };
-    // A slow render holds the worker; of the two that arrive meanwhile only the newer runs.
+    // A slow render holds the worker; a request that arrives meanwhile stops it between
+    // tiles (409) and runs in its place.
     let slow = get("/render?width=400&height=400&spp=64&shading=raytrace".into());
     std::thread::sleep(Duration::from_millis(500));
-    let older = get("/render?width=8&height=8&spp=1".into());
-    std::thread::sleep(Duration::from_millis(300));
+    let sent = std::time::Instant::now();
     let newer = get("/render?width=9&height=9&spp=1".into());
-    let (slow, older, newer) = (
-        slow.join().expect("slow request"),
-        older.join().expect("older request"),
-        newer.join().expect("newer request"),
+    let slow = slow.join().expect("slow request");
+    let stopped_after = sent.elapsed();
+    let newer = newer.join().expect("newer request");
+    // 400² at 64 spp under raytrace on one thread takes many seconds: it was still running.
+    assert_eq!(slow.status, 409, "{}", slow.text());
+    assert!(slow.text().contains("superseded"));
+    assert!(
+        stopped_after < Duration::from_secs(3),
+        "the superseded render took {stopped_after:?} to stop"
     );
-    assert_eq!(slow.status, 200, "{}", slow.text());
-    assert_eq!(older.status, 409, "{}", older.text());
-    assert!(older.text().contains("superseded"));
     assert_eq!(newer.status, 200, "{}", newer.text());
     assert_eq!(png_size(&newer.body), (9, 9));
     // The page is served while a render runs: the worker is not the thread that answers.
