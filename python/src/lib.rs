@@ -14,7 +14,8 @@ use ivray::inventor::{
 };
 use ivray::output::Aov;
 use ivray::render::{
-    self as core, Aovs, ColorMode, Frame, RenderError, RenderSettings, SamplerKind, Shading,
+    self as core, Aovs, Camera, ColorMode, Frame, RenderControl, RenderError, RenderSettings,
+    SamplerKind, Shading,
 };
 use ivray::{CameraOverride, PrepareOptions, Prepared, ShortPolygons};
 use pyo3::create_exception;
@@ -24,6 +25,9 @@ use pyo3::exceptions::{
 use pyo3::prelude::*;
 use pyo3::types::{PyByteArray, PyBytes, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
 
 create_exception!(
     ivray,
@@ -736,11 +740,62 @@ impl Scene {
             .prepared
             .camera_for(&request.camera, aspect)
             .map_err(|e| facade_error(py, &e))?;
-        let frame = py
-            .detach(|| core::render(&self.prepared.scene, &camera, settings, &|_| {}))
-            .map_err(|e| render_error(&e))?;
+        let frame = render_interruptibly(py, &self.prepared.scene, &camera, settings)?;
         frame_to_python(py, &frame, &request.aovs)
     }
+}
+
+/// How often a render without the GIL looks whether Python has a signal to handle.
+const SIGNAL_POLL: Duration = Duration::from_millis(50);
+
+/// Renders on a worker thread with the GIL released, looking every [`SIGNAL_POLL`] whether
+/// Python has a signal pending (Ctrl-C): its handler runs, and when it raises (KeyboardInterrupt)
+/// the render is cancelled between tiles and the exception propagates. Without this a long
+/// render could only be stopped by killing the interpreter.
+fn render_interruptibly(
+    py: Python<'_>,
+    scene: &core::Scene,
+    camera: &Camera,
+    settings: &RenderSettings,
+) -> PyResult<Frame> {
+    let cancel = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        let (done, mut result) = mpsc::channel();
+        let cancel = &cancel;
+        s.spawn(move || {
+            let control = RenderControl {
+                window: None,
+                cancel,
+                progress: &|_| {},
+            };
+            // A send fails only when the receiver is gone, which it is not before the join.
+            let _ = done.send(core::render_region(scene, camera, settings, &control));
+        });
+        loop {
+            // The receiver is Send, not Sync: it goes into the GIL-free wait and comes back.
+            let (back, answer) = py.detach(move || {
+                let answer = result.recv_timeout(SIGNAL_POLL);
+                (result, answer)
+            });
+            result = back;
+            match answer {
+                Ok(region) => {
+                    let region = region.map_err(|e| render_error(&e))?;
+                    return Ok(region.frame);
+                }
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    if let Err(e) = py.check_signals() {
+                        cancel.store(true, Ordering::SeqCst);
+                        // The scope joins the worker, which stops at its next tile.
+                        return Err(e);
+                    }
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err(PyRuntimeError::new_err("the render failed unexpectedly"));
+                }
+            }
+        }
+    })
 }
 
 /// A scene read, lowered and built once, ready to render many views.

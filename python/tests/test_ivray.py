@@ -7,6 +7,7 @@ runs `cargo test` first, which builds it). Tests that use SGI's sample models ne
 
 import os
 import pathlib
+import signal
 import subprocess
 import threading
 import time
@@ -197,6 +198,25 @@ def test_rendering_releases_the_gil():
     # With the GIL held for the whole render this loop would run about once.
     assert elapsed > 0.05, "the render was too quick to tell"
     assert ticks > 10, f"the main thread ran {ticks} times in {elapsed:.2f} s of rendering"
+
+
+def test_ctrl_c_stops_a_render():
+    scene = ivray.Scene.load(RAYTRACE)
+    # SIGINT to this process while the render runs, as Ctrl-C in a terminal or a notebook's
+    # interrupt sends it: the render stops at its next tile and KeyboardInterrupt propagates.
+    timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+    start = time.perf_counter()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            # Minutes of work on one thread when not stopped.
+            scene.render(size=(1024, 1024), spp=256, shading="raytrace", threads=1)
+    finally:
+        timer.cancel()
+    elapsed = time.perf_counter() - start
+    assert elapsed < 10, f"the render took {elapsed:.1f} s to stop"
+    # The scene is still usable afterwards.
+    assert scene.render(size=(8, 6)).shape == (6, 8, 3)
 
 
 def test_text_bytes_and_pathlike_inputs_give_the_same_image(tmp_path):
