@@ -472,31 +472,45 @@ fn mesh_world_box(bvh: &Bvh8, m: &Affine3A) -> Aabb {
 /// Builds a mesh's BVH, dropping triangles with an index out of range, a non-finite vertex,
 /// or zero area (their cross product is exactly zero: they can never be hit).
 fn build_mesh(mesh: &Mesh) -> MeshAccel {
-    let mut tris = Vec::with_capacity(mesh.triangles.len());
-    for (i, idx) in mesh.triangles.iter().enumerate() {
-        let [Some(a), Some(b), Some(c)] = idx.map(|k| mesh.positions.get(k as usize).copied())
-        else {
-            continue;
-        };
-        if !(a.is_finite() && b.is_finite() && c.is_finite()) {
-            continue;
-        }
-        let n = (b - a).cross(c - a);
-        if n == Vec3::ZERO || !n.is_finite() {
-            continue;
-        }
-        tris.push(([a, b, c], i as u32));
-    }
+    // In parallel, order kept: one thread's pass over a million triangles was a few percent
+    // of the build.
+    let tris: Vec<([Vec3; 3], u32)> = mesh
+        .triangles
+        .par_iter()
+        .enumerate()
+        .with_min_len(1 << 14)
+        .filter_map(|(i, idx)| {
+            let [Some(a), Some(b), Some(c)] = idx.map(|k| mesh.positions.get(k as usize).copied())
+            else {
+                return None;
+            };
+            if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+                return None;
+            }
+            let n = (b - a).cross(c - a);
+            if n == Vec3::ZERO || !n.is_finite() {
+                return None;
+            }
+            Some(([a, b, c], i as u32))
+        })
+        .collect();
     let dropped = mesh.triangles.len() - tris.len();
-    let boxes: Vec<Aabb> = tris.iter().map(|t| Aabb::from_points(t.0)).collect();
-    let bin = Bvh::build(&boxes, BuildParams::TRIANGLES);
-    let ordered: Vec<_> = bin.order.iter().map(|&i| tris[i as usize]).collect();
+    let bin = Bvh::build_with(
+        tris.len(),
+        |i| Aabb::from_points(tris[i].0),
+        BuildParams::TRIANGLES,
+    );
     let mut packets = Vec::with_capacity(tris.len() / 3 + 1);
-    // Each leaf (≤ max_leaf = 8 triangles) becomes packets of four, the last one padded.
+    // Each leaf (≤ max_leaf = 8 triangles) becomes packets of four, the last one padded,
+    // gathered through the build's order (no reordered copy of the triangles).
     let bvh = Bvh8::from_binary(&bin, |first, count| {
         let start = packets.len();
-        for chunk in ordered[first..first + count].chunks(4) {
-            packets.push(Tri4::new(chunk));
+        for chunk in bin.order[first..first + count].chunks(4) {
+            let mut four = [([Vec3::ZERO; 3], 0u32); 4];
+            for (slot, &i) in four.iter_mut().zip(chunk) {
+                *slot = tris[i as usize];
+            }
+            packets.push(Tri4::new(&four[..chunk.len()]));
         }
         (start, packets.len() - start)
     });

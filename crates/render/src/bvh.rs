@@ -6,6 +6,7 @@
 use std::mem::MaybeUninit;
 
 use glam::{Affine3A, Vec3, Vec3A};
+use rayon::prelude::*;
 
 /// An axis-aligned box. The empty box has `min = +∞`, `max = −∞`, so that unions with it are
 /// identities.
@@ -170,12 +171,17 @@ impl BuildParams {
 }
 
 /// A flattened binary BVH over `order.len()` primitives. `order[i]` is the caller's index of
-/// the i-th primitive in leaf order; callers store their primitives in that order.
+/// the i-th primitive in leaf order; callers store their primitives in that order. The root
+/// is node 0; only nodes reachable from it are meaningful (the builder reserves the most
+/// slots a subtree could need, and leaves of several primitives leave some unused).
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Bvh {
     pub nodes: Vec<Node>,
     pub order: Vec<u32>,
+    /// Nodes on the longest root-to-leaf path (1 for a lone leaf).
     pub depth: u32,
+    /// Nodes reachable from the root.
+    pub live: usize,
 }
 
 /// A traversal stack of `(node, entry distance)` pairs that is not cleared when created
@@ -222,6 +228,12 @@ const SAH_DEPTH: u32 = 64;
 pub(crate) const STACK: usize = SAH_DEPTH as usize + 40;
 /// Subtrees with more primitives than this are built on two rayon tasks.
 const PARALLEL_MIN: usize = 4096;
+/// Nodes with more primitives than this are binned (and their primitive references made and
+/// bounded) in parallel chunks of `CHUNK`: near the root there are fewer subtrees than
+/// cores, and the root alone is a whole pass over the primitives.
+const PARALLEL_BIN_MIN: usize = 1 << 16;
+/// Chunk of a parallel pass over primitive references (512 KiB of references).
+const CHUNK: usize = 1 << 14;
 
 /// Box with SIMD-friendly corners, for the builder's inner loops.
 #[derive(Clone, Copy, Debug)]
@@ -258,85 +270,134 @@ impl B3 {
     }
 }
 
-struct Ctx<'a> {
-    boxes: &'a [B3],
-    centroids: &'a [Vec3A],
-    params: BuildParams,
+/// A primitive reference as the builder sorts it: the box and the caller's index in 32
+/// bytes. The references themselves are partitioned in place at every node, so binning and
+/// partitioning stream one contiguous slice; the previous builder gathered boxes and
+/// centroids through an index list, and those cache misses over the whole array at every
+/// level were most of the build's time (BENCHMARKS.md, "Peers: Embree").
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct PrimRef {
+    lo: [f32; 3],
+    id: u32,
+    hi: [f32; 3],
+    _pad: u32,
 }
 
-/// A node of the build, before flattening. A subtree over m primitives owns the 2m − 1
-/// slots after its root: the left subtree starts at `slot + 1`, the right one at
-/// `slot + 2·m_left` (`right`). That lets parallel tasks write disjoint slices of one array.
+impl PrimRef {
+    #[inline(always)]
+    fn new(b: &Aabb, id: u32) -> PrimRef {
+        PrimRef {
+            lo: b.min.to_array(),
+            id,
+            hi: b.max.to_array(),
+            _pad: 0,
+        }
+    }
+    #[inline(always)]
+    fn b3(&self) -> B3 {
+        B3 {
+            min: Vec3A::from_array(self.lo),
+            max: Vec3A::from_array(self.hi),
+        }
+    }
+    /// Twice the centroid: the builder only compares and bins centroids, so the halving is
+    /// left out everywhere (bins are spans of doubled centroids).
+    #[inline(always)]
+    fn c2(&self) -> Vec3A {
+        Vec3A::from_array(self.lo) + Vec3A::from_array(self.hi)
+    }
+}
+
+/// Box and doubled-centroid box of some references.
 #[derive(Clone, Copy, Debug)]
-struct Temp {
+struct Bounds {
     b: B3,
-    /// Inner: slot of the right child. Leaf: first primitive.
-    index: u32,
-    /// 0 for inner nodes.
-    count: u32,
+    c: B3,
+}
+
+impl Bounds {
+    const EMPTY: Bounds = Bounds {
+        b: B3::EMPTY,
+        c: B3::EMPTY,
+    };
+    #[inline(always)]
+    fn add(&mut self, r: &PrimRef) {
+        let b = r.b3();
+        self.b = self.b.union(&b);
+        self.c.grow(b.min + b.max);
+    }
+    fn merge(self, o: Bounds) -> Bounds {
+        Bounds {
+            b: self.b.union(&o.b),
+            c: self.c.union(&o.c),
+        }
+    }
+    fn of(refs: &[PrimRef]) -> Bounds {
+        let mut s = Bounds::EMPTY;
+        for r in refs {
+            s.add(r);
+        }
+        s
+    }
+    /// [`Bounds::of`], in parallel chunks for large slices.
+    fn of_par(refs: &[PrimRef]) -> Bounds {
+        if refs.len() < PARALLEL_BIN_MIN {
+            return Bounds::of(refs);
+        }
+        refs.par_chunks(CHUNK)
+            .map(Bounds::of)
+            .reduce(|| Bounds::EMPTY, Bounds::merge)
+    }
 }
 
 impl Bvh {
     /// Builds a BVH over the boxes with binned SAH. Primitives with an empty or non-finite
     /// box must be dropped by the caller first (they would poison the bins).
     pub fn build(bounds: &[Aabb], params: BuildParams) -> Bvh {
-        if bounds.is_empty() {
-            return Bvh::default();
-        }
-        let n = bounds.len();
-        let boxes: Vec<B3> = bounds
-            .iter()
-            .map(|b| B3 {
-                min: b.min.into(),
-                max: b.max.into(),
-            })
-            .collect();
-        let centroids: Vec<Vec3A> = boxes.iter().map(|b| 0.5 * (b.min + b.max)).collect();
-        let mut order: Vec<u32> = (0..n as u32).collect();
-        let ctx = Ctx {
-            boxes: &boxes,
-            centroids: &centroids,
-            params,
-        };
-        let mut bb = B3::EMPTY;
-        let mut cb = B3::EMPTY;
-        for (b, c) in boxes.iter().zip(&centroids) {
-            bb = bb.union(b);
-            cb.grow(*c);
-        }
-        let mut temp = vec![
-            Temp {
-                b: B3::EMPTY,
-                index: 0,
-                count: 0
-            };
-            2 * n - 1
-        ];
-        build_node(&ctx, &mut order, &mut temp, 0, 0, bb, cb, 0);
-        let mut bvh = Bvh {
-            nodes: Vec::with_capacity(2 * n),
-            order,
-            depth: 0,
-        };
-        bvh.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
-        bvh.flatten(&temp, 0, 0, 1);
-        bvh
+        Bvh::build_with(bounds.len(), |i| bounds[i], params)
     }
 
-    /// Copies the build's tree into `nodes` depth first, children next to each other.
-    fn flatten(&mut self, temp: &[Temp], from: usize, slot: usize, depth: u32) {
-        self.depth = self.depth.max(depth);
-        let t = temp[from];
-        if t.count > 0 {
-            self.nodes[slot] = Node::from_box(&t.b.aabb(), t.index, t.count);
-            return;
+    /// [`Bvh::build`] over `n` primitives whose boxes `bound(i)` gives (called once per
+    /// primitive, from several threads), so that callers need not hold a box array.
+    pub fn build_with(
+        n: usize,
+        bound: impl Fn(usize) -> Aabb + Sync + Send,
+        params: BuildParams,
+    ) -> Bvh {
+        if n == 0 {
+            return Bvh::default();
         }
-        let c = self.nodes.len();
-        self.nodes[slot] = Node::from_box(&t.b.aabb(), c as u32, 0);
-        self.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
-        self.nodes.push(Node::from_box(&Aabb::EMPTY, 0, 0));
-        self.flatten(temp, from + 1, c, depth + 1);
-        self.flatten(temp, t.index as usize, c + 1, depth + 1);
+        let mut refs: Vec<PrimRef> = (0..n)
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map(|i| PrimRef::new(&bound(i), i as u32))
+            .collect();
+        let root = Bounds::of_par(&refs);
+        // A subtree over m primitives owns 2m − 2 slots for its descendants (the most a
+        // binary tree with m leaves has), so parallel tasks write disjoint slices; leaves of
+        // several primitives leave slots unused, never read.
+        let mut nodes = zeroed_nodes(2 * n - 1);
+        let (first, region) = nodes.split_at_mut(1);
+        let mut bins = Bins::new();
+        let (depth, live) = subtree(
+            &params,
+            &mut refs,
+            &mut first[0],
+            region,
+            1,
+            0,
+            root,
+            1,
+            &mut bins,
+        );
+        let order = refs.iter().map(|r| r.id).collect();
+        Bvh {
+            nodes,
+            order,
+            depth,
+            live: live + 1,
+        }
     }
 
     /// Root box (empty for an empty BVH).
@@ -348,97 +409,100 @@ impl Bvh {
     }
 }
 
-/// Builds the subtree over `idx` (primitives `offset..`) into `out[0..2·len − 1]`, which is
-/// the build array from slot `base` on; slot 0 of `out` is the subtree's root. `bb` and `cb` are the boxes of the primitives and of their centroids.
+/// `len` all-zero nodes. Zero bits are a valid `Node` (boxes at the origin, inner nodes
+/// pointing at 0), and the slots a tree leaves unused are never read; asking the allocator for
+/// zeroed memory spares a pass writing 64 bytes a primitive (fresh pages come zeroed from the
+/// kernel, and each is touched first by the thread building there).
+fn zeroed_nodes(len: usize) -> Vec<Node> {
+    let Ok(layout) = std::alloc::Layout::array::<Node>(len) else {
+        panic!("BVH of {len} nodes exceeds the address space");
+    };
+    if layout.size() == 0 {
+        return Vec::new();
+    }
+    // SAFETY: the layout has non-zero size; the memory is zeroed, which is a valid `Node`
+    // (plain f32 and u32 fields), allocated by the global allocator with exactly the layout
+    // of `len` nodes, so `Vec::from_raw_parts` with length and capacity `len` owns it.
+    unsafe {
+        let p = std::alloc::alloc_zeroed(layout).cast::<Node>();
+        if p.is_null() {
+            std::alloc::handle_alloc_error(layout);
+        }
+        Vec::from_raw_parts(p, len, len)
+    }
+}
+
+/// Builds the subtree over `refs` (primitives `offset..` of the final order) whose root is
+/// `me`, at `depth`; its descendants go into `region`, which is the node array from slot
+/// `base` on, children next to each other. `bounds` are the references' boxes. Returns the
+/// depth of the deepest leaf and the number of descendants written. `bins` is scratch space,
+/// handed down the recursion: initialising a fresh 7 KB bin array at every node (most nodes
+/// have a handful of primitives) was a tenth of the build.
 #[allow(clippy::too_many_arguments)]
-fn build_node(
-    ctx: &Ctx,
-    idx: &mut [u32],
-    out: &mut [Temp],
+fn subtree(
+    p: &BuildParams,
+    refs: &mut [PrimRef],
+    me: &mut Node,
+    region: &mut [Node],
     base: usize,
     offset: usize,
-    bb: B3,
-    cb: B3,
+    bounds: Bounds,
     depth: u32,
-) {
-    let n = idx.len();
-    let leaf = Temp {
-        b: bb,
-        index: offset as u32,
-        count: n as u32,
-    };
+    bins: &mut Bins,
+) -> (u32, usize) {
+    let n = refs.len();
+    let leaf = Node::from_box(&bounds.b.aabb(), offset as u32, n as u32);
     if n <= 1 {
-        out[0] = leaf;
-        return;
+        *me = leaf;
+        return (depth, 0);
     }
-    let ext = cb.max - cb.min;
-    let forced = depth >= SAH_DEPTH || ext.max_element() <= 0.0;
+    let ext = bounds.c.max - bounds.c.min;
+    let forced = depth > SAH_DEPTH || ext.max_element() <= 0.0;
     let sah = if forced {
         None
     } else {
-        sah_split(ctx, idx, &bb, &cb)
+        sah_split(p, refs, &bounds, bins)
     };
-    let split = match sah {
+    let (split, lb, rb) = match sah {
         Some(s) => s,
-        None if n <= ctx.params.max_leaf => {
-            out[0] = leaf;
-            return;
+        None if n <= p.max_leaf => {
+            *me = leaf;
+            return (depth, 0);
         }
-        None => median_split(ctx, idx, ext),
+        None => median_split(refs, ext),
     };
-    let (l, r) = idx.split_at_mut(split);
-    let (lb, lc) = bounds_of(ctx, l);
-    let (rb, rc) = bounds_of(ctx, r);
-    let (root, rest) = out.split_at_mut(1);
-    let (lo, ro) = rest.split_at_mut(2 * split - 1);
-    root[0] = Temp {
-        b: bb,
-        index: (base + 2 * split) as u32,
-        count: 0,
+    *me = Node::from_box(&bounds.b.aabb(), base as u32, 0);
+    let (l, r) = refs.split_at_mut(split);
+    let (pair, rest) = region.split_at_mut(2);
+    let (lreg, rreg) = rest.split_at_mut(2 * split - 2);
+    let [ln, rn] = pair else {
+        unreachable!("split_at_mut(2) gives two nodes");
     };
-    if n >= PARALLEL_MIN {
-        rayon::join(
-            || build_node(ctx, l, lo, base + 1, offset, lb, lc, depth + 1),
-            || {
-                build_node(
-                    ctx,
-                    r,
-                    ro,
-                    base + 2 * split,
-                    offset + split,
-                    rb,
-                    rc,
-                    depth + 1,
-                )
-            },
-        );
-    } else {
-        build_node(ctx, l, lo, base + 1, offset, lb, lc, depth + 1);
-        build_node(
-            ctx,
+    let mut left = |bins: &mut Bins| subtree(p, l, ln, lreg, base + 2, offset, lb, depth + 1, bins);
+    let mut right = |bins: &mut Bins| {
+        subtree(
+            p,
             r,
-            ro,
+            rn,
+            rreg,
             base + 2 * split,
             offset + split,
             rb,
-            rc,
             depth + 1,
-        );
-    }
-}
-
-fn bounds_of(ctx: &Ctx, idx: &[u32]) -> (B3, B3) {
-    let mut bb = B3::EMPTY;
-    let mut cb = B3::EMPTY;
-    for &i in idx {
-        bb = bb.union(&ctx.boxes[i as usize]);
-        cb.grow(ctx.centroids[i as usize]);
-    }
-    (bb, cb)
+            bins,
+        )
+    };
+    let ((dl, nl), (dr, nr)) = if n >= PARALLEL_MIN {
+        // The other task may run on another thread: it gets its own scratch.
+        rayon::join(|| left(bins), || right(&mut Bins::new()))
+    } else {
+        (left(bins), right(bins))
+    };
+    (dl.max(dr), 2 + nl + nr)
 }
 
 /// Splits at the middle of the list, ordered by centroid along the widest axis.
-fn median_split(ctx: &Ctx, idx: &mut [u32], ext: Vec3A) -> usize {
+fn median_split(refs: &mut [PrimRef], ext: Vec3A) -> (usize, Bounds, Bounds) {
     let axis = if ext.x >= ext.y && ext.x >= ext.z {
         0
     } else if ext.y >= ext.z {
@@ -446,80 +510,140 @@ fn median_split(ctx: &Ctx, idx: &mut [u32], ext: Vec3A) -> usize {
     } else {
         2
     };
-    let mid = idx.len() / 2;
-    idx.select_nth_unstable_by(mid, |&a, &b| {
-        let ca = ctx.centroids[a as usize][axis];
-        let cb = ctx.centroids[b as usize][axis];
-        ca.total_cmp(&cb)
-    });
-    mid
+    let mid = refs.len() / 2;
+    refs.select_nth_unstable_by(mid, |a, b| a.c2()[axis].total_cmp(&b.c2()[axis]));
+    let (l, r) = refs.split_at(mid);
+    (mid, Bounds::of(l), Bounds::of(r))
+}
+
+/// Per-axis bins: primitive counts and boxes. A node uses the first `nb` of each axis.
+struct Bins {
+    count: [[u32; BINS]; 3],
+    b: [[B3; BINS]; 3],
+}
+
+impl Bins {
+    fn new() -> Self {
+        Bins {
+            count: [[0; BINS]; 3],
+            b: [[B3::EMPTY; BINS]; 3],
+        }
+    }
+    /// Empties the first `nb` bins of each axis, the only ones the node reads.
+    #[inline(always)]
+    fn reset(&mut self, nb: usize) {
+        for axis in 0..3 {
+            self.count[axis][..nb].fill(0);
+            self.b[axis][..nb].fill(B3::EMPTY);
+        }
+    }
+    fn fill(&mut self, refs: &[PrimRef], map: &BinMap) {
+        for r in refs {
+            let b = r.b3();
+            let k = map.bin(b.min + b.max);
+            for (axis, &k) in k.iter().enumerate() {
+                // `BinMap::bin` clamps to nb − 1 < BINS; `min` lets the compiler drop the
+                // bounds check.
+                let k = (k as usize).min(BINS - 1);
+                self.count[axis][k] += 1;
+                self.b[axis][k] = self.b[axis][k].union(&b);
+            }
+        }
+    }
+    fn merge(&mut self, o: &Self, nb: usize) {
+        for axis in 0..3 {
+            for k in 0..nb {
+                self.count[axis][k] += o.count[axis][k];
+                self.b[axis][k] = self.b[axis][k].union(&o.b[axis][k]);
+            }
+        }
+    }
+}
+
+/// Doubled centroid → bin, per axis: `nb` equal spans of the node's doubled-centroid box.
+struct BinMap {
+    min: Vec3A,
+    scale: Vec3A,
+    top: Vec3A,
+}
+
+impl BinMap {
+    #[inline(always)]
+    fn bin(&self, c2: Vec3A) -> [u32; 3] {
+        crate::simd::trunc3(
+            ((c2 - self.min) * self.scale)
+                .min(self.top)
+                .max(Vec3A::ZERO),
+        )
+    }
 }
 
 /// Binned SAH over all three axes: centroids fall into up to `BINS` equal bins per axis
-/// (fewer for small nodes, where the sweep would otherwise cost more than the binning), every
-/// plane between bins is costed, and the cheapest is compared with a leaf. Returns the
-/// split position after partitioning `idx`, or `None` when a leaf is cheaper or no plane
-/// separates the primitives.
-fn sah_split(ctx: &Ctx, idx: &mut [u32], bb: &B3, cb: &B3) -> Option<usize> {
-    // Small nodes get small bin arrays: clearing 3 × 32 boxes per node was a visible share
-    // of the build, most nodes being small.
-    if idx.len() <= 16 {
-        sah_split_bins::<16>(ctx, idx, bb, cb)
-    } else {
-        sah_split_bins::<BINS>(ctx, idx, bb, cb)
-    }
-}
-
-fn sah_split_bins<const NB: usize>(ctx: &Ctx, idx: &mut [u32], bb: &B3, cb: &B3) -> Option<usize> {
-    let n = idx.len();
+/// (about one a primitive for small nodes, where the sweep would otherwise cost more than the
+/// binning), every plane between bins is costed, and the cheapest is compared with a leaf.
+/// Returns the split position after partitioning `refs`, with both sides' bounds, or `None`
+/// when a leaf is cheaper or no plane separates the primitives.
+fn sah_split(
+    p: &BuildParams,
+    refs: &mut [PrimRef],
+    bounds: &Bounds,
+    bins: &mut Bins,
+) -> Option<(usize, Bounds, Bounds)> {
+    let n = refs.len();
+    let cb = &bounds.c;
     let ext = cb.max - cb.min;
-    // About one bin per primitive for small nodes, at least 4.
-    let nb = n.clamp(4, NB);
-    let mut bin_count = [[0u32; NB]; 3];
-    let mut bin_box = [[B3::EMPTY; NB]; 3];
-    let scale = Vec3A::select(
-        ext.cmpgt(Vec3A::ZERO),
-        Vec3A::splat(nb as f32) / ext,
-        Vec3A::ZERO,
-    );
-    let top = Vec3A::splat((nb - 1) as f32);
-    let bin3 = |c: Vec3A| crate::simd::trunc3(((c - cb.min) * scale).min(top).max(Vec3A::ZERO));
-    for &i in idx.iter() {
-        let k = bin3(ctx.centroids[i as usize]);
-        let b = &ctx.boxes[i as usize];
-        for axis in 0..3 {
-            let k = k[axis] as usize;
-            bin_count[axis][k] += 1;
-            bin_box[axis][k] = bin_box[axis][k].union(b);
+    let nb = n.clamp(4, BINS);
+    let map = BinMap {
+        min: cb.min,
+        scale: Vec3A::select(
+            ext.cmpgt(Vec3A::ZERO),
+            Vec3A::splat(nb as f32) / ext,
+            Vec3A::ZERO,
+        ),
+        top: Vec3A::splat((nb - 1) as f32),
+    };
+    bins.reset(nb);
+    if n >= PARALLEL_BIN_MIN {
+        let chunks: Vec<Bins> = refs
+            .par_chunks(CHUNK)
+            .map(|c| {
+                let mut b = Bins::new();
+                b.fill(c, &map);
+                b
+            })
+            .collect();
+        for c in &chunks {
+            bins.merge(c, nb);
         }
+    } else {
+        bins.fill(refs, &map);
     }
-    let p = &ctx.params;
     let mut best = (f32::INFINITY, 0usize, 0usize);
     for axis in 0..3 {
         if ext[axis] <= 0.0 {
             continue;
         }
         // Sweep from the right: cost of everything right of plane k (between bins k−1, k).
-        let mut right_cost = [0.0f32; NB];
+        let mut right_cost = [0.0f32; BINS];
         let mut acc = B3::EMPTY;
         let mut cnt = 0usize;
         for k in (1..nb).rev() {
-            acc = acc.union(&bin_box[axis][k]);
-            cnt += bin_count[axis][k] as usize;
+            acc = acc.union(&bins.b[axis][k]);
+            cnt += bins.count[axis][k] as usize;
             right_cost[k] = acc.area() * p.blocks(cnt);
         }
         let mut acc = B3::EMPTY;
         let mut cnt = 0usize;
-        for k in 1..nb {
-            acc = acc.union(&bin_box[axis][k - 1]);
-            cnt += bin_count[axis][k - 1] as usize;
-            let cost = acc.area() * p.blocks(cnt) + right_cost[k];
+        for (k, &right) in right_cost.iter().enumerate().take(nb).skip(1) {
+            acc = acc.union(&bins.b[axis][k - 1]);
+            cnt += bins.count[axis][k - 1] as usize;
+            let cost = acc.area() * p.blocks(cnt) + right;
             if cnt > 0 && cnt < n && cost < best.0 {
                 best = (cost, axis, k);
             }
         }
     }
-    let area = bb.area();
+    let area = bounds.b.area();
     let leaf_cost = p.intersect_cost * p.blocks(n);
     let split_cost = p.traversal_cost + p.intersect_cost * best.0 / area;
     let leaf_ok = n <= p.max_leaf;
@@ -527,18 +651,36 @@ fn sah_split_bins<const NB: usize>(ctx: &Ctx, idx: &mut [u32], bb: &B3, cb: &B3)
         return None;
     }
     let (_, axis, k) = best;
-    // In-place partition by the same bin function, so the two sides match the costed ones.
-    let mut lo = 0usize;
-    let mut hi = n;
-    while lo < hi {
-        if (bin3(ctx.centroids[idx[lo] as usize])[axis] as usize) < k {
-            lo += 1;
-        } else {
-            hi -= 1;
-            idx.swap(lo, hi);
+    let (split, l, r) = partition(refs, |r| (map.bin(r.c2())[axis] as usize) < k);
+    (split > 0 && split < n).then_some((split, l, r))
+}
+
+/// Partitions in place, left side first (Hoare's scheme: each reference is read once and at
+/// most one swap moves two), and gathers both sides' bounds on the way, which spares a pass.
+fn partition(refs: &mut [PrimRef], left: impl Fn(&PrimRef) -> bool) -> (usize, Bounds, Bounds) {
+    let mut lb = Bounds::EMPTY;
+    let mut rb = Bounds::EMPTY;
+    let (mut i, mut j) = (0usize, refs.len());
+    loop {
+        while i < j && left(&refs[i]) {
+            lb.add(&refs[i]);
+            i += 1;
         }
+        while i < j && !left(&refs[j - 1]) {
+            rb.add(&refs[j - 1]);
+            j -= 1;
+        }
+        if i >= j {
+            break;
+        }
+        // refs[i] belongs right and refs[j − 1] left.
+        refs.swap(i, j - 1);
+        lb.add(&refs[i]);
+        rb.add(&refs[j - 1]);
+        i += 1;
+        j -= 1;
     }
-    (lo > 0 && lo < n).then_some(lo)
+    (i, lb, rb)
 }
 
 /// `γ(n) = nε / (1 − nε)` with ε = 2⁻²⁴, the bound on the relative error of n roundings.
@@ -561,6 +703,58 @@ mod tests {
         assert_eq!(std::mem::align_of::<Node>(), 32);
     }
 
+    /// Walks the tree from the root and checks it: every primitive in exactly one leaf,
+    /// every child box inside its parent's, leaf boxes around their primitives, leaves no
+    /// larger than allowed, `depth` and `live` as counted. Returns the SAH cost (node visits
+    /// plus leaf blocks, weighted by area relative to the root).
+    fn check(bvh: &Bvh, boxes: &[Aabb], params: BuildParams) -> f32 {
+        let inside = |inner: &Aabb, outer: &Node| {
+            inner.min.cmpge(Vec3::from(outer.lo)).all()
+                && inner.max.cmple(Vec3::from(outer.hi)).all()
+        };
+        let node_box = |n: &Node| Aabb::new(Vec3::from(n.lo), Vec3::from(n.hi));
+        let mut seen = vec![0u32; boxes.len()];
+        let root_area = node_box(&bvh.nodes[0]).surface_area();
+        let (mut live, mut depth, mut cost) = (0usize, 0u32, 0.0f32);
+        let mut todo = vec![(0usize, 1u32)];
+        while let Some((at, d)) = todo.pop() {
+            let n = bvh.nodes[at];
+            live += 1;
+            depth = depth.max(d);
+            let rel = node_box(&n).surface_area() / root_area;
+            if n.count > 0 {
+                assert!(n.count as usize <= params.max_leaf.max(1) || d > SAH_DEPTH);
+                cost += rel * params.blocks(n.count as usize);
+                for i in n.index..n.index + n.count {
+                    let prim = bvh.order[i as usize] as usize;
+                    seen[prim] += 1;
+                    assert!(
+                        inside(&boxes[prim], &n),
+                        "leaf {at} does not hold primitive {prim}"
+                    );
+                }
+            } else {
+                cost += rel;
+                for c in [n.index as usize, n.index as usize + 1] {
+                    assert!(c > at && c < bvh.nodes.len(), "child {c} of {at}");
+                    assert!(
+                        inside(&node_box(&bvh.nodes[c]), &n),
+                        "child {c} outside {at}"
+                    );
+                    todo.push((c, d + 1));
+                }
+            }
+        }
+        assert!(
+            seen.iter().all(|&s| s == 1),
+            "a primitive is missing or repeated"
+        );
+        assert_eq!(live, bvh.live);
+        assert_eq!(depth, bvh.depth);
+        assert!(bvh.depth < STACK as u32);
+        cost
+    }
+
     #[test]
     fn build_covers_every_primitive_once() {
         let boxes: Vec<Aabb> = (0..1000)
@@ -570,22 +764,77 @@ mod tests {
             })
             .collect();
         let bvh = Bvh::build(&boxes, BuildParams::TRIANGLES);
-        let mut seen = vec![0u32; boxes.len()];
-        for n in &bvh.nodes {
-            if n.count > 0 {
-                for i in n.index..n.index + n.count {
-                    seen[bvh.order[i as usize] as usize] += 1;
-                    let b = &boxes[bvh.order[i as usize] as usize];
-                    assert!(
-                        Aabb::new(Vec3::from(n.lo), Vec3::from(n.hi)).union(b).min
-                            == Vec3::from(n.lo)
-                    );
-                }
-                assert!(n.count as usize <= BuildParams::TRIANGLES.max_leaf);
-            }
-        }
-        assert!(seen.iter().all(|&s| s == 1));
-        assert!(bvh.depth < STACK as u32);
+        check(&bvh, &boxes, BuildParams::TRIANGLES);
+        let one = Bvh::build(&boxes[..1], BuildParams::TRIANGLES);
+        assert_eq!((one.depth, one.live, one.nodes[0].count), (1, 1, 1));
+        assert!(Bvh::build(&[], BuildParams::TRIANGLES).nodes.is_empty());
+    }
+
+    /// Enough primitives for the parallel paths (binning in chunks, subtrees on tasks), and
+    /// a tree whose SAH cost is what a SAH build gives: far below an object-median tree's.
+    #[test]
+    fn large_build_is_valid_and_sah_cheap() {
+        let mut seed = 7u32;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32
+        };
+        // Small triangles' boxes on a thin shell, as on a scanned surface, and a tenth of
+        // them long thin boxes across it (where a median split is poor).
+        let boxes: Vec<Aabb> = (0..(3 * PARALLEL_BIN_MIN))
+            .map(|i| {
+                let (u, v) = (rnd() * std::f32::consts::TAU, rnd() * 2.0 - 1.0);
+                let r = (1.0 - v * v).sqrt();
+                let p = Vec3::new(r * u.cos(), r * u.sin(), v) * 10.0;
+                let size = if i % 10 == 0 {
+                    Vec3::new(rnd() * 8.0, rnd() * 0.05, rnd() * 0.05)
+                } else {
+                    Vec3::new(rnd(), rnd(), rnd()) * 0.05
+                };
+                Aabb::new(p, p + size)
+            })
+            .collect();
+        let params = BuildParams::TRIANGLES;
+        let bvh = Bvh::build(&boxes, params);
+        let sah = check(&bvh, &boxes, params);
+        // The same boxes split at object medians only (depth forced past SAH_DEPTH).
+        let mut refs: Vec<PrimRef> = boxes
+            .iter()
+            .enumerate()
+            .map(|(i, b)| PrimRef::new(b, i as u32))
+            .collect();
+        let mut nodes = zeroed_nodes(2 * refs.len() - 1);
+        let (first, region) = nodes.split_at_mut(1);
+        let root = Bounds::of(&refs);
+        let (depth, live) = subtree(
+            &params,
+            &mut refs,
+            &mut first[0],
+            region,
+            1,
+            0,
+            root,
+            SAH_DEPTH + 1,
+            &mut Bins::new(),
+        );
+        let median = Bvh {
+            nodes,
+            order: refs.iter().map(|r| r.id).collect(),
+            depth: depth - SAH_DEPTH,
+            live: live + 1,
+        };
+        let median_cost = check(
+            &median,
+            &boxes,
+            BuildParams {
+                max_leaf: usize::MAX,
+                ..params
+            },
+        );
+        assert!(
+            sah < 0.8 * median_cost,
+            "SAH cost {sah} against median {median_cost}"
+        );
     }
 
     #[test]

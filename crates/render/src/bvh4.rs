@@ -75,7 +75,7 @@ impl<const Q: usize> WideBvh<Q> {
         if bin.nodes.is_empty() {
             return out;
         }
-        out.nodes.reserve(bin.nodes.len() / 3 + 1);
+        out.nodes.reserve(bin.live / 3 + 1);
         out.collapse(bin, &mut make_leaf, 0);
         out
     }
@@ -86,15 +86,18 @@ impl<const Q: usize> WideBvh<Q> {
         make_leaf: &mut impl FnMut(usize, usize) -> (usize, usize),
         at: usize,
     ) -> u32 {
-        let mut kids: Vec<usize> = Vec::with_capacity(4 * Q);
+        // A fixed array rather than a Vec: one allocation per wide node was a visible share
+        // of the collapse (Q ≤ 2, so 4·Q ≤ 8).
+        let mut kids = [0usize; 8];
         let root = &bin.nodes[at];
+        let mut len = if root.count > 0 { 1 } else { 2 };
         if root.count > 0 {
-            kids.push(at);
+            kids[0] = at;
         } else {
-            kids.extend([root.index as usize, root.index as usize + 1]);
-            while kids.len() < 4 * Q {
+            kids[..2].copy_from_slice(&[root.index as usize, root.index as usize + 1]);
+            while len < (4 * Q).min(8) {
                 // Open the inner child with the largest surface area.
-                let pick = kids
+                let pick = kids[..len]
                     .iter()
                     .enumerate()
                     .filter(|(_, &k)| bin.nodes[k].count == 0)
@@ -103,9 +106,11 @@ impl<const Q: usize> WideBvh<Q> {
                 let Some(i) = pick else { break };
                 let c = bin.nodes[kids[i]].index as usize;
                 kids[i] = c;
-                kids.push(c + 1);
+                kids[len] = c + 1;
+                len += 1;
             }
         }
+        let kids = &kids[..len];
         let slot = self.nodes.len();
         self.nodes.push(WideNode::EMPTY);
         for (lane, &k) in kids.iter().enumerate() {
