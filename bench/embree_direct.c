@@ -8,8 +8,13 @@
  *
  * Reads DIR/vertices.f32, indices.u32, rays.f32 and hit_t.f32 (ivray's hits, to compare the
  * masks); prints `key value` lines: median build (rtcCommitScene) time, median single-thread
- * and all-thread trace times (rtcIntersect1 per ray, rays handed out in chunks of 1024 by an
- * atomic counter), the resident-set growth of one build, hits and agreement with ivray.
+ * and all-thread trace times (rays handed out in chunks of 1024 by an atomic counter), the
+ * resident-set growth of one build, hits and agreement with ivray. Kinds of rays and calls
+ * (key prefixes): camera rays through rtcIntersect1 (no prefix), rtcIntersect8 (`packet8_`)
+ * and rtcIntersect16 (`packet16_`) on 8 or 16 consecutive rays (rows of a 16x16 tile); when
+ * DIR has trace_dump's shadow.f32, shadow rays through rtcOccluded1 (`shadow1_`),
+ * rtcOccluded8 (`shadow8_`) and rtcOccluded16 (`shadow16_`); with random.f32, incoherent rays
+ * through rtcIntersect1 (`random_`).
  */
 #define _GNU_SOURCE
 #include <malloc.h>
@@ -57,6 +62,48 @@ void rtcCommitGeometry(RTCGeometry geometry);
 unsigned rtcAttachGeometry(RTCScene scene, RTCGeometry geometry);
 void rtcReleaseGeometry(RTCGeometry geometry);
 void rtcIntersect1(RTCScene scene, struct ray_hit *ray_hit, void *args);
+
+/* RTCRayN / RTCHitN / RTCRayHitN: the same fields as structures of arrays, aligned to the
+ * packet's vector width; the hit part is padded as above. */
+#define RAY_N(N)                                                                           \
+  struct {                                                                                 \
+    float org_x[N], org_y[N], org_z[N], tnear[N];                                          \
+    float dir_x[N], dir_y[N], dir_z[N], time[N];                                           \
+    float tfar[N];                                                                         \
+    unsigned mask[N], id[N], flags[N];                                                     \
+  }
+#define HIT_N(N)                                                                           \
+  struct {                                                                                 \
+    float ng_x[N], ng_y[N], ng_z[N], u[N], v[N];                                           \
+    unsigned prim_id[N], geom_id[N];                                                       \
+    unsigned inst[9][N];                                                                   \
+  }
+struct ray_hit8 {
+  RAY_N(8) ray;
+  HIT_N(8) hit;
+} __attribute__((aligned(32)));
+struct ray_hit16 {
+  RAY_N(16) ray;
+  HIT_N(16) hit;
+} __attribute__((aligned(64)));
+struct ray1 {
+  float org_x, org_y, org_z, tnear;
+  float dir_x, dir_y, dir_z, time;
+  float tfar;
+  unsigned mask, id, flags;
+} __attribute__((aligned(16)));
+struct ray8 {
+  RAY_N(8) r;
+} __attribute__((aligned(32)));
+struct ray16 {
+  RAY_N(16) r;
+} __attribute__((aligned(64)));
+
+void rtcIntersect8(const int *valid, RTCScene scene, struct ray_hit8 *ray_hit, void *args);
+void rtcIntersect16(const int *valid, RTCScene scene, struct ray_hit16 *ray_hit, void *args);
+void rtcOccluded1(RTCScene scene, struct ray1 *ray, void *args);
+void rtcOccluded8(const int *valid, RTCScene scene, struct ray8 *ray, void *args);
+void rtcOccluded16(const int *valid, RTCScene scene, struct ray16 *ray, void *args);
 
 static void *read_all(const char *dir, const char *name, size_t *bytes) {
   char path[4096];
@@ -153,12 +200,18 @@ static unsigned *out_prim;
 static RTCScene the_scene;
 static atomic_size_t next_chunk;
 
+/* The rays of the kind being traced (camera, shadow or random), their t range and where the
+ * answers go: out_t (+inf on a miss, -inf when occluded) and out_prim. */
+static const float *cur_rays;
+static size_t cur_n;
+static float cur_tnear, cur_tfar;
+
 static inline void trace_one(size_t k) {
-  const float *r = rays + 6 * k;
+  const float *r = cur_rays + 6 * k;
   struct ray_hit rh;
-  rh.org_x = r[0], rh.org_y = r[1], rh.org_z = r[2], rh.tnear = 0;
+  rh.org_x = r[0], rh.org_y = r[1], rh.org_z = r[2], rh.tnear = cur_tnear;
   rh.dir_x = r[3], rh.dir_y = r[4], rh.dir_z = r[5], rh.time = 0;
-  rh.tfar = INFINITY;
+  rh.tfar = cur_tfar;
   rh.mask = 0xFFFFFFFFu, rh.id = 0, rh.flags = 0;
   rh.geom_id = INVALID_ID, rh.prim_id = INVALID_ID;
   rtcIntersect1(the_scene, &rh, NULL);
@@ -166,15 +219,137 @@ static inline void trace_one(size_t k) {
   out_prim[k] = rh.geom_id == INVALID_ID ? INVALID_ID : rh.prim_id;
 }
 
+/* Rays a..b (at most N) as one packet of N lanes, the missing lanes invalid. */
+#define FILL_RAYS(R, N)                                                                    \
+  for (int l = 0; l < N; l++) {                                                            \
+    size_t k = a + (size_t)l < b ? a + (size_t)l : a;                                      \
+    const float *r = cur_rays + 6 * k;                                                     \
+    valid[l] = a + (size_t)l < b ? -1 : 0;                                                 \
+    (R).org_x[l] = r[0], (R).org_y[l] = r[1], (R).org_z[l] = r[2];                         \
+    (R).dir_x[l] = r[3], (R).dir_y[l] = r[4], (R).dir_z[l] = r[5];                         \
+    (R).tnear[l] = cur_tnear, (R).tfar[l] = cur_tfar, (R).time[l] = 0;                     \
+    (R).mask[l] = 0xFFFFFFFFu, (R).id[l] = 0, (R).flags[l] = 0;                            \
+  }
+
+static void trace_range_1(size_t a, size_t b) {
+  for (size_t k = a; k < b; k++) trace_one(k);
+}
+
+static void trace_range_8(size_t a0, size_t b0) {
+  for (size_t a = a0; a < b0; a += 8) {
+    size_t b = a + 8 < b0 ? a + 8 : b0;
+    struct ray_hit8 rh;
+    int valid[8];
+    FILL_RAYS(rh.ray, 8)
+    for (int l = 0; l < 8; l++) rh.hit.geom_id[l] = INVALID_ID, rh.hit.prim_id[l] = INVALID_ID;
+    rtcIntersect8(valid, the_scene, &rh, NULL);
+    for (size_t k = a; k < b; k++) {
+      int hit = rh.hit.geom_id[k - a] != INVALID_ID;
+      out_t[k] = hit ? rh.ray.tfar[k - a] : INFINITY;
+      out_prim[k] = hit ? rh.hit.prim_id[k - a] : INVALID_ID;
+    }
+  }
+}
+
+static void trace_range_16(size_t a0, size_t b0) {
+  for (size_t a = a0; a < b0; a += 16) {
+    size_t b = a + 16 < b0 ? a + 16 : b0;
+    struct ray_hit16 rh;
+    int valid[16];
+    FILL_RAYS(rh.ray, 16)
+    for (int l = 0; l < 16; l++) rh.hit.geom_id[l] = INVALID_ID, rh.hit.prim_id[l] = INVALID_ID;
+    rtcIntersect16(valid, the_scene, &rh, NULL);
+    for (size_t k = a; k < b; k++) {
+      int hit = rh.hit.geom_id[k - a] != INVALID_ID;
+      out_t[k] = hit ? rh.ray.tfar[k - a] : INFINITY;
+      out_prim[k] = hit ? rh.hit.prim_id[k - a] : INVALID_ID;
+    }
+  }
+}
+
+static void occluded_range_1(size_t a, size_t b) {
+  for (size_t k = a; k < b; k++) {
+    const float *r = cur_rays + 6 * k;
+    struct ray1 ray;
+    ray.org_x = r[0], ray.org_y = r[1], ray.org_z = r[2], ray.tnear = cur_tnear;
+    ray.dir_x = r[3], ray.dir_y = r[4], ray.dir_z = r[5], ray.time = 0;
+    ray.tfar = cur_tfar, ray.mask = 0xFFFFFFFFu, ray.id = 0, ray.flags = 0;
+    rtcOccluded1(the_scene, &ray, NULL);
+    out_t[k] = ray.tfar; /* -inf when occluded */
+  }
+}
+
+static void occluded_range_8(size_t a0, size_t b0) {
+  for (size_t a = a0; a < b0; a += 8) {
+    size_t b = a + 8 < b0 ? a + 8 : b0;
+    struct ray8 ray;
+    int valid[8];
+    FILL_RAYS(ray.r, 8)
+    rtcOccluded8(valid, the_scene, &ray, NULL);
+    for (size_t k = a; k < b; k++) out_t[k] = ray.r.tfar[k - a];
+  }
+}
+
+static void occluded_range_16(size_t a0, size_t b0) {
+  for (size_t a = a0; a < b0; a += 16) {
+    size_t b = a + 16 < b0 ? a + 16 : b0;
+    struct ray16 ray;
+    int valid[16];
+    FILL_RAYS(ray.r, 16)
+    rtcOccluded16(valid, the_scene, &ray, NULL);
+    for (size_t k = a; k < b; k++) out_t[k] = ray.r.tfar[k - a];
+  }
+}
+
+static void (*cur_range)(size_t, size_t);
+
 static void *worker(void *arg) {
   (void)arg;
   for (;;) {
     size_t a = atomic_fetch_add(&next_chunk, 1024);
-    if (a >= nr) break;
-    size_t b = a + 1024 < nr ? a + 1024 : nr;
-    for (size_t k = a; k < b; k++) trace_one(k);
+    if (a >= cur_n) break;
+    size_t b = a + 1024 < cur_n ? a + 1024 : cur_n;
+    cur_range(a, b);
   }
   return NULL;
+}
+
+/* Times one kind: `reps` single-thread passes (wall and thread CPU) and `reps` passes on
+ * `threads` pthreads; prints PREFIX trace1_s, trace1_cpu_s, traceN_s. The answers of the
+ * last single-thread pass stay in out_t / out_prim. */
+static void time_kind(const char *prefix, void (*range)(size_t, size_t), const float *rs, size_t n,
+                      float tnear, float tfar, int reps, int threads) {
+  cur_rays = rs, cur_n = n, cur_tnear = tnear, cur_tfar = tfar, cur_range = range;
+  double *v = malloc(sizeof(double) * reps), *c = malloc(sizeof(double) * reps);
+  pthread_t *th = malloc(sizeof(pthread_t) * threads);
+  for (int r = 0; r < reps; r++) {
+    atomic_store(&next_chunk, 0);
+    double t0 = now(CLOCK_MONOTONIC);
+    for (int k = 0; k < threads; k++) pthread_create(&th[k], NULL, worker, NULL);
+    for (int k = 0; k < threads; k++) pthread_join(th[k], NULL);
+    v[r] = now(CLOCK_MONOTONIC) - t0;
+  }
+  printf("%straceN_s %.6f\n", prefix, median(v, reps));
+  for (int r = 0; r < reps; r++) {
+    double c0 = now(CLOCK_THREAD_CPUTIME_ID), t0 = now(CLOCK_MONOTONIC);
+    range(0, n);
+    v[r] = now(CLOCK_MONOTONIC) - t0;
+    c[r] = now(CLOCK_THREAD_CPUTIME_ID) - c0;
+  }
+  printf("%strace1_s %.6f\n", prefix, median(v, reps));
+  printf("%strace1_cpu_s %.6f\n", prefix, median(c, reps));
+  free(v), free(c), free(th);
+}
+
+/* Optional input: NULL (and *bytes = 0) when DIR lacks the file. */
+static void *read_opt(const char *dir, const char *name, size_t *bytes) {
+  char path[4096];
+  snprintf(path, sizeof path, "%s/%s", dir, name);
+  if (access(path, R_OK) != 0) {
+    *bytes = 0;
+    return NULL;
+  }
+  return read_all(dir, name, bytes);
 }
 
 int main(int argc, char **argv) {
@@ -230,40 +405,67 @@ int main(int argc, char **argv) {
   printf("build_kept_rss_bytes %ld\n", anon1 - anon0);
   printf("buffer_bytes %zu\n", 16 * nv + 12 * nt);
 
-  double *v = malloc(sizeof(double) * reps), *c = malloc(sizeof(double) * reps);
+  double *v = malloc(sizeof(double) * reps);
   for (int r = 0; r < reps; r++) {
     RTCScene sc = build(dev, &v[r]);
     rtcReleaseScene(sc);
   }
   printf("build_ms %.3f\n", median(v, reps) * 1e3);
+  printf("threads %d\n", threads);
 
-  for (int r = 0; r < reps; r++) {
-    double c0 = now(CLOCK_THREAD_CPUTIME_ID), t0 = now(CLOCK_MONOTONIC);
-    for (size_t k = 0; k < nr; k++) trace_one(k);
-    v[r] = now(CLOCK_MONOTONIC) - t0;
-    c[r] = now(CLOCK_THREAD_CPUTIME_ID) - c0;
-  }
-  printf("trace1_s %.6f\n", median(v, reps));
-  printf("trace1_cpu_s %.6f\n", median(c, reps));
-  size_t hits = 0, disagree = 0;
+  /* Camera rays: rtcIntersect8 and 16 first, checked against rtcIntersect1's answers, which
+   * stay in out_t / out_prim for the agreement with ivray. */
+  float *t1 = malloc(4 * nr);
+  time_kind("packet8_", trace_range_8, rays, nr, 0, INFINITY, reps, threads);
+  memcpy(t1, out_t, 4 * nr);
+  time_kind("packet16_", trace_range_16, rays, nr, 0, INFINITY, reps, threads);
+  time_kind("", trace_range_1, rays, nr, 0, INFINITY, reps, threads);
+  size_t hits = 0, disagree = 0, p8 = 0;
   double sum_t = 0;
   for (size_t k = 0; k < nr; k++) {
     int h = isfinite(out_t[k]);
     hits += h;
     if (h) sum_t += out_t[k];
     disagree += h != isfinite(iv_t[k]);
+    p8 += isfinite(t1[k]) != h;
   }
-  printf("hits %zu\nsum_t %.6f\nmask_disagree %zu\n", hits, sum_t, disagree);
+  printf("hits %zu\nsum_t %.6f\nmask_disagree %zu\npacket8_mask_disagree %zu\n", hits, sum_t,
+         disagree, p8);
 
-  pthread_t *th = malloc(sizeof(pthread_t) * threads);
-  for (int r = 0; r < reps; r++) {
-    atomic_store(&next_chunk, 0);
-    double t0 = now(CLOCK_MONOTONIC);
-    for (int k = 0; k < threads; k++) pthread_create(&th[k], NULL, worker, NULL);
-    for (int k = 0; k < threads; k++) pthread_join(th[k], NULL);
-    v[r] = now(CLOCK_MONOTONIC) - t0;
+  size_t bs, bsr, bsb;
+  const float *shadow = read_opt(dir, "shadow.f32", &bs);
+  const float *range = read_opt(dir, "shadow_range.f32", &bsr);
+  const unsigned char *iv_blocked = read_opt(dir, "shadow_blocked.u8", &bsb);
+  if (shadow && range && iv_blocked && bsr == 8 && bsb == bs / 24 && bs / 24 <= nr) {
+    size_t ns = bs / 24;
+    printf("shadow_rays %zu\n", ns);
+    time_kind("shadow16_", occluded_range_16, shadow, ns, range[0], range[1], reps, threads);
+    memcpy(t1, out_t, 4 * ns);
+    time_kind("shadow8_", occluded_range_8, shadow, ns, range[0], range[1], reps, threads);
+    time_kind("shadow1_", occluded_range_1, shadow, ns, range[0], range[1], reps, threads);
+    size_t blocked = 0, d = 0, d16 = 0;
+    for (size_t k = 0; k < ns; k++) {
+      int b = out_t[k] == -INFINITY;
+      blocked += b;
+      d += b != (iv_blocked[k] != 0);
+      d16 += b != (t1[k] == -INFINITY);
+    }
+    printf("shadow_blocked %zu\nshadow_disagree %zu\nshadow16_disagree %zu\n", blocked, d, d16);
   }
-  printf("traceN_s %.6f\nthreads %d\n", median(v, reps), threads);
+  size_t brd, brt;
+  const float *random = read_opt(dir, "random.f32", &brd);
+  const float *iv_rt = read_opt(dir, "random_hit_t.f32", &brt);
+  if (random && iv_rt && brt == brd / 6 && brd / 24 <= nr) {
+    size_t nrand = brd / 24;
+    printf("random_rays %zu\n", nrand);
+    time_kind("random_", trace_range_1, random, nrand, 0, INFINITY, reps, threads);
+    size_t h = 0, d = 0;
+    for (size_t k = 0; k < nrand; k++) {
+      h += isfinite(out_t[k]);
+      d += isfinite(out_t[k]) != isfinite(iv_rt[k]);
+    }
+    printf("random_hits %zu\nrandom_mask_disagree %zu\n", h, d);
+  }
   printf("rays %zu\ntriangles %zu\n", nr, nt);
   return 0;
 }

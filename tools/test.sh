@@ -15,4 +15,6 @@ if [ ! -d /usr/share/inventor/data/models ] || ! command -v ivcat >/dev/null 2>&
     $sudo apt-get install -y inventor-data inventor-clients
 fi
 
-exec cargo test --workspace "$@"
+cargo test --workspace "$@"
+# The benchmark script's --json contract, ivray's side (bench/embree_compare_smoke.sh).
+bench/embree_compare_smoke.sh

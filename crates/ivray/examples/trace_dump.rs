@@ -1,11 +1,28 @@
 //! Kernel benchmark for peer comparisons (bench/embree_compare.py): the world-space triangles
-//! and primary rays of a scene, dumped as raw little-endian files, and ivray's own build time
-//! and single-ray throughput on exactly those triangles and rays.
+//! and the rays of a scene, dumped as raw little-endian files, and ivray's own build time and
+//! throughput on exactly those triangles and rays.
 //!
 //! ```text
 //! cargo run --release -p ivray --example trace_dump -- SCENE.iv --size 1024x1024 --dump DIR
 //! cargo run --release -p ivray --example trace_dump -- --raw DIR      # triangles + rays of DIR
+//! cargo run --release -p ivray --example trace_dump -- --sphere 500   # the trace bench's mesh
 //! ```
+//!
+//! Three kinds of rays are timed, each on one thread and on all cores:
+//! * camera rays (closest hit), through `Scene::intersect` one by one and through
+//!   `Scene::intersect_many` in batches of one 16×16 tile (`packet_*` keys);
+//! * shadow rays from each camera ray's hit point toward a point light above the scene's box
+//!   (`dir = light − origin`, `t` in `(SHADOW_T_MIN, 1)`), through `Scene::occluded_many` in
+//!   batches of 256 (`shadow_*`) and `Scene::occluded` one by one (`shadow1_*`);
+//! * incoherent rays: seeded random origins in the triangles' bounding sphere and uniformly
+//!   random directions, as many as camera rays, through `Scene::intersect` (`random_*`) and
+//!   `Scene::intersect_many` (`random_packet_*`).
+//!
+//! `--build-only` stops after the build figures (the script's builds pinned to one core).
+//! `--sphere LAT` generates the render crate's trace-bench mesh (`benches/trace.rs`: a unit
+//! sphere of LAT rings, ≈ 4·LAT² triangles, displaced by seeded sines; its camera at
+//! (0, 0.3, 3.2), 40° field of view), the same triangles and rays as that bench's dump for
+//! the same LAT and a square image, so that the scaling table can vary the triangle count.
 //!
 //! With a scene: it is prepared as `ivray render` does (viewer camera, `--allow-outside-includes`
 //! to follow chesschairs' absolute includes), every mesh instance is flattened into one
@@ -21,7 +38,10 @@
 //!
 //! Files written to `--dump DIR` (the format of the render crate's trace bench): `vertices.f32`
 //! (n×3), `indices.u32` (m×3), `rays.f32` (k×6: origin, unit direction), `hit_t.f32` (k; +inf
-//! on a miss), `hit_prim.u32` (k; 0xFFFFFFFF on a miss), `meta.txt`.
+//! on a miss), `hit_prim.u32` (k; 0xFFFFFFFF on a miss), `meta.txt`; and the derived rays:
+//! `shadow.f32` (s×6: origin, unnormalized direction to the light), `shadow_range.f32` (t_min,
+//! t_max), `shadow_blocked.u8` (s; ivray's answers), `random.f32` (k×6), `random_hit_t.f32` and
+//! `random_hit_prim.u32` (k).
 
 use std::error::Error;
 use std::io::Write;
@@ -45,6 +65,8 @@ struct Args {
     size: (u32, u32),
     reps: usize,
     outside: bool,
+    sphere: Option<u32>,
+    build_only: bool,
 }
 
 fn parse_args() -> Res<Args> {
@@ -55,6 +77,8 @@ fn parse_args() -> Res<Args> {
         size: (1024, 1024),
         reps: 5,
         outside: false,
+        sphere: None,
+        build_only: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(s) = it.next() {
@@ -72,12 +96,21 @@ fn parse_args() -> Res<Args> {
                 }
             }
             "--allow-outside-includes" => a.outside = true,
+            "--build-only" => a.build_only = true,
+            "--sphere" => {
+                let lat = value("--sphere")?.parse::<u32>()?;
+                if !(3..=5000).contains(&lat) {
+                    return Err("--sphere wants 3 to 5000 rings".into());
+                }
+                a.sphere = Some(lat);
+            }
             _ if s.starts_with("--") => return Err(format!("unknown option {s}").into()),
             _ => a.scene = Some(PathBuf::from(s)),
         }
     }
-    if a.scene.is_some() == a.raw.is_some() {
-        return Err("give either a scene file or --raw DIR".into());
+    let sources = [a.scene.is_some(), a.raw.is_some(), a.sphere.is_some()];
+    if sources.iter().filter(|&&x| x).count() != 1 {
+        return Err("give one of a scene file, --raw DIR or --sphere LAT".into());
     }
     Ok(a)
 }
@@ -91,8 +124,18 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// than wall time; `None` elsewhere. `clock_gettime(CLOCK_THREAD_CPUTIME_ID)` is exact to the
 /// nanosecond, where `/proc/thread-self/schedstat` lags by up to a scheduler tick (4 ms, a
 /// tenth of a 40 ms trace).
-#[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 fn thread_cpu_s() -> Option<f64> {
+    cpu_clock_s(3) // CLOCK_THREAD_CPUTIME_ID
+}
+
+/// CPU time of the whole process (all threads) in seconds: the work of a parallel build,
+/// which its wall time on a shared machine does not tell.
+fn process_cpu_s() -> Option<f64> {
+    cpu_clock_s(2) // CLOCK_PROCESS_CPUTIME_ID
+}
+
+#[cfg(all(target_os = "linux", target_pointer_width = "64"))]
+fn cpu_clock_s(clock: i32) -> Option<f64> {
     #[repr(C)]
     struct Timespec {
         sec: i64,
@@ -101,15 +144,14 @@ fn thread_cpu_s() -> Option<f64> {
     extern "C" {
         fn clock_gettime(clock: i32, ts: *mut Timespec) -> i32;
     }
-    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
     let mut ts = Timespec { sec: 0, nsec: 0 };
     // SAFETY: `ts` is a valid, writable timespec (two 64-bit fields on 64-bit Linux).
-    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    let rc = unsafe { clock_gettime(clock, &mut ts) };
     (rc == 0).then_some(ts.sec as f64 + ts.nsec as f64 * 1e-9)
 }
 
 #[cfg(not(all(target_os = "linux", target_pointer_width = "64")))]
-fn thread_cpu_s() -> Option<f64> {
+fn cpu_clock_s(_clock: i32) -> Option<f64> {
     None
 }
 
@@ -231,6 +273,198 @@ fn primary_rays(gen: &ivray::render::RayGenerator, w: u32, h: u32) -> Vec<Ray> {
     rays
 }
 
+/// SplitMix64, the seeded source of the generated mesh and of the random rays (the trace
+/// bench's generator, so that `--sphere` gives that bench's mesh).
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    fn f(&mut self) -> f32 {
+        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+/// The trace bench's mesh (`crates/render/benches/trace.rs`, `displaced_sphere`): a unit
+/// sphere with `lat` rings and `2·lat` segments, radially displaced by a seeded sum of sines.
+fn displaced_sphere(lat: u32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
+    let lon = 2 * lat;
+    let mut rng = Rng(0x1_5EED);
+    let waves: Vec<(Vec3, f32, f32)> = (0..12)
+        .map(|k| {
+            let d = Vec3::new(rng.f() - 0.5, rng.f() - 0.5, rng.f() - 0.5).normalize_or(Vec3::X);
+            let freq = 2.0 + 6.0 * k as f32;
+            (
+                d * freq,
+                std::f32::consts::TAU * rng.f(),
+                0.08 / (1.0 + k as f32),
+            )
+        })
+        .collect();
+    let displace = |p: Vec3| {
+        let r = 1.0
+            + waves
+                .iter()
+                .map(|&(f, ph, a)| a * (f.dot(p) + ph).sin())
+                .sum::<f32>();
+        p * r
+    };
+    let mut positions = vec![displace(Vec3::Y), displace(Vec3::NEG_Y)];
+    for i in 1..lat {
+        let theta = std::f32::consts::PI * i as f32 / lat as f32;
+        for j in 0..lon {
+            let phi = 2.0 * std::f32::consts::PI * j as f32 / lon as f32;
+            positions.push(displace(Vec3::new(
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                -theta.sin() * phi.sin(),
+            )));
+        }
+    }
+    let v = |i: u32, j: u32| 2 + (i - 1) * lon + (j % lon);
+    let mut triangles = Vec::new();
+    for j in 0..lon {
+        triangles.push([0, v(1, j), v(1, j + 1)]);
+        triangles.push([1, v(lat - 1, j + 1), v(lat - 1, j)]);
+    }
+    for i in 1..lat - 1 {
+        for j in 0..lon {
+            triangles.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
+            triangles.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
+        }
+    }
+    (positions, triangles)
+}
+
+/// The trace bench's camera: a pinhole at (0, 0.3, 3.2) looking at the origin, 40° vertical
+/// field of view, one ray through each pixel centre in 16×16 tiles, rows within a tile.
+fn sphere_rays(w: u32, h: u32) -> Vec<Ray> {
+    const TILE: u32 = 16;
+    let eye = Vec3::new(0.0, 0.3, 3.2);
+    let fwd = (-eye).normalize();
+    let right = fwd.cross(Vec3::Y).normalize();
+    let up = right.cross(fwd);
+    let half = (20f32).to_radians().tan();
+    let aspect = w as f32 / h as f32;
+    let mut rays = Vec::with_capacity(w as usize * h as usize);
+    for ty in (0..h).step_by(TILE as usize) {
+        for tx in (0..w).step_by(TILE as usize) {
+            for y in ty..(ty + TILE).min(h) {
+                for x in tx..(tx + TILE).min(w) {
+                    let sx = (2.0 * (x as f32 + 0.5) / w as f32 - 1.0) * half * aspect;
+                    let sy = (1.0 - 2.0 * (y as f32 + 0.5) / h as f32) * half;
+                    rays.push(Ray::new(eye, (fwd + sx * right + sy * up).normalize()));
+                }
+            }
+        }
+    }
+    rays
+}
+
+/// Shadow rays start this far along `light − origin` (a ten-thousandth of the way to the
+/// light), so that the surface they leave does not shadow them; both peers get the same range.
+const SHADOW_T_MIN: f32 = 1e-4;
+
+/// A point light above the box: over its centre, half a diagonal above its top.
+fn light_above(lo: Vec3, hi: Vec3) -> Vec3 {
+    let c = 0.5 * (lo + hi);
+    Vec3::new(c.x, hi.y + 0.5 * (hi - lo).length(), c.z)
+}
+
+/// One shadow ray toward `light` from each camera ray's hit point, in camera-ray order (so
+/// a tile's shadow rays stay neighbours).
+fn shadow_rays(rays: &[Ray], hits: &[Option<Hit>], light: Vec3) -> Vec<Ray> {
+    rays.iter()
+        .zip(hits)
+        .filter_map(|(r, h)| {
+            let p = r.at(h.as_ref()?.t);
+            Some(Ray::new(p, light - p))
+        })
+        .collect()
+}
+
+/// `n` incoherent rays: origins uniform in the ball around the box (centre, half diagonal),
+/// directions uniform on the unit sphere; seeded, so both peers and every run get the same.
+fn random_rays(lo: Vec3, hi: Vec3, n: usize) -> Vec<Ray> {
+    let mut rng = Rng(0x5EED_0009);
+    let (c, r) = (0.5 * (lo + hi), 0.5 * (hi - lo).length());
+    (0..n)
+        .map(|_| {
+            let o = loop {
+                let p = Vec3::new(rng.f(), rng.f(), rng.f()) * 2.0 - Vec3::ONE;
+                if p.length_squared() <= 1.0 {
+                    break c + r * p;
+                }
+            };
+            let z = 2.0 * rng.f() - 1.0;
+            let phi = std::f32::consts::TAU * rng.f();
+            let s = (1.0 - z * z).max(0.0).sqrt();
+            Ray::new(o, Vec3::new(s * phi.cos(), s * phi.sin(), z))
+        })
+        .collect()
+}
+
+/// How a kind of ray is traced: one call a ray, or through the batch calls, one call per
+/// `BATCH` neighbouring rays.
+#[derive(Clone, Copy, Debug)]
+enum Query {
+    Closest,
+    ClosestMany,
+    Occluded,
+    OccludedMany,
+}
+
+/// A timed kind of rays: key prefix, how it is traced, the rays, their `(t_min, t_max)`.
+type Kind<'a> = (&'static str, Query, &'a [Ray], (f32, f32));
+
+/// Rays per batch call: one 16×16 tile of camera rays.
+const BATCH: usize = 256;
+/// Rays a thread takes from the shared counter at a time (all-core runs).
+const CHUNK: usize = 1024;
+
+/// Traces `rays` with `q` in `(t_min, t_max)`; returns a checksum of the answers, so that
+/// the work cannot be left out.
+fn trace_with(scene: &Scene, q: Query, rays: &[Ray], t_min: f32, t_max: f32) -> u32 {
+    let mut acc = 0u32;
+    let mut hits = [None; BATCH];
+    let mut blocked = [false; BATCH];
+    match q {
+        Query::Closest => {
+            for r in rays {
+                acc = acc.wrapping_add(scene.intersect(r, t_min, t_max).map_or(0, |h| h.prim));
+            }
+        }
+        Query::Occluded => {
+            for r in rays {
+                acc = acc.wrapping_add(u32::from(scene.occluded(r, t_min, t_max)));
+            }
+        }
+        Query::ClosestMany => {
+            for batch in rays.chunks(BATCH) {
+                let out = &mut hits[..batch.len()];
+                scene.intersect_many(batch, t_min, t_max, out);
+                for h in out.iter() {
+                    acc = acc.wrapping_add(h.map_or(0, |h| h.prim));
+                }
+            }
+        }
+        Query::OccludedMany => {
+            for batch in rays.chunks(BATCH) {
+                let out = &mut blocked[..batch.len()];
+                scene.occluded_many(batch, t_min, t_max, out);
+                acc = acc.wrapping_add(out.iter().map(|&b| u32::from(b)).sum::<u32>());
+            }
+        }
+    }
+    acc
+}
+
 struct TraceTimes {
     single_wall: f64,
     single_cpu: f64,
@@ -238,21 +472,22 @@ struct TraceTimes {
     threads: usize,
 }
 
-/// Median wall (and thread CPU) time of tracing all rays closest-hit, on one thread and on
-/// every core (chunks of 1024 rays handed out by an atomic counter, as a work queue).
-fn time_trace(scene: &Scene, rays: &[Ray], reps: usize) -> TraceTimes {
-    let trace = |r: &Ray| scene.intersect(r, 0.0, f32::INFINITY);
+/// Median wall (and thread CPU) time of tracing all rays with `q`, on one thread and on every
+/// core (chunks of `CHUNK` rays handed out by an atomic counter, as a work queue).
+fn time_query(
+    scene: &Scene,
+    q: Query,
+    rays: &[Ray],
+    (t_min, t_max): (f32, f32),
+    reps: usize,
+) -> TraceTimes {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut walls = Vec::new();
     let mut cpus = Vec::new();
     for _ in 0..reps {
         let c0 = thread_cpu_s();
         let t = Instant::now();
-        let mut acc = 0u32;
-        for r in rays {
-            acc = acc.wrapping_add(trace(r).map_or(0, |h| h.prim));
-        }
-        std::hint::black_box(acc);
+        std::hint::black_box(trace_with(scene, q, rays, t_min, t_max));
         walls.push(t.elapsed().as_secs_f64());
         if let (Some(c0), Some(c1)) = (c0, thread_cpu_s()) {
             cpus.push(c1 - c0);
@@ -267,16 +502,14 @@ fn time_trace(scene: &Scene, rays: &[Ray], reps: usize) -> TraceTimes {
                 s.spawn(|| {
                     let mut acc = 0u32;
                     loop {
-                        let i = next.fetch_add(1024, Ordering::Relaxed);
-                        let Some(chunk) = rays.get(i..(i + 1024).min(rays.len())) else {
+                        let i = next.fetch_add(CHUNK, Ordering::Relaxed);
+                        let Some(chunk) = rays.get(i..(i + CHUNK).min(rays.len())) else {
                             break;
                         };
                         if chunk.is_empty() {
                             break;
                         }
-                        for r in chunk {
-                            acc = acc.wrapping_add(trace(r).map_or(0, |h| h.prim));
-                        }
+                        acc = acc.wrapping_add(trace_with(scene, q, chunk, t_min, t_max));
                     }
                     std::hint::black_box(acc);
                 });
@@ -311,6 +544,38 @@ fn main() {
         eprintln!("error: {e}");
         std::process::exit(1);
     }
+}
+
+/// Rays as the dump stores them: origin then direction, 6 little-endian f32 each.
+fn ray_bytes(rays: &[Ray]) -> Vec<u8> {
+    let mut b = Vec::with_capacity(rays.len() * 24);
+    for r in rays {
+        for c in r.origin.to_array().into_iter().chain(r.dir.to_array()) {
+            b.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    b
+}
+
+fn read_rays(path: &Path) -> Res<Vec<Ray>> {
+    let r = read_f32s(path)?;
+    if r.len() % 6 != 0 {
+        return Err(format!("{}: rays need 6 values each", path.display()).into());
+    }
+    Ok(r.chunks_exact(6)
+        .map(|c| Ray::new(Vec3::new(c[0], c[1], c[2]), Vec3::new(c[3], c[4], c[5])))
+        .collect())
+}
+
+/// Hits as the dump stores them: `t` (+∞ on a miss) and primitive (u32::MAX on a miss).
+fn hit_bytes(hits: &[Option<Hit>]) -> (Vec<u8>, Vec<u8>) {
+    let mut bt = Vec::with_capacity(hits.len() * 4);
+    let mut bp = Vec::with_capacity(hits.len() * 4);
+    for h in hits {
+        bt.extend_from_slice(&h.map_or(f32::INFINITY, |h| h.t).to_le_bytes());
+        bp.extend_from_slice(&h.map_or(u32::MAX, |h| h.prim).to_le_bytes());
+    }
+    (bt, bp)
 }
 
 fn run() -> Res<()> {
@@ -348,26 +613,32 @@ fn run() -> Res<()> {
             .filter(|r| prepared.scene.intersect(r, 0.0, f32::INFINITY).is_some())
             .count();
         println!("scene_hits {hits}");
-        let t = time_trace(&prepared.scene, &rays, a.reps);
+        let t = time_query(
+            &prepared.scene,
+            Query::Closest,
+            &rays,
+            (0.0, f32::INFINITY),
+            a.reps,
+        );
         report_trace("scene_", rays.len(), &t);
         (positions, triangles, rays)
+    } else if let Some(lat) = a.sphere {
+        let (positions, triangles) = displaced_sphere(lat);
+        println!("sphere {lat}");
+        (positions, triangles, sphere_rays(a.size.0, a.size.1))
     } else {
         let dir = a.raw.as_deref().ok_or("no --raw folder")?;
         let v = read_f32s(&dir.join("vertices.f32"))?;
         let i = read_u32s(&dir.join("indices.u32"))?;
-        let r = read_f32s(&dir.join("rays.f32"))?;
-        if v.len() % 3 != 0 || i.len() % 3 != 0 || r.len() % 6 != 0 {
-            return Err("raw files: vertices and indices need 3 values each, rays 6".into());
+        if v.len() % 3 != 0 || i.len() % 3 != 0 {
+            return Err("raw files: vertices and indices need 3 values each".into());
         }
         let positions = v
             .chunks_exact(3)
             .map(|c| Vec3::new(c[0], c[1], c[2]))
             .collect();
         let triangles = i.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let rays = r
-            .chunks_exact(6)
-            .map(|c| Ray::new(Vec3::new(c[0], c[1], c[2]), Vec3::new(c[3], c[4], c[5])))
-            .collect();
+        let rays = read_rays(&dir.join("rays.f32"))?;
         println!("raw {}", dir.display());
         (positions, triangles, rays)
     };
@@ -393,15 +664,24 @@ fn run() -> Res<()> {
         println!("build_kept_rss_bytes {}", a1 as i64 - a0 as i64);
     }
     let mut builds = Vec::new();
+    let mut build_cpus = Vec::new();
     for _ in 0..a.reps {
         let d = desc.clone();
+        let c0 = process_cpu_s();
         let t = Instant::now();
         let s = Scene::build(d)?;
         builds.push(t.elapsed().as_secs_f64());
+        if let (Some(c0), Some(c1)) = (c0, process_cpu_s()) {
+            build_cpus.push(c1 - c0);
+        }
         drop(s);
     }
     let st = *scene.stats();
     println!("build_ms {:.3}", median(builds) * 1e3);
+    if !build_cpus.is_empty() {
+        // CPU seconds of every thread: on one core, the build's time without waiting.
+        println!("build_cpu_ms {:.3}", median(build_cpus) * 1e3);
+    }
     println!(
         "build_threads {}",
         std::thread::available_parallelism().map_or(1, |n| n.get())
@@ -413,16 +693,77 @@ fn run() -> Res<()> {
         st.accel_bytes as f64 / st.triangles_unique.max(1) as f64
     );
 
+    if a.build_only {
+        return Ok(());
+    }
+
+    let inf = (0.0, f32::INFINITY);
     let hits: Vec<Option<Hit>> = rays
         .iter()
-        .map(|r| scene.intersect(r, 0.0, f32::INFINITY))
+        .map(|r| scene.intersect(r, inf.0, inf.1))
         .collect();
     let n_hit = hits.iter().filter(|h| h.is_some()).count();
     let sum_t: f64 = hits.iter().flatten().map(|h| f64::from(h.t)).sum();
     println!("hits {n_hit}");
     println!("sum_t {sum_t:.6}");
-    let t = time_trace(&scene, &rays, a.reps);
-    report_trace("", rays.len(), &t);
+
+    // The batch call must give the single ray's answers (it is timed as the same work).
+    let mut many = vec![None; rays.len()];
+    for (batch, out) in rays.chunks(BATCH).zip(many.chunks_mut(BATCH)) {
+        scene.intersect_many(batch, inf.0, inf.1, out);
+    }
+    let differ = |a: &Option<Hit>, b: &Option<Hit>| {
+        a.map(|h| (h.t.to_bits(), h.prim)) != b.map(|h| (h.t.to_bits(), h.prim))
+    };
+    let bad = hits.iter().zip(&many).filter(|(a, b)| differ(a, b)).count();
+    if bad > 0 {
+        return Err(format!("intersect_many differs from intersect on {bad} camera rays").into());
+    }
+
+    let bounds = scene.bounds();
+    let light = light_above(bounds.min, bounds.max);
+    let shadow = shadow_rays(&rays, &hits, light);
+    let shadow_range = (SHADOW_T_MIN, 1.0);
+    let blocked: Vec<bool> = shadow
+        .iter()
+        .map(|r| scene.occluded(r, shadow_range.0, shadow_range.1))
+        .collect();
+    let mut blocked_many = vec![false; shadow.len()];
+    for (batch, out) in shadow.chunks(BATCH).zip(blocked_many.chunks_mut(BATCH)) {
+        scene.occluded_many(batch, shadow_range.0, shadow_range.1, out);
+    }
+    if blocked != blocked_many {
+        return Err("occluded_many differs from occluded on the shadow rays".into());
+    }
+    let random = random_rays(bounds.min, bounds.max, rays.len());
+    let random_hits: Vec<Option<Hit>> = random
+        .iter()
+        .map(|r| scene.intersect(r, inf.0, inf.1))
+        .collect();
+    println!("light {} {} {}", light.x, light.y, light.z);
+    println!("shadow_rays {}", shadow.len());
+    println!("shadow_blocked {}", blocked.iter().filter(|&&b| b).count());
+    println!("random_rays {}", random.len());
+    println!(
+        "random_hits {}",
+        random_hits.iter().filter(|h| h.is_some()).count()
+    );
+
+    let kinds: [Kind; 6] = [
+        ("", Query::Closest, &rays, inf),
+        ("packet_", Query::ClosestMany, &rays, inf),
+        ("shadow_", Query::OccludedMany, &shadow, shadow_range),
+        ("shadow1_", Query::Occluded, &shadow, shadow_range),
+        ("random_", Query::Closest, &random, inf),
+        ("random_packet_", Query::ClosestMany, &random, inf),
+    ];
+    for (prefix, q, rs, range) in kinds {
+        if rs.is_empty() {
+            continue;
+        }
+        let t = time_query(&scene, q, rs, range, a.reps);
+        report_trace(prefix, rs.len(), &t);
+    }
 
     if let Some(dir) = &a.dump {
         std::fs::create_dir_all(dir)?;
@@ -439,26 +780,31 @@ fn run() -> Res<()> {
             b.extend_from_slice(&k.to_le_bytes());
         }
         write_file(dir, "indices.u32", &b)?;
-        let mut b = Vec::with_capacity(rays.len() * 24);
-        for r in &rays {
-            for c in r.origin.to_array().into_iter().chain(r.dir.to_array()) {
-                b.extend_from_slice(&c.to_le_bytes());
-            }
-        }
-        write_file(dir, "rays.f32", &b)?;
-        let mut bt = Vec::with_capacity(hits.len() * 4);
-        let mut bp = Vec::with_capacity(hits.len() * 4);
-        for h in &hits {
-            bt.extend_from_slice(&h.map_or(f32::INFINITY, |h| h.t).to_le_bytes());
-            bp.extend_from_slice(&h.map_or(u32::MAX, |h| h.prim).to_le_bytes());
-        }
+        write_file(dir, "rays.f32", &ray_bytes(&rays))?;
+        let (bt, bp) = hit_bytes(&hits);
         write_file(dir, "hit_t.f32", &bt)?;
         write_file(dir, "hit_prim.u32", &bp)?;
+        write_file(dir, "shadow.f32", &ray_bytes(&shadow))?;
+        let range: Vec<u8> = [shadow_range.0, shadow_range.1]
+            .iter()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        write_file(dir, "shadow_range.f32", &range)?;
+        let bb: Vec<u8> = blocked.iter().map(|&b| u8::from(b)).collect();
+        write_file(dir, "shadow_blocked.u8", &bb)?;
+        write_file(dir, "random.f32", &ray_bytes(&random))?;
+        let (bt, bp) = hit_bytes(&random_hits);
+        write_file(dir, "random_hit_t.f32", &bt)?;
+        write_file(dir, "random_hit_prim.u32", &bp)?;
         let meta = format!(
-            "vertices {}\ntriangles {}\nrays {}\nray_layout ox oy oz dx dy dz (f32 le), t in (0, inf)\n",
+            "vertices {}\ntriangles {}\nrays {}\nray_layout ox oy oz dx dy dz (f32 le), t in (0, inf)\n\
+             shadow_rays {}\nshadow_layout ox oy oz dx dy dz (f32 le), dir = light - origin, t in shadow_range.f32\n\
+             random_rays {}\n",
             m.positions.len(),
             m.triangles.len(),
-            rays.len()
+            rays.len(),
+            shadow.len(),
+            random.len()
         );
         write_file(dir, "meta.txt", meta.as_bytes())?;
         println!("dumped {}", dir.display());
