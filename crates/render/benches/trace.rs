@@ -322,7 +322,65 @@ fn main() {
         t.elapsed().as_secs_f64()
     });
 
+    // Packets: the same rays through the batch API (consecutive rays of a tile row as
+    // bundles, eight to a packet), closest and any hit.
+    let mut batch_hits = vec![None; rays.len()];
+    let mut packet_cpu = f64::INFINITY;
+    let packet = best_of(a.reps, || {
+        let c = thread_cpu_s();
+        let t = Instant::now();
+        scene.intersect_many(&rays, 0.0, f32::INFINITY, &mut batch_hits);
+        std::hint::black_box(&batch_hits);
+        let wall = t.elapsed().as_secs_f64();
+        if let (Some(c0), Some(c1)) = (c, thread_cpu_s()) {
+            packet_cpu = packet_cpu.min(c1 - c0);
+        }
+        wall
+    });
+    let differ = batch_hits.iter().zip(&hits).filter(|(a, b)| a != b).count();
+    let mut blocked = vec![false; rays.len()];
+    let occl_packet = best_of(a.reps, || {
+        let t = Instant::now();
+        scene.occluded_many(&rays, 0.0, f32::INFINITY, &mut blocked);
+        std::hint::black_box(&blocked);
+        t.elapsed().as_secs_f64()
+    });
+    // Shadow rays toward a point light from the camera rays' hits (in the same order, so
+    // neighbours stay neighbours), leaving the surface by a small offset along the ray.
+    let light = Vec3::new(2.0, 4.0, 3.0);
+    let shadow: Vec<Ray> = rays
+        .iter()
+        .zip(&hits)
+        .filter_map(|(r, h)| {
+            let h = (*h)?;
+            let p = r.at(h.t * (1.0 - 1e-4));
+            Some(Ray::new(p, light - p))
+        })
+        .collect();
+    let mut shadow_blocked = vec![false; shadow.len()];
+    let shadow_single = best_of(a.reps, || {
+        let t = Instant::now();
+        let n = shadow
+            .iter()
+            .filter(|r| scene.occluded(r, 0.0, 1.0))
+            .count();
+        std::hint::black_box(n);
+        t.elapsed().as_secs_f64()
+    });
+    let shadow_packet = best_of(a.reps, || {
+        let t = Instant::now();
+        scene.occluded_many(&shadow, 0.0, 1.0, &mut shadow_blocked);
+        std::hint::black_box(&shadow_blocked);
+        t.elapsed().as_secs_f64()
+    });
+    let shadow_differ = shadow
+        .iter()
+        .zip(&shadow_blocked)
+        .filter(|(r, b)| scene.occluded(r, 0.0, 1.0) != **b)
+        .count();
+
     let mr = |s: f64| rays.len() as f64 / s / 1e6;
+    let mr_shadow = |s: f64| shadow.len() as f64 / s / 1e6;
     println!(
         "render core trace bench (displaced sphere, --lat {}, --image {}, --instances {})",
         a.lat, a.image, a.instances
@@ -368,6 +426,23 @@ fn main() {
         mr(multi)
     );
     println!("  any hit, 1 thread       {:.2} Mrays/s", mr(occl_single));
+    println!(
+        "  packets, closest hit, 1 thread  {:.2} Mrays/s ({:.2} per CPU second; {differ} \
+         answers differ from single rays)",
+        mr(packet),
+        mr(packet_cpu)
+    );
+    println!(
+        "  packets, any hit, 1 thread      {:.2} Mrays/s",
+        mr(occl_packet)
+    );
+    println!(
+        "  shadow rays ({} toward a point light), 1 thread: single {:.2}, packets {:.2} \
+         Mrays/s ({shadow_differ} answers differ)",
+        shadow.len(),
+        mr_shadow(shadow_single),
+        mr_shadow(shadow_packet)
+    );
 
     if let Some(dir) = a.dump {
         std::fs::create_dir_all(&dir).expect("create dump folder");

@@ -15,12 +15,17 @@ use glam::{Affine3A, Mat3A, Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
-use crate::bvh4::{BeamRay, BoxRay4, Bvh8, WideNode};
+use crate::bvh4::{BeamLeaf, BeamRay, BoxRay4, Bvh8, WideNode};
 use crate::ray::{gamma, inverse_mapping_error, transformed_error, Hit, Interaction, Ray};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
 use crate::texture::{self, TexCoord};
 use crate::triangle::{self, Tri4, TriRay4};
+
+// A child module, so that the packet kernels see the scene's private layout.
+#[path = "packet.rs"]
+mod packet;
+pub(crate) use packet::{Query, LANES};
 
 /// Why [`Scene::build`] refused a scene description.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -874,10 +879,10 @@ impl Scene {
         top.clear();
         let fits = self.top.beam_leaves::<AVX>(&bundle, &mut top, Beam::CAP);
         if fits {
-            for &(near, first, count) in &top {
-                for k in first..first + count {
+            for leaf in &top {
+                for k in leaf.first..leaf.first + leaf.count {
                     beam.cands.push(Cand {
-                        near,
+                        near: leaf.near,
                         placed: k,
                         leaves: NO_LEAVES,
                     });
@@ -914,7 +919,7 @@ impl Scene {
                 .bvh
                 .beam_leaves::<AVX>(&b, &mut beam.mesh_leaves, Beam::CAP_MESH)
             {
-                sort_by_near(&mut beam.mesh_leaves[start..], |l| l.0);
+                sort_by_near(&mut beam.mesh_leaves[start..], |l| l.near);
                 c.leaves = (start as u32, beam.mesh_leaves.len() as u32);
             } else {
                 beam.mesh_leaves.truncate(start);
@@ -1015,11 +1020,11 @@ impl Scene {
             let o = p.object_from_world.transform_point3(ray.origin);
             let d = p.object_from_world.transform_vector3(ray.dir);
             let tr = TriRay4::new(o, d);
-            for &(near, first, count) in leaves {
-                if near > best.t {
+            for leaf in leaves {
+                if leaf.near > best.t {
                     break;
                 }
-                let (first, count) = (first as usize, count as usize);
+                let (first, count) = (leaf.first as usize, leaf.count as usize);
                 for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
                     offer_packet(&tr, pk, t_min, p, best);
                 }
@@ -1085,9 +1090,39 @@ impl Scene {
             hits.len() >= rays.len(),
             "intersect_many: fewer hit slots than rays"
         );
-        for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
-            *hit = self.intersect(ray, t_min, t_max);
+        let hits = &mut hits[..rays.len()];
+        #[cfg(target_arch = "x86_64")]
+        if self.avx {
+            // SAFETY: `avx` is only set when the CPU has AVX.
+            return unsafe { self.intersect_many_avx(rays, t_min, t_max, hits) };
         }
+        self.intersect_many_with::<false>(rays, t_min, t_max, hits);
+    }
+
+    /// [`Scene::intersect_many`] compiled with AVX (the packets need it).
+    ///
+    /// # Safety
+    /// The CPU must support AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn intersect_many_avx(
+        &self,
+        rays: &[Ray],
+        t_min: f32,
+        t_max: f32,
+        hits: &mut [Option<Hit>],
+    ) {
+        self.intersect_many_with::<true>(rays, t_min, t_max, hits);
+    }
+
+    /// [`Scene::occluded_many`] compiled with AVX.
+    ///
+    /// # Safety
+    /// The CPU must support AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn occluded_many_avx(&self, rays: &[Ray], t_min: f32, t_max: f32, blocked: &mut [bool]) {
+        self.occluded_many_with::<true>(rays, t_min, t_max, blocked);
     }
 
     /// [`Scene::occluded`] for each ray of a batch: `blocked[i]` is true when anything is hit
@@ -1102,9 +1137,13 @@ impl Scene {
             blocked.len() >= rays.len(),
             "occluded_many: fewer answer slots than rays"
         );
-        for (ray, b) in rays.iter().zip(blocked.iter_mut()) {
-            *b = self.occluded(ray, t_min, t_max);
+        let blocked = &mut blocked[..rays.len()];
+        #[cfg(target_arch = "x86_64")]
+        if self.avx {
+            // SAFETY: as in `intersect_many`.
+            return unsafe { self.occluded_many_avx(rays, t_min, t_max, blocked) };
         }
+        self.occluded_many_with::<false>(rays, t_min, t_max, blocked);
     }
 
     /// [`Scene::intersect_no_uv`] testing only the instances `filter` admits (from
@@ -1532,11 +1571,11 @@ pub(crate) struct Beam {
     rays: Vec<Ray>,
     /// The instances the rays can reach, sorted by a lower bound of the entry distance.
     cands: Vec<Cand>,
-    /// Per mesh candidate, `(lower bound, first packet, packets)` of the mesh leaves the rays
-    /// can reach, each candidate's run sorted by the bound.
-    mesh_leaves: Vec<(f32, u32, u32)>,
+    /// Per mesh candidate, the mesh leaves the rays can reach (lower bound, packets), each
+    /// candidate's run sorted by the bound.
+    mesh_leaves: Vec<BeamLeaf>,
     /// Scratch: top-level leaves, and the rays in one instance's object space.
-    scratch: Vec<(f32, u32, u32)>,
+    scratch: Vec<BeamLeaf>,
     object: Vec<Ray>,
     /// Whether `cands` was gathered for `rays`.
     used: bool,
@@ -2166,6 +2205,285 @@ mod tests {
             f.intersect_beam::<false>(&beam, 2, 0.0, f32::INFINITY, Filter::ALL),
             None
         );
+    }
+
+    /// Exact ties everywhere: a grid of shared-edge triangles placed twice at the same
+    /// transform (equal t, instances decide), once rotated, and spheres and boxes doubled.
+    fn ties() -> Scene {
+        let mut mesh = Mesh::default();
+        let n = 8u32;
+        for y in 0..=n {
+            for x in 0..=n {
+                mesh.positions
+                    .push(Vec3::new(x as f32 * 0.5 - 2.0, y as f32 * 0.5 - 2.0, 0.0));
+            }
+        }
+        let at = |x: u32, y: u32| y * (n + 1) + x;
+        for y in 0..n {
+            for x in 0..n {
+                mesh.triangles
+                    .push([at(x, y), at(x + 1, y), at(x + 1, y + 1)]);
+                mesh.triangles
+                    .push([at(x, y), at(x + 1, y + 1), at(x, y + 1)]);
+            }
+        }
+        let inst = |shape, m, sidedness| Instance {
+            shape,
+            world_from_object: m,
+            material: MaterialId(0),
+            lights: LightSetId(0),
+            sidedness,
+        };
+        let grid = Shape::Mesh(crate::scene::MeshId(0));
+        let mut instances = vec![
+            inst(grid, Affine3A::IDENTITY, Sidedness::AsIs),
+            inst(grid, Affine3A::IDENTITY, Sidedness::TwoSided),
+            inst(grid, Affine3A::from_rotation_x(0.7), Sidedness::CullBack),
+        ];
+        for k in 0..6 {
+            let c = Vec3::new(k as f32 - 2.5, 0.5, 1.5);
+            for _ in 0..2 {
+                instances.push(inst(
+                    Shape::Sphere { radius: 0.3 },
+                    Affine3A::from_translation(c),
+                    Sidedness::AsIs,
+                ));
+                instances.push(inst(
+                    Shape::Cuboid {
+                        half: Vec3::splat(0.2),
+                    },
+                    Affine3A::from_translation(c - Vec3::Y),
+                    Sidedness::AsIs,
+                ));
+            }
+        }
+        let desc = SceneDesc {
+            materials: vec![Material::default()],
+            meshes: vec![mesh],
+            instances,
+            ..SceneDesc::default()
+        };
+        Scene::build(desc).expect("scene builds")
+    }
+
+    /// `got` is `want` but for the surface chosen among (near) ties, hit at the same `t` or
+    /// within an ulp or two of it: a tree walk can cull the box of such a surface when the
+    /// box's computed entry rounds past the hit found first, so which one it reports depends
+    /// on the order boxes are visited in, and a packet (like the scalar beam walk before it)
+    /// visits them in the beam's order, not the single ray's.
+    #[track_caller]
+    fn same_but_tie(got: Option<Hit>, want: Option<Hit>, ctx: &str) {
+        let (Some(g), Some(w)) = (got, want) else {
+            panic!("{got:?} vs {want:?}: {ctx}");
+        };
+        let ulps = (i64::from(g.t.to_bits()) - i64::from(w.t.to_bits())).abs();
+        assert!(ulps <= 2, "{g:?} vs {w:?}: {ctx}");
+        assert!(
+            ulps > 0 || (g.instance, g.prim) != (w.instance, w.prim),
+            "{ctx}"
+        );
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn packet_avx(
+        s: &Scene,
+        beam: &Beam,
+        q: &Query,
+        hits: &mut [Option<Hit>],
+        uv_hits: &mut [Option<Hit>],
+        blocked: &mut [bool],
+    ) -> u32 {
+        s.intersect_packet::<true, false>(beam, q, hits);
+        s.intersect_packet::<true, true>(beam, q, uv_hits);
+        s.occluded_packet::<true>(beam, q, blocked);
+        let mut best = [Best::new(0.0); LANES];
+        s.packet::<true, false>(beam, q, &mut best)
+    }
+
+    #[test]
+    fn packets_equal_single_rays() {
+        assert!(
+            !cfg!(target_arch = "x86_64") || std::is_x86_feature_detected!("avx"),
+            "the packet kernels need AVX, which this x86_64 CPU lacks: nothing would be tested"
+        );
+        #[cfg(target_arch = "x86_64")]
+        {
+            let mut rng = Rng(23);
+            let mut beam = Beam::default();
+            let (mut lanes, mut packed, mut hits, mut edge_rays) = (0u32, 0u32, 0u32, 0u32);
+            let mut tie_splits = 0u32;
+            let scenes = [field(0), field(1), ties()];
+            for (si, s) in scenes.iter().enumerate() {
+                let n_inst = s.desc().instances.len() as u32;
+                for b in 0..300 {
+                    let tie_scene = si == 2;
+                    let eye = if tie_scene {
+                        Vec3::new(rng.f(-1.0, 1.0), rng.f(-1.0, 1.0), rng.f(3.0, 6.0))
+                    } else {
+                        rng.v(-20.0, 20.0) * Vec3::new(1.0, 0.5, 1.0) + Vec3::Z * 14.0
+                    };
+                    let target = if tie_scene {
+                        Vec3::new(rng.f(-1.5, 1.5), rng.f(-1.5, 1.5), 0.0)
+                    } else {
+                        rng.v(-8.0, 8.0)
+                    };
+                    let mut axis = target - eye;
+                    match b % 6 {
+                        0 => axis.x = 0.0,
+                        // Near a diagonal: the lanes' dominant axes (permutations) differ.
+                        1 => axis = Vec3::new(1.0, 1.0, rng.f(-0.01, 0.01)) * axis.length(),
+                        _ => {}
+                    }
+                    let spread = [1e-4, 2e-3, 3e-2, 0.2][b % 4];
+                    let ortho = b % 3 == 0;
+                    let side = axis.any_orthonormal_vector();
+                    let up = axis.normalize().cross(side);
+                    beam.fill((0..16).map(|k| {
+                        if tie_scene && k % 2 == 0 {
+                            // Through a grid vertex or edge midpoint: edge functions 0.
+                            let (gx, gy) = ((rng.next() % 9) as f32, (rng.next() % 17) as f32);
+                            let p = Vec3::new(gx * 0.5 - 2.0, gy * 0.25 - 2.0, 0.0);
+                            edge_rays += 1;
+                            return Ray::new(eye, p - eye);
+                        }
+                        let (u, v) = (rng.f(-1.0, 1.0), rng.f(-1.0, 1.0));
+                        if ortho {
+                            Ray::new(eye + (side * u + up * v) * spread * 10.0, axis)
+                        } else {
+                            Ray::new(eye, axis + (side * u + up * v) * spread * axis.length())
+                        }
+                    }));
+                    let far = if b % 5 == 0 {
+                        rng.f(1.0, 30.0)
+                    } else {
+                        f32::INFINITY
+                    };
+                    if far.is_finite() {
+                        beam.set_far(far);
+                    }
+                    // SAFETY: the CPU has AVX (asserted above).
+                    unsafe { prepare_beam_avx(s, &mut beam) };
+                    for first in [0, LANES] {
+                        let mut q = Query::uniform(first, LANES, 0.0, far);
+                        for l in 0..LANES {
+                            if rng.next().is_multiple_of(3) {
+                                q.t_min[l] = rng.f(0.0, 20.0);
+                            }
+                            if rng.next().is_multiple_of(3) {
+                                q.t_max[l] = rng.f(0.0, far.min(40.0));
+                            }
+                            if rng.next().is_multiple_of(4) {
+                                q.filter[l] = Filter {
+                                    skip: (rng.next() % u64::from(n_inst)) as u32,
+                                };
+                            }
+                        }
+                        // One packet in four is short.
+                        if b % 4 == 1 {
+                            q.n = 1 + (rng.next() % LANES as u64) as usize;
+                        }
+                        let mut got = [None; LANES];
+                        let mut got_uv = [None; LANES];
+                        let mut got_any = [false; LANES];
+                        // SAFETY: as above.
+                        let done = unsafe {
+                            packet_avx(s, &beam, &q, &mut got, &mut got_uv, &mut got_any)
+                        };
+                        packed += done.count_ones();
+                        // With the leaves' boxes tested too (the batch API's packets).
+                        let mut cull = [None; LANES];
+                        let mut cull_uv = [None; LANES];
+                        let mut cull_any = [false; LANES];
+                        let qc = Query { cull: true, ..q };
+                        // SAFETY: as above.
+                        unsafe {
+                            packet_avx(s, &beam, &qc, &mut cull, &mut cull_uv, &mut cull_any)
+                        };
+                        for l in 0..q.n {
+                            let ray = beam.rays()[first + l];
+                            let (t0, t1, f) = (q.t_min[l], q.t_max[l], q.filter[l]);
+                            let want = s.intersect_from(&ray, t0, t1, f);
+                            let ctx = format!("scene {si} bundle {b} lane {l} of {first}: {q:?}");
+                            // The frames' reference: the scalar walk of the same beam.
+                            let scalar = s.intersect_beam::<false>(&beam, first + l, t0, t1, f);
+                            assert_eq!(got[l], scalar, "{ctx}");
+                            if !tie_scene {
+                                assert_eq!(got[l], want, "{ctx}");
+                            } else if got[l] != want {
+                                tie_splits += 1;
+                                same_but_tie(got[l], want, &ctx);
+                            }
+                            let want_uv = s.closest::<true>(&ray, t0, t1, f);
+                            if got[l] == want {
+                                assert_eq!(got_uv[l], want_uv, "{ctx}");
+                            }
+                            assert_eq!(got_any[l], s.occluded_from(&ray, t0, t1, f), "{ctx}");
+                            assert_eq!(cull_any[l], got_any[l], "culled {ctx}");
+                            if !tie_scene {
+                                assert_eq!(cull[l], want, "culled {ctx}");
+                                assert_eq!(cull_uv[l], want_uv, "culled {ctx}");
+                            } else if cull[l] != want {
+                                same_but_tie(cull[l], want, &ctx);
+                            }
+                            hits += want.is_some() as u32;
+                            lanes += 1;
+                        }
+                    }
+                }
+            }
+            // Not vacuous: most lanes went through packets, many of them hit something.
+            assert!(packed * 2 > lanes, "{packed} of {lanes} lanes in packets");
+            assert!(hits * 4 > lanes, "{hits} hits of {lanes} lanes");
+            assert!(edge_rays > 1000);
+            // Exact ties across boxes are what the tie scene is made of, yet most of them
+            // are decided alike.
+            assert!(
+                tie_splits * 20 < hits,
+                "{tie_splits} ties split of {hits} hits"
+            );
+            eprintln!(
+                "{packed} of {lanes} lanes in packets, {hits} hits, {tie_splits} ties decided \
+                 differently from the single ray's traversal"
+            );
+        }
+    }
+
+    #[test]
+    fn batches_equal_single_rays() {
+        let mut rng = Rng(5);
+        for (k, s) in [field(2), ties()].iter().enumerate() {
+            let mut rays: Vec<Ray> = (0..1000)
+                .map(|k| {
+                    let eye = Vec3::new(0.5, 0.3, 14.0);
+                    let d = Vec3::new(k as f32 % 32.0 - 16.0, (k / 32) as f32 - 16.0, -30.0);
+                    Ray::new(eye, d + rng.v(-0.01, 0.01))
+                })
+                .collect();
+            // Bad rays and degenerate directions in the batch: they hit nothing, and their
+            // neighbours are still answered.
+            rays[3].dir = Vec3::ZERO;
+            rays[40].dir.x = f32::NAN;
+            rays[41].origin.y = f32::INFINITY;
+            rays[77].dir = Vec3::new(0.0, 0.0, -1.0);
+            for (t_min, t_max) in [(0.0, f32::INFINITY), (2.0, 15.0), (0.0, 0.5)] {
+                let mut hits = vec![None; rays.len() + 3];
+                let mut blocked = vec![true; rays.len()];
+                s.intersect_many(&rays, t_min, t_max, &mut hits);
+                s.occluded_many(&rays, t_min, t_max, &mut blocked);
+                for (i, r) in rays.iter().enumerate() {
+                    let want = s.intersect(r, t_min, t_max);
+                    if k == 0 || hits[i] == want {
+                        assert_eq!(hits[i], want, "ray {i}");
+                    } else {
+                        same_but_tie(hits[i], want, &format!("ray {i}"));
+                    }
+                    assert_eq!(blocked[i], s.occluded(r, t_min, t_max), "ray {i}");
+                }
+                assert!(hits[rays.len()..].iter().all(Option::is_none));
+            }
+            assert!(s.intersect(&rays[3], 0.0, f32::INFINITY).is_none());
+        }
     }
 
     #[test]

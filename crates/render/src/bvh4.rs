@@ -345,10 +345,22 @@ impl BeamRay {
     }
 }
 
+/// A leaf gathered by [`WideBvh::beam_leaves`]: a lower bound of the bundle's entry distance,
+/// the leaf's items, and its box (from its parent node), so that a packet can test its own
+/// rays against it before the items.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BeamLeaf {
+    pub near: f32,
+    pub first: u32,
+    pub count: u32,
+    pub lo: [f32; 3],
+    pub hi: [f32; 3],
+}
+
 impl<const Q: usize> WideBvh<Q> {
     /// Every leaf that [`WideBvh::traverse`] could visit for some ray of the bundle (with any
-    /// `t_min ≥ 0` and `t_max` up to the bundle's far end), appended to `out` as `(lower
-    /// bound of the entry distance, first item, items)` in no particular order. Returns
+    /// `t_min ≥ 0` and `t_max` up to the bundle's far end), appended to `out` as
+    /// [`BeamLeaf`]s in no particular order. Returns
     /// false, with an unspecified part of them appended, when there would be more than `cap`
     /// (the caller then falls back to single rays).
     ///
@@ -357,7 +369,7 @@ impl<const Q: usize> WideBvh<Q> {
     pub fn beam_leaves<const AVX: bool>(
         &self,
         beam: &BeamRay,
-        out: &mut Vec<(f32, u32, u32)>,
+        out: &mut Vec<BeamLeaf>,
         cap: usize,
     ) -> bool {
         let nodes = self.nodes.as_slice();
@@ -440,7 +452,14 @@ impl<const Q: usize> WideBvh<Q> {
                         if out.len() >= limit {
                             return false;
                         }
-                        out.push((d[lane], (c & !LEAF) >> 3, (c & 7) + 1));
+                        let (q, l) = (lane / 4, lane % 4);
+                        out.push(BeamLeaf {
+                            near: d[lane],
+                            first: (c & !LEAF) >> 3,
+                            count: (c & 7) + 1,
+                            lo: [node.b[0][q][l], node.b[2][q][l], node.b[4][q][l]],
+                            hi: [node.b[1][q][l], node.b[3][q][l], node.b[5][q][l]],
+                        });
                     } else {
                         stack.push((c, 0.0));
                     }

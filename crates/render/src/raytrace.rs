@@ -26,7 +26,7 @@
 
 use glam::Vec3;
 
-use crate::accel::{Beam, Filter, Scene};
+use crate::accel::{Beam, Filter, Query, Scene, LANES};
 use crate::camera::RayGenerator;
 use crate::film::{RenderError, RenderSettings};
 use crate::integrator::{next_t_min, outside_viewport, BEAM_MIN_RAYS};
@@ -171,6 +171,8 @@ pub(crate) struct BlockScratch {
     /// (light key << 32 | request index), sorted: the requests grouped by light.
     order: Vec<u64>,
     shadow_beam: Beam,
+    /// The camera rays' closest hits, traced in packets.
+    hits: Vec<Option<Hit>>,
 }
 
 impl BlockScratch {
@@ -569,12 +571,11 @@ impl<'a> Tracer<'a> {
         out.resize(n, self.background);
         scratch.pending.clear();
         scratch.lights.clear();
+        self.scene
+            .intersect_beam_all::<AVX>(beam, 0.0, f32::INFINITY, &mut scratch.hits);
         for (i, ray) in beam.rays().iter().enumerate() {
             counts.primary += 1;
-            let Some(hit) =
-                self.scene
-                    .intersect_beam::<AVX>(beam, i, 0.0, f32::INFINITY, Filter::ALL)
-            else {
+            let Some(hit) = scratch.hits.get(i).copied().flatten() else {
                 scratch.pending.push(None);
                 continue;
             };
@@ -686,6 +687,31 @@ impl<'a> Tracer<'a> {
             shadow_beam.set_far(far);
             if group.len() >= BEAM_MIN_RAYS {
                 self.scene.prepare_beam::<AVX>(shadow_beam);
+            }
+            if !self.transparent {
+                // Opaque scenes: one any-hit query a ray decides, eight rays to a packet.
+                for (c, chunk) in group.chunks(LANES).enumerate() {
+                    let mut q = Query::uniform(c * LANES, chunk.len(), 0.0, 0.0);
+                    for (l, &k) in chunk.iter().enumerate() {
+                        if let Some((_, t_max, filter)) =
+                            lights.get(k as u32 as usize).and_then(|l| l.shadow)
+                        {
+                            q.t_max[l] = t_max;
+                            q.filter[l] = filter;
+                        }
+                    }
+                    let mut blocked = [false; LANES];
+                    self.scene
+                        .occluded_packet::<AVX>(shadow_beam, &q, &mut blocked);
+                    for (l, &k) in chunk.iter().enumerate() {
+                        if let Some(t) = lights.get_mut(k as u32 as usize) {
+                            counts.shadow += 1;
+                            t.transmittance = if blocked[l] { 0.0 } else { 1.0 };
+                        }
+                    }
+                }
+                start = end;
+                continue;
             }
             for (j, &k) in group.iter().enumerate() {
                 let Some(l) = lights.get_mut(k as u32 as usize) else {

@@ -299,12 +299,125 @@ pub(crate) mod avx {
         pub fn le_bits(self, o: F8) -> u32 {
             (unsafe { _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(self.0, o.0)) }) as u32
         }
+        /// Eight lanes from an array (lane i = `a[i]`).
+        #[inline(always)]
+        pub fn from_array(a: &[f32; 8]) -> F8 {
+            F8(unsafe { _mm256_loadu_ps(a.as_ptr()) })
+        }
+        #[inline(always)]
+        pub fn add(self, o: F8) -> F8 {
+            F8(unsafe { _mm256_add_ps(self.0, o.0) })
+        }
+        /// Correctly rounded IEEE division, lane by lane (vdivps, not a reciprocal estimate).
+        #[inline(always)]
+        pub fn div(self, o: F8) -> F8 {
+            F8(unsafe { _mm256_div_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn lt(self, o: F8) -> M8 {
+            M8(unsafe { _mm256_cmp_ps::<_CMP_LT_OQ>(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn le(self, o: F8) -> M8 {
+            M8(unsafe { _mm256_cmp_ps::<_CMP_LE_OQ>(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn gt(self, o: F8) -> M8 {
+            M8(unsafe { _mm256_cmp_ps::<_CMP_GT_OQ>(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn eq(self, o: F8) -> M8 {
+            M8(unsafe { _mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, o.0) })
+        }
+        /// Unordered not-equal, as the scalar `!=` (true where either lane is NaN).
+        #[inline(always)]
+        pub fn ne(self, o: F8) -> M8 {
+            M8(unsafe { _mm256_cmp_ps::<_CMP_NEQ_UQ>(self.0, o.0) })
+        }
+        /// |self| per lane (the sign bit cleared, as `f32::abs`).
+        #[inline(always)]
+        pub fn abs(self) -> F8 {
+            F8(unsafe { _mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0) })
+        }
+        /// The lanes whose sign bit is set (−0 and negative NaNs included), as a mask.
+        #[inline(always)]
+        pub fn sign_mask(self) -> M8 {
+            M8(self.0)
+        }
+        /// `o` where `m` is set, else `self`: a bit-exact selection, no arithmetic.
+        #[inline(always)]
+        pub fn select(self, o: F8, m: M8) -> F8 {
+            F8(unsafe { _mm256_blendv_ps(self.0, o.0, m.0) })
+        }
+    }
+
+    /// A per-lane mask of eight lanes, produced by comparisons.
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct M8(__m256);
+
+    impl M8 {
+        /// Lane i set ⇔ bit i set.
+        #[inline(always)]
+        pub fn bits(self) -> u32 {
+            (unsafe { _mm256_movemask_ps(self.0) }) as u32
+        }
+        #[inline(always)]
+        pub fn and(self, o: M8) -> M8 {
+            M8(unsafe { _mm256_and_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn or(self, o: M8) -> M8 {
+            M8(unsafe { _mm256_or_ps(self.0, o.0) })
+        }
+        /// `self & !o`.
+        #[inline(always)]
+        pub fn and_not(self, o: M8) -> M8 {
+            M8(unsafe { _mm256_andnot_ps(o.0, self.0) })
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn eight_lanes() {
+        use avx::F8;
+        let a = F8::from_array(&[1.0, 2.0, 3.0, 4.0, f32::NAN, -1.0, 0.0, -0.0]);
+        let b = F8::splat(2.0);
+        assert_eq!(a.lt(b).bits(), 0b1110_0001);
+        assert_eq!(a.le(b).bits(), 0b1110_0011);
+        assert_eq!(a.gt(b).bits(), 0b0000_1100);
+        assert_eq!(a.eq(F8::splat(0.0)).bits(), 0b1100_0000);
+        assert_eq!(a.ne(F8::splat(0.0)).bits(), 0b0011_1111);
+        let s = a.select(b, a.eq(F8::splat(1.0)).or(a.ne(a))).to_array();
+        assert_eq!(s[0], 2.0);
+        assert_eq!(s[1], 2.0);
+        assert_eq!(s[4], 2.0);
+        assert_eq!(s[5], -1.0);
+        let m = a.lt(b).and(a.gt(F8::splat(0.5)));
+        assert_eq!(m.bits(), 0b0000_0001);
+        assert_eq!(
+            m.or(a.gt(b)).and_not(a.eq(F8::splat(4.0))).bits(),
+            0b0000_0101
+        );
+        assert_eq!(a.sign_mask().bits(), 0b1010_0000);
+        assert_eq!(a.abs().to_array()[5], 1.0);
+        assert!(a.abs().to_array()[7].is_sign_positive());
+        let q = a.add(b).div(F8::splat(4.0)).to_array();
+        assert_eq!(q[..4], [0.75, 1.0, 1.25, 1.5]);
+    }
+
+    #[test]
+    fn avx_lanes_compare_select_and_divide() {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX.
+            unsafe { eight_lanes() };
+        }
+    }
 
     #[test]
     fn nan_keeps_the_accumulator() {

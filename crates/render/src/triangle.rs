@@ -19,10 +19,10 @@ pub(crate) struct Tri {
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct TriRay {
     /// Origin components in permuted order (kx, ky, kz).
-    org: [f32; 3],
-    k: [usize; 3],
+    pub org: [f32; 3],
+    pub k: [usize; 3],
     /// Shear constants Sx, Sy, Sz.
-    s: [f32; 3],
+    pub s: [f32; 3],
 }
 
 impl TriRay {

@@ -1,0 +1,685 @@
+//! Ray packets: the rays of a bundle ([`Beam`]) traced eight at a time, SIMD across rays.
+//!
+//! A beam has already gathered, with interval bounds over all its rays (the frustum test),
+//! every instance and every mesh leaf any of them can reach, nearest bound first. A packet of
+//! eight of those rays then walks that list once: for each candidate the lanes still
+//! interested (the candidate's bound not past their closest hit, their filter admitting it)
+//! are tested together — a mesh leaf's box by an eight-lane slab test, its triangles by an
+//! eight-lane watertight test, a world-space sphere by an eight-lane rejection test — and only
+//! what the lanes need one by one (the double-precision sphere test, edge hits, other shapes)
+//! is done per lane. A beam that gathered nothing (rays too divergent: more leaves than the
+//! caps, no common direction sign) falls back to single rays, as do CPUs without AVX.
+//!
+//! Every lane computes exactly the IEEE operations, in the same order, of the single-ray path
+//! it stands for (the slab test of `WideBvh::traverse`, `triangle::intersect`, the sphere
+//! rejection of `intersect_fast`; AVX adds no fused multiply-add), and offers its hits to its
+//! own [`Best`], whose `(t, instance, prim)` order decides exact ties whatever the visiting
+//! order. A lane may test more than its single ray would (a leaf its traversal culled higher
+//! up), never less, so answers are bit for bit those of single rays.
+
+use super::{Beam, Best, Filter, Scene};
+use crate::ray::{Hit, Ray};
+
+/// Rays in a packet: one 256-bit register of f32 lanes.
+pub(crate) const LANES: usize = 8;
+
+/// The queries of one packet: rays `first..first + n` of a beam (`n ≤ LANES`), each with its
+/// own open range `(t_min, t_max)` and the instances it may test.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Query {
+    pub first: usize,
+    pub n: usize,
+    pub t_min: [f32; LANES],
+    pub t_max: [f32; LANES],
+    pub filter: [Filter; LANES],
+    /// Test each gathered mesh leaf's box against the lanes first (the single ray's slab
+    /// test), skipping leaves no lane meets. Answers are then the single rays' rather than
+    /// the scalar beam walk's where the two differ: on exact ties across boxes (see
+    /// [`Scene::intersect_many`]). Off for frames, whose reference is the beam walk.
+    pub cull: bool,
+}
+
+impl Query {
+    /// Rays `first..first + n` (at most [`LANES`] of them) over `(t_min, t_max)`, testing
+    /// every instance.
+    pub fn uniform(first: usize, n: usize, t_min: f32, t_max: f32) -> Query {
+        Query {
+            first,
+            n: n.min(LANES),
+            t_min: [t_min; LANES],
+            t_max: [t_max; LANES],
+            filter: [Filter::ALL; LANES],
+            cull: false,
+        }
+    }
+}
+
+impl Scene {
+    /// The closest hits of a packet's rays ([`Scene::intersect_beam`] for each, with the
+    /// query's ranges and filters), into `out[..q.n]`; with `UV` analytic shapes get their
+    /// surface coordinates as [`Scene::intersect`] gives them.
+    ///
+    /// With `AVX`, as for [`Scene::intersect_no_uv_inline`].
+    #[inline(always)]
+    pub(crate) fn intersect_packet<const AVX: bool, const UV: bool>(
+        &self,
+        beam: &Beam,
+        q: &Query,
+        out: &mut [Option<Hit>],
+    ) {
+        let mut best = [Best::new(0.0); LANES];
+        let done = self.packet::<AVX, false>(beam, q, &mut best);
+        for (l, (slot, b)) in out.iter_mut().zip(&best).enumerate().take(q.n) {
+            *slot = if done & (1 << l) != 0 {
+                let ray = beam.rays.get(q.first + l);
+                match (b.found, ray) {
+                    (true, Some(ray)) => Some(self.finish::<UV>(ray, b)),
+                    _ => None,
+                }
+            } else {
+                let hit = self.intersect_beam::<AVX>(
+                    beam,
+                    q.first + l,
+                    q.t_min[l],
+                    q.t_max[l],
+                    q.filter[l],
+                );
+                match (UV, hit, beam.rays.get(q.first + l)) {
+                    (true, Some(h), Some(ray)) => Some(self.finish::<true>(ray, &Best::of(&h))),
+                    _ => hit,
+                }
+            };
+        }
+    }
+
+    /// Whether anything is hit by each of a packet's rays within its range
+    /// ([`Scene::occluded_beam`] for each), into `out[..q.n]`: a lane stops at its first hit.
+    ///
+    /// With `AVX`, as for [`Scene::intersect_no_uv_inline`].
+    #[inline(always)]
+    pub(crate) fn occluded_packet<const AVX: bool>(
+        &self,
+        beam: &Beam,
+        q: &Query,
+        out: &mut [bool],
+    ) {
+        let mut best = [Best::new(0.0); LANES];
+        let done = self.packet::<AVX, true>(beam, q, &mut best);
+        for (l, (slot, b)) in out.iter_mut().zip(&best).enumerate().take(q.n) {
+            *slot = if done & (1 << l) != 0 {
+                b.found
+            } else {
+                self.occluded_beam::<AVX>(beam, q.first + l, q.t_min[l], q.t_max[l], q.filter[l])
+            };
+        }
+    }
+
+    /// Traces the lanes that a packet can answer and returns them as a bit mask (lane `l`'s
+    /// answer is then in `best[l]`); the caller answers the others one by one. Only an
+    /// AVX-compiled caller on a prepared beam gets packets, and only for lanes whose range
+    /// starts at or after 0 (the beam was gathered for those) and whose ray is in the beam.
+    #[inline(always)]
+    pub(super) fn packet<const AVX: bool, const ANY: bool>(
+        &self,
+        beam: &Beam,
+        q: &Query,
+        best: &mut [Best; LANES],
+    ) -> u32 {
+        #[cfg(target_arch = "x86_64")]
+        if AVX && beam.used {
+            let mut lanes = 0u32;
+            for (l, b) in best.iter_mut().enumerate().take(q.n) {
+                *b = Best::new(q.t_max[l]);
+                // t_min ≥ 0 (not NaN) and a ray the beam holds; t_max within what the beam
+                // was gathered for.
+                let far = beam.t_far.unwrap_or(f32::INFINITY);
+                if q.t_min[l] >= 0.0 && q.t_max[l] <= far && q.first + l < beam.rays.len() {
+                    lanes |= 1 << l;
+                }
+            }
+            if lanes != 0 {
+                avx::walk::<ANY>(self, beam, q, lanes, best);
+            }
+            return lanes;
+        }
+        let _ = (beam, q, best);
+        0
+    }
+}
+
+impl Scene {
+    /// The closest hits (no surface coordinates) of every ray of `beam` over
+    /// `(t_min, t_max)`, testing every instance, packet by packet: `out[i]` is
+    /// [`Scene::intersect_beam`]'s answer for ray `i`.
+    ///
+    /// With `AVX`, as for [`Scene::intersect_no_uv_inline`].
+    #[inline(always)]
+    pub(crate) fn intersect_beam_all<const AVX: bool>(
+        &self,
+        beam: &Beam,
+        t_min: f32,
+        t_max: f32,
+        out: &mut Vec<Option<Hit>>,
+    ) {
+        let n = beam.rays.len();
+        out.clear();
+        out.resize(n, None);
+        for (k, o) in out.chunks_mut(LANES).enumerate() {
+            let q = Query::uniform(k * LANES, o.len(), t_min, t_max);
+            self.intersect_packet::<AVX, false>(beam, &q, o);
+        }
+    }
+}
+
+impl Best {
+    /// The record of a hit already found (to add surface coordinates with `finish`).
+    fn of(h: &Hit) -> Best {
+        Best {
+            t: h.t,
+            instance: h.instance,
+            prim: h.prim,
+            u: h.u,
+            v: h.v,
+            found: true,
+        }
+    }
+}
+
+/// Rays of a batch traced together by [`Scene::intersect_many`] and
+/// [`Scene::occluded_many`]: two packets, one bundle (a 4×4 block's worth of camera rays, as
+/// the frame loop traces them).
+pub(crate) const BATCH: usize = 2 * LANES;
+
+impl Scene {
+    /// [`Scene::intersect_many`]'s work, compiled with AVX or not.
+    #[inline(always)]
+    pub(crate) fn intersect_many_with<const AVX: bool>(
+        &self,
+        rays: &[Ray],
+        t_min: f32,
+        t_max: f32,
+        hits: &mut [Option<Hit>],
+    ) {
+        let mut beam = Beam::default();
+        for (chunk, out) in rays.chunks(BATCH).zip(hits.chunks_mut(BATCH)) {
+            self.batch_beam::<AVX>(&mut beam, chunk, t_max);
+            for (k, o) in out.chunks_mut(LANES).enumerate() {
+                let q = Query {
+                    cull: true,
+                    ..Query::uniform(k * LANES, o.len(), t_min, t_max)
+                };
+                self.intersect_packet::<AVX, true>(&beam, &q, o);
+            }
+        }
+    }
+
+    /// [`Scene::occluded_many`]'s work, compiled with AVX or not.
+    #[inline(always)]
+    pub(crate) fn occluded_many_with<const AVX: bool>(
+        &self,
+        rays: &[Ray],
+        t_min: f32,
+        t_max: f32,
+        blocked: &mut [bool],
+    ) {
+        let mut beam = Beam::default();
+        for (chunk, out) in rays.chunks(BATCH).zip(blocked.chunks_mut(BATCH)) {
+            self.batch_beam::<AVX>(&mut beam, chunk, t_max);
+            for (k, o) in out.chunks_mut(LANES).enumerate() {
+                let q = Query {
+                    cull: true,
+                    ..Query::uniform(k * LANES, o.len(), t_min, t_max)
+                };
+                self.occluded_packet::<AVX>(&beam, &q, o);
+            }
+        }
+    }
+
+    /// Fills `beam` with `rays` and gathers what they reach up to `t_max` (only with AVX:
+    /// without it the packets are single rays, which walk the trees themselves).
+    #[inline(always)]
+    fn batch_beam<const AVX: bool>(&self, beam: &mut Beam, rays: &[Ray], t_max: f32) {
+        beam.clear();
+        for r in rays {
+            beam.push(*r);
+        }
+        if t_max < f32::INFINITY {
+            beam.set_far(t_max);
+        }
+        if AVX && rays.len() >= crate::integrator::BEAM_MIN_RAYS {
+            self.prepare_beam::<AVX>(beam);
+        }
+    }
+}
+
+/// The AVX packet kernels.
+#[cfg(target_arch = "x86_64")]
+mod avx {
+    use glam::Vec3;
+
+    use super::{Query, LANES};
+    use crate::accel::{Beam, Best, Fast, Filter, Kind, MeshAccel, Placed, Scene};
+    use crate::bvh4::BeamLeaf;
+    use crate::ray::Ray;
+    use crate::shapes::Analytic;
+    use crate::simd::avx::{F8, M8};
+    use crate::triangle::{self, Tri4, TriRay};
+
+    /// The lanes set in `bits`, lowest first.
+    #[inline(always)]
+    fn each(mut bits: u32) -> impl Iterator<Item = usize> {
+        std::iter::from_fn(move || {
+            (bits != 0).then(|| {
+                let l = bits.trailing_zeros() as usize;
+                bits &= bits - 1;
+                l
+            })
+        })
+    }
+
+    /// The walk of `Scene::walk_beam` for the lanes `lanes` of a packet at once.
+    #[inline(always)]
+    pub(super) fn walk<const ANY: bool>(
+        s: &Scene,
+        beam: &Beam,
+        q: &Query,
+        lanes: u32,
+        best: &mut [Best; LANES],
+    ) {
+        let rays: [Ray; LANES] = std::array::from_fn(|l| {
+            beam.rays
+                .get(q.first + l)
+                .copied()
+                .unwrap_or(Ray::new(Vec3::ZERO, Vec3::Z))
+        });
+        let world = WorldRays::new(&rays);
+        // Each lane's closest hit so far (−∞ for lanes not traced: no bound is below it).
+        let mut tmax = [f32::NEG_INFINITY; LANES];
+        for l in each(lanes) {
+            tmax[l] = best[l].t;
+        }
+        let filtered = q.filter.iter().any(|f| *f != Filter::ALL);
+        // ANY: lanes that found a hit are finished.
+        let mut live = lanes;
+        for c in &beam.cands {
+            // The lanes whose closest hit is not before the candidate's bound (ordered: as
+            // the scalar walk's `c.near > best.t` test, negated).
+            let mut want = F8::splat(c.near).le_bits(F8::from_array(&tmax)) & live;
+            // The candidates are sorted by their bound: no later one interests any lane.
+            if want == 0 {
+                break;
+            }
+            let Some(p) = s.placed.get(c.placed as usize) else {
+                continue;
+            };
+            if filtered {
+                for l in each(want) {
+                    if q.filter[l].rejects(p) {
+                        want &= !(1 << l);
+                    }
+                }
+                if want == 0 {
+                    continue;
+                }
+            }
+            match (
+                p.kind,
+                beam.mesh_leaves
+                    .get(c.leaves.0 as usize..c.leaves.1 as usize),
+            ) {
+                (Kind::Mesh(m), Some(leaves)) => {
+                    if let Some(mesh) = s.meshes.get(m as usize) {
+                        mesh_lanes::<ANY>(mesh, p, leaves, &rays, q, want, best);
+                    }
+                }
+                _ => match p.fast {
+                    Fast::Sphere { centre, radius } => {
+                        sphere_lanes(p, centre, radius, &rays, &world, q, want, best);
+                    }
+                    _ => {
+                        for l in each(want) {
+                            s.intersect_placed::<true>(
+                                p,
+                                &rays[l],
+                                q.t_min[l],
+                                q.filter[l],
+                                &mut best[l],
+                            );
+                        }
+                    }
+                },
+            }
+            for l in each(want) {
+                tmax[l] = best[l].t;
+                if ANY && best[l].found {
+                    live &= !(1 << l);
+                }
+            }
+            if ANY && live == 0 {
+                return;
+            }
+        }
+    }
+
+    /// A packet's world-space rays, one register per coordinate.
+    struct WorldRays {
+        o: [F8; 3],
+        d: [F8; 3],
+    }
+
+    impl WorldRays {
+        #[inline(always)]
+        fn new(rays: &[Ray; LANES]) -> WorldRays {
+            let mut o = [[0.0f32; LANES]; 3];
+            let mut d = [[0.0f32; LANES]; 3];
+            for (l, r) in rays.iter().enumerate() {
+                for a in 0..3 {
+                    o[a][l] = r.origin[a];
+                    d[a][l] = r.dir[a];
+                }
+            }
+            WorldRays {
+                o: o.map(|v| F8::from_array(&v)),
+                d: d.map(|v| F8::from_array(&v)),
+            }
+        }
+    }
+
+    /// A world-space sphere for the lanes `want`: `intersect_fast`'s f32 rejection on eight
+    /// lanes (the same operations in the same order), then the double-precision test for the
+    /// lanes it did not reject.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn sphere_lanes(
+        p: &Placed,
+        centre: Vec3,
+        radius: f32,
+        rays: &[Ray; LANES],
+        world: &WorldRays,
+        q: &Query,
+        want: u32,
+        best: &mut [Best; LANES],
+    ) {
+        let ox = world.o[0].sub(F8::splat(centre.x));
+        let oy = world.o[1].sub(F8::splat(centre.y));
+        let oz = world.o[2].sub(F8::splat(centre.z));
+        let [dx, dy, dz] = world.d;
+        // a = d·d; g = a·o − (o·d)·d; bound = a·(r(1 + 1e-4) + 1e-5·Σ|o|), as glam's Vec3
+        // evaluates them (dot products and sums left to right).
+        let a = dx.mul(dx).add(dy.mul(dy)).add(dz.mul(dz));
+        let od = ox.mul(dx).add(oy.mul(dy)).add(oz.mul(dz));
+        let gx = a.mul(ox).sub(od.mul(dx));
+        let gy = a.mul(oy).sub(od.mul(dy));
+        let gz = a.mul(oz).sub(od.mul(dz));
+        let g2 = gx.mul(gx).add(gy.mul(gy)).add(gz.mul(gz));
+        let sum = ox.abs().add(oy.abs()).add(oz.abs());
+        let bound = a.mul(F8::splat(radius * (1.0 + 1e-4)).add(F8::splat(1e-5).mul(sum)));
+        let reject = g2.gt(bound.mul(bound)).bits();
+        for l in super::avx::each(want & !reject) {
+            let ray = &rays[l];
+            let o = ray.origin - centre;
+            let sphere = Analytic::Sphere { radius };
+            if let Some((t, prim)) =
+                sphere.intersect(o, ray.dir, q.t_min[l], best[l].t, p.cull_back)
+            {
+                best[l].offer(t, p.index, prim, 0.0, 0.0);
+            }
+        }
+    }
+
+    /// The lanes' rays in one mesh instance's object space, prepared for the watertight test
+    /// exactly as `TriRay::new` prepares a single ray.
+    struct MeshRays {
+        /// The slab test's origin, reciprocal and far reciprocal (only with `Query::cull`).
+        org: [F8; 3],
+        inv: [F8; 3],
+        inv_far: [F8; 3],
+        /// Per lane: the watertight test's permutation, permuted origin and shear.
+        tri: [TriRay; LANES],
+        po: [F8; 3],
+        sh: [F8; 3],
+        /// Per permuted axis, the lanes whose source axis is y, and z (blend masks).
+        is_y: [M8; 3],
+        is_z: [M8; 3],
+        /// Every lane of the packet uses the same permutation, `k`.
+        uniform: Option<[usize; 3]>,
+    }
+
+    impl MeshRays {
+        #[inline(always)]
+        fn new(p: &Placed, rays: &[Ray; LANES], want: u32, slabs: bool) -> MeshRays {
+            let mut org = [[0.0f32; LANES]; 3];
+            let mut inv = [[0.0f32; LANES]; 3];
+            let mut inv_far = [[0.0f32; LANES]; 3];
+            let mut po = [[0.0f32; LANES]; 3];
+            let mut sh = [[0.0f32; LANES]; 3];
+            let mut ky = [[0.0f32; LANES]; 3];
+            let mut kz = [[0.0f32; LANES]; 3];
+            let dummy = TriRay::new(Vec3::ZERO, Vec3::Z);
+            let mut tri = [dummy; LANES];
+            let mut uniform = None;
+            let mut same = true;
+            for l in each(want) {
+                let r = &rays[l];
+                // The object-space ray exactly as `intersect_placed` computes it.
+                let o = p.object_from_world.transform_point3(r.origin);
+                let d = p.object_from_world.transform_vector3(r.dir);
+                let t = TriRay::new(o, d);
+                if slabs {
+                    // As `BoxRay4::new`: one correctly rounded division per axis.
+                    let i = Vec3::from(glam::Vec3A::ONE / glam::Vec3A::from(d));
+                    let i_far = i * crate::bvh::FAR_SCALE;
+                    for a in 0..3 {
+                        org[a][l] = o[a];
+                        inv[a][l] = i[a];
+                        inv_far[a][l] = i_far[a];
+                    }
+                }
+                for a in 0..3 {
+                    po[a][l] = t.org[a];
+                    sh[a][l] = t.s[a];
+                    // Sign bits as blend masks (−0.0 is not a set mask lane, −1 is).
+                    ky[a][l] = if t.k[a] == 1 { -1.0 } else { 0.0 };
+                    kz[a][l] = if t.k[a] == 2 { -1.0 } else { 0.0 };
+                }
+                match uniform {
+                    None => uniform = Some(t.k),
+                    Some(k) => same &= k == t.k,
+                }
+                tri[l] = t;
+            }
+            let f = |a: &[[f32; LANES]; 3]| std::array::from_fn(|k| F8::from_array(&a[k]));
+            MeshRays {
+                org: f(&org),
+                inv: f(&inv),
+                inv_far: f(&inv_far),
+                tri,
+                po: f(&po),
+                sh: f(&sh),
+                is_y: std::array::from_fn(|k| F8::from_array(&ky[k]).sign_mask()),
+                is_z: std::array::from_fn(|k| F8::from_array(&kz[k]).sign_mask()),
+                uniform: if same { uniform } else { None },
+            }
+        }
+    }
+
+    /// A mesh instance's gathered leaves for the lanes `want`, nearest first, each leaf's
+    /// triangles by eight-lane watertight tests for the lanes whose closest hit so far is not
+    /// before the leaf's bound, exactly the leaves `Scene::walk_beam` tests for each lane.
+    ///
+    /// With `Query::cull` each leaf's box gets the lanes' slab test first. Without it (frames)
+    /// every lane tests the leaves its scalar walk tests: with the box test a lane can skip
+    /// a leaf holding a surface tied with its hit (a box's computed entry can round past the
+    /// hit's t), and which of the tied surfaces it reports would then depend on the order.
+    #[inline(always)]
+    fn mesh_lanes<const ANY: bool>(
+        mesh: &MeshAccel,
+        p: &Placed,
+        leaves: &[BeamLeaf],
+        rays: &[Ray; LANES],
+        q: &Query,
+        want: u32,
+        best: &mut [Best; LANES],
+    ) {
+        let mr = MeshRays::new(p, rays, want, q.cull);
+        let t_min = F8::from_array(&q.t_min);
+        let mut tmax: [f32; LANES] = std::array::from_fn(|l| best[l].t);
+        let mut live = want;
+        for leaf in leaves {
+            let mut lanes = 0u32;
+            for l in each(live) {
+                if leaf.near <= tmax[l] {
+                    lanes |= 1 << l;
+                }
+            }
+            if lanes == 0 {
+                break;
+            }
+            if q.cull {
+                // `WideBvh::traverse`'s slab test, lane by lane: the near plane chosen by the
+                // sign of the reciprocal (a selection, exact), NaN (0·∞) keeping the
+                // accumulator.
+                let mut near = t_min;
+                let mut far = F8::from_array(&tmax);
+                for a in 0..3 {
+                    let (lo, hi) = (F8::splat(leaf.lo[a]), F8::splat(leaf.hi[a]));
+                    let neg = mr.inv[a].sign_mask();
+                    let (np, fp) = (lo.select(hi, neg), hi.select(lo, neg));
+                    near = np.sub(mr.org[a]).mul(mr.inv[a]).max_keep(near);
+                    far = fp.sub(mr.org[a]).mul(mr.inv_far[a]).min_keep(far);
+                }
+                lanes &= near.le_bits(far);
+                if lanes == 0 {
+                    continue;
+                }
+            }
+            let (first, count) = (leaf.first as usize, leaf.count as usize);
+            for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
+                for j in 0..4 {
+                    if pk.prim[j] == u32::MAX {
+                        continue; // padding: NaN vertices, never hit
+                    }
+                    match mr.uniform {
+                        Some(k) => {
+                            tri_lanes::<true>(pk, j, &mr, k, lanes, t_min, q, p, best, &mut tmax)
+                        }
+                        None => tri_lanes::<false>(
+                            pk,
+                            j,
+                            &mr,
+                            [0, 1, 2],
+                            lanes,
+                            t_min,
+                            q,
+                            p,
+                            best,
+                            &mut tmax,
+                        ),
+                    }
+                }
+                if ANY {
+                    for l in each(lanes) {
+                        if best[l].found {
+                            live &= !(1 << l);
+                            lanes &= !(1 << l);
+                        }
+                    }
+                    if live == 0 {
+                        return;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Triangle `j` of `pk` against the lanes `lanes`: `triangle::intersect4`'s operations
+    /// with the rays in the lanes instead of the triangles. With `UNIFORM` every lane's
+    /// permutation is `k`; otherwise each lane's vertex components are picked by blends
+    /// (selections, exact). Lanes with an edge function exactly 0 are redone by the scalar
+    /// test, which has the double-precision fallback.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn tri_lanes<const UNIFORM: bool>(
+        pk: &Tri4,
+        j: usize,
+        mr: &MeshRays,
+        k: [usize; 3],
+        lanes: u32,
+        t_min: F8,
+        q: &Query,
+        p: &Placed,
+        best: &mut [Best; LANES],
+        tmax: &mut [f32; LANES],
+    ) {
+        let comp = |vtx: usize, axis: usize| -> F8 {
+            let v = &pk.v[vtx];
+            if UNIFORM {
+                F8::splat(v[k[axis]][j])
+            } else {
+                F8::splat(v[0][j])
+                    .select(F8::splat(v[1][j]), mr.is_y[axis])
+                    .select(F8::splat(v[2][j]), mr.is_z[axis])
+            }
+        };
+        let [po0, po1, po2] = mr.po;
+        let [s0, s1, s2] = mr.sh;
+        let az = comp(0, 2).sub(po2);
+        let bz = comp(1, 2).sub(po2);
+        let cz = comp(2, 2).sub(po2);
+        let ax = comp(0, 0).sub(po0).sub(s0.mul(az));
+        let ay = comp(0, 1).sub(po1).sub(s1.mul(az));
+        let bx = comp(1, 0).sub(po0).sub(s0.mul(bz));
+        let by = comp(1, 1).sub(po1).sub(s1.mul(bz));
+        let cx = comp(2, 0).sub(po0).sub(s0.mul(cz));
+        let cy = comp(2, 1).sub(po1).sub(s1.mul(cz));
+        let u = cx.mul(by).sub(cy.mul(bx));
+        let v = ax.mul(cy).sub(ay.mul(cx));
+        let w = bx.mul(ay).sub(by.mul(ax));
+        let zero = F8::splat(0.0);
+        let neg = u.lt(zero).or(v.lt(zero)).or(w.lt(zero));
+        let pos = u.gt(zero).or(v.gt(zero)).or(w.gt(zero));
+        let on_edge = u.eq(zero).or(v.eq(zero)).or(w.eq(zero));
+        let det = u.add(v).add(w);
+        let mut ok = det.ne(zero).and_not(neg.and(pos));
+        if p.cull_back {
+            ok = ok.and_not(det.lt(zero));
+        }
+        let edge = on_edge.bits() & lanes;
+        let ok = ok.bits() & lanes & !edge;
+        if ok == 0 && edge == 0 {
+            return;
+        }
+        let prim = pk.prim[j];
+        if ok != 0 {
+            let t_scaled = u
+                .mul(s2.mul(az))
+                .add(v.mul(s2.mul(bz)))
+                .add(w.mul(s2.mul(cz)));
+            let inv_det = F8::splat(1.0).div(det);
+            let t = t_scaled.mul(inv_det);
+            let hit = ok & t.gt(t_min).bits() & t.le(F8::from_array(tmax)).bits();
+            if hit != 0 {
+                let (t, bu, bv) = (
+                    t.to_array(),
+                    v.mul(inv_det).to_array(),
+                    w.mul(inv_det).to_array(),
+                );
+                for l in each(hit) {
+                    if best[l].offer(t[l], p.index, prim, bu[l], bv[l]) {
+                        tmax[l] = best[l].t;
+                    }
+                }
+            }
+        }
+        for l in each(edge) {
+            let tri = pk.lane(j);
+            if let Some(h) =
+                triangle::intersect(&mr.tri[l], &tri, q.t_min[l], best[l].t, p.cull_back)
+            {
+                if best[l].offer(h.t, p.index, prim, h.u, h.v) {
+                    tmax[l] = best[l].t;
+                }
+            }
+        }
+    }
+}
