@@ -1079,9 +1079,14 @@ impl Scene {
     }
 
     /// [`Scene::intersect`] for each ray of a batch: `hits[i]` is the closest hit of `rays[i]`
-    /// with `t_min < t < t_max`, the same answer (hit, `t` bit for bit, ties) as tracing it
-    /// alone. Neighbouring rays (a tile's camera rays, shadow rays toward one light) should be
-    /// neighbours in the slice: coherent runs are what the batch can trace together.
+    /// with `t_min < t < t_max`, the answer of tracing it alone (hit, `t` bit for bit, ties
+    /// by instance then primitive), except where two surfaces in different BVH boxes are hit
+    /// at the same `t` or within an ulp or two of it: a tree walk can cull the second box
+    /// when its computed entry rounds past the first hit, so which of the two is reported
+    /// depends on the order the boxes are visited in. Consecutive rays are traced as bundles
+    /// of 16, eight to a packet (AVX; single rays without it, or when a bundle's rays
+    /// diverge), so neighbouring rays (a tile's camera rays, shadow rays toward one light)
+    /// should be neighbours in the slice.
     ///
     /// # Panics
     /// When `hits` is shorter than `rays`.

@@ -50,16 +50,12 @@ struct FirstHit {
 
 /// Colour seen along `ray`, compositing transparent surfaces front to back:
 /// C = (1−τ)·C_surface + τ·C_behind. Returns the colour, rays traced, and (with
-/// `want_first`) the first hit. `first_hit` is the ray's closest hit from t = 0, already
-/// traced with its packet ([`Scene::intersect_beam_all`]); the layers behind it are traced
-/// one by one.
-#[allow(clippy::too_many_arguments)]
+/// `want_first`) the first hit.
 #[inline(always)]
 fn trace<const AVX: bool>(
     scene: &Scene,
     beam: &Beam,
     i: usize,
-    first_hit: Option<Hit>,
     ctx: &ShadeContext<'_>,
     background: Vec3,
     want_first: bool,
@@ -73,14 +69,10 @@ fn trace<const AVX: bool>(
     let mut t_min = 0.0f32;
     let mut first = None;
     let mut rays = 0;
-    for layer in 0..MAX_LAYERS {
+    for _ in 0..MAX_LAYERS {
         rays += 1;
-        let found = if layer == 0 {
-            first_hit
-        } else {
-            scene.intersect_beam::<AVX>(beam, i, t_min, f32::INFINITY, Filter::ALL)
-        };
-        let Some(hit) = found else {
+        let Some(hit) = scene.intersect_beam::<AVX>(beam, i, t_min, f32::INFINITY, Filter::ALL)
+        else {
             return (color + throughput * background, rays, first);
         };
         let it = scene.interaction_for_shading(ray, &hit);
@@ -179,7 +171,6 @@ impl FrameJob<'_> {
         let mut beam = Beam::default();
         let mut pixels = Vec::with_capacity((side * side) as usize);
         let mut traced = Vec::new();
-        let mut first_hits = Vec::new();
         let mut scratch = BlockScratch::default();
         // Raster positions of the block's samples, kept only when there is an overlay.
         let mut positions: Vec<Vec2> = Vec::new();
@@ -217,14 +208,6 @@ impl FrameJob<'_> {
                 }
                 if let Some(tracer) = &self.tracer {
                     tracer.block::<AVX>(&beam, &mut traced, &mut buf.counts, &mut scratch);
-                } else {
-                    // The block's camera rays, eight to a packet.
-                    self.scene.intersect_beam_all::<AVX>(
-                        &beam,
-                        0.0,
-                        f32::INFINITY,
-                        &mut first_hits,
-                    );
                 }
                 for &(x, y, idx, first_ray) in &pixels {
                     let mut sum = Vec3::ZERO;
@@ -249,7 +232,6 @@ impl FrameJob<'_> {
                             self.scene,
                             &beam,
                             i,
-                            first_hits.get(i).copied().flatten(),
                             self.ctx,
                             self.settings.background,
                             (self.centre_is_sample && aovs.any()) || covered.is_some(),
