@@ -175,6 +175,35 @@ pub enum ShortPolygonsArg {
     End,
 }
 
+/// The options both `render` and `view` prepare a scene with, from their shared scene flags.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn prepare_options(
+    read: &ReadArgs,
+    env: Option<PathBuf>,
+    camera: CameraOverride,
+    no_cull: bool,
+    no_headlight: bool,
+    no_text: bool,
+    short_polygons: ShortPolygonsArg,
+) -> PrepareOptions {
+    let mut opts = PrepareOptions {
+        read: read.options(),
+        env,
+        camera,
+        no_cull,
+        ..PrepareOptions::default()
+    };
+    if no_headlight {
+        opts.lower.headlight = None;
+    }
+    opts.lower.text = !no_text;
+    opts.lower.short_polygons = match short_polygons {
+        ShortPolygonsArg::Skip => ShortPolygons::Skip,
+        ShortPolygonsArg::End => ShortPolygons::EndFaceSet,
+    };
+    opts
+}
+
 /// Colour encodings, as given on the command line.
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 pub enum ColorArg {
@@ -349,10 +378,10 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let loaded = common::load(&args.scene, &args.read)?;
     let read_time = t0.elapsed();
 
-    let mut opts = PrepareOptions {
-        read: args.read.options(),
-        env: args.env.clone(),
-        camera: CameraOverride {
+    let opts = prepare_options(
+        &args.read,
+        args.env.clone(),
+        CameraOverride {
             azimuth: args.azimuth,
             elevation: args.elevation,
             eye: args.eye,
@@ -360,17 +389,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             up: args.up,
             fov_deg: args.fov,
         },
-        no_cull: args.no_cull,
-        ..PrepareOptions::default()
-    };
-    if args.no_headlight {
-        opts.lower.headlight = None;
-    }
-    opts.lower.text = !args.no_text;
-    opts.lower.short_polygons = match args.short_polygons {
-        ShortPolygonsArg::Skip => ShortPolygons::Skip,
-        ShortPolygonsArg::End => ShortPolygons::EndFaceSet,
-    };
+        args.no_cull,
+        args.no_headlight,
+        args.no_text,
+        args.short_polygons,
+    );
     let scene_path = (!common::is_dash(&args.scene)).then_some(args.scene.as_path());
     let prepared = ivray::prepare(&loaded.doc, scene_path, &opts, width as f32 / height as f32)
         .map_err(|e| Failure(e.to_string()))?;

@@ -16,13 +16,13 @@
 mod query;
 
 use crate::common::{self, Failure, ReadArgs};
-use crate::render::{ColorArg, ShortPolygonsArg};
+use crate::render::{prepare_options, ColorArg, ShortPolygonsArg};
 use glam::Vec3;
 use ivray::output::{self, ImageFormat};
 use ivray::render::{
     render_region, Camera, ColorMode, Projection, RenderControl, RenderSettings, SamplerKind,
 };
-use ivray::{CameraOverride, PrepareOptions, Prepared, ShortPolygons};
+use ivray::{CameraOverride, Prepared};
 use query::{RenderQuery, ViewCamera};
 use std::io::Write as _;
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
@@ -151,10 +151,10 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )));
     }
     let loaded = common::load(&args.scene, &args.read)?;
-    let mut opts = PrepareOptions {
-        read: args.read.options(),
-        env: args.env.clone(),
-        camera: CameraOverride {
+    let opts = prepare_options(
+        &args.read,
+        args.env.clone(),
+        CameraOverride {
             azimuth: args.azimuth,
             elevation: args.elevation,
             eye: args.eye,
@@ -162,17 +162,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             up: args.up,
             fov_deg: args.fov,
         },
-        no_cull: args.no_cull,
-        ..PrepareOptions::default()
-    };
-    if args.no_headlight {
-        opts.lower.headlight = None;
-    }
-    opts.lower.text = !args.no_text;
-    opts.lower.short_polygons = match args.short_polygons {
-        ShortPolygonsArg::Skip => ShortPolygons::Skip,
-        ShortPolygonsArg::End => ShortPolygons::EndFaceSet,
-    };
+        args.no_cull,
+        args.no_headlight,
+        args.no_text,
+        args.short_polygons,
+    );
     let scene_path = (!common::is_dash(&args.scene)).then_some(args.scene.as_path());
     // 4:3 only for this first camera; the page asks for its own aspect ratio.
     let prepared = ivray::prepare(&loaded.doc, scene_path, &opts, 4.0 / 3.0)
