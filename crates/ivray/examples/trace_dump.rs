@@ -19,6 +19,8 @@
 //!   `Scene::intersect_many` (`random_packet_*`).
 //!
 //! `--build-only` stops after the build figures (the script's builds pinned to one core).
+//! `--only KIND` (camera, packet, shadow, shadow1, random, random_packet) builds once and times
+//! only that kind, on one thread: a profile (`perf record`, callgrind) of one kernel.
 //! `--sphere LAT` generates the render crate's trace-bench mesh (`benches/trace.rs`: a unit
 //! sphere of LAT rings, ≈ 4·LAT² triangles, displaced by seeded sines; its camera at
 //! (0, 0.3, 3.2), 40° field of view), the same triangles and rays as that bench's dump for
@@ -67,6 +69,7 @@ struct Args {
     outside: bool,
     sphere: Option<u32>,
     build_only: bool,
+    only: Option<String>,
 }
 
 fn parse_args() -> Res<Args> {
@@ -79,6 +82,7 @@ fn parse_args() -> Res<Args> {
         outside: false,
         sphere: None,
         build_only: false,
+        only: None,
     };
     let mut it = std::env::args().skip(1);
     while let Some(s) = it.next() {
@@ -97,6 +101,13 @@ fn parse_args() -> Res<Args> {
             }
             "--allow-outside-includes" => a.outside = true,
             "--build-only" => a.build_only = true,
+            "--only" => {
+                let k = value("--only")?;
+                if !KINDS.contains(&k.as_str()) {
+                    return Err(format!("--only wants one of {}", KINDS.join(", ")).into());
+                }
+                a.only = Some(k);
+            }
             "--sphere" => {
                 let lat = value("--sphere")?.parse::<u32>()?;
                 if !(3..=5000).contains(&lat) {
@@ -423,6 +434,16 @@ enum Query {
 /// A timed kind of rays: key prefix, how it is traced, the rays, their `(t_min, t_max)`.
 type Kind<'a> = (&'static str, Query, &'a [Ray], (f32, f32));
 
+/// The kinds `--only` takes, in the order of the timed table below.
+const KINDS: [&str; 6] = [
+    "camera",
+    "packet",
+    "shadow",
+    "shadow1",
+    "random",
+    "random_packet",
+];
+
 /// Rays per batch call: one 16×16 tile of camera rays.
 const BATCH: usize = 256;
 /// Rays a thread takes from the shared counter at a time (all-core runs).
@@ -480,6 +501,7 @@ fn time_query(
     rays: &[Ray],
     (t_min, t_max): (f32, f32),
     reps: usize,
+    all_cores: bool,
 ) -> TraceTimes {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut walls = Vec::new();
@@ -494,7 +516,7 @@ fn time_query(
         }
     }
     let mut multi = Vec::new();
-    for _ in 0..reps {
+    for _ in 0..if all_cores { reps } else { 0 } {
         let next = AtomicUsize::new(0);
         let t = Instant::now();
         std::thread::scope(|s| {
@@ -619,6 +641,7 @@ fn run() -> Res<()> {
             &rays,
             (0.0, f32::INFINITY),
             a.reps,
+            true,
         );
         report_trace("scene_", rays.len(), &t);
         (positions, triangles, rays)
@@ -665,7 +688,7 @@ fn run() -> Res<()> {
     }
     let mut builds = Vec::new();
     let mut build_cpus = Vec::new();
-    for _ in 0..a.reps {
+    for _ in 0..if a.only.is_some() { 0 } else { a.reps } {
         let d = desc.clone();
         let c0 = process_cpu_s();
         let t = Instant::now();
@@ -757,11 +780,11 @@ fn run() -> Res<()> {
         ("random_", Query::Closest, &random, inf),
         ("random_packet_", Query::ClosestMany, &random, inf),
     ];
-    for (prefix, q, rs, range) in kinds {
-        if rs.is_empty() {
+    for (name, (prefix, q, rs, range)) in KINDS.iter().zip(kinds) {
+        if rs.is_empty() || a.only.as_ref().is_some_and(|k| k != name) {
             continue;
         }
-        let t = time_query(&scene, q, rs, range, a.reps);
+        let t = time_query(&scene, q, rs, range, a.reps, a.only.is_none());
         report_trace(prefix, rs.len(), &t);
     }
 
