@@ -704,7 +704,7 @@ impl Scene {
             stats,
             bounds,
             #[cfg(target_arch = "x86_64")]
-            avx: std::is_x86_feature_detected!("avx"),
+            avx: crate::simd::wide_simd(),
         })
     }
 
@@ -721,7 +721,7 @@ impl Scene {
     pub fn set_wide_simd(&mut self, enabled: bool) {
         #[cfg(target_arch = "x86_64")]
         {
-            self.avx = enabled && std::is_x86_feature_detected!("avx");
+            self.avx = enabled && crate::simd::wide_simd();
         }
         #[cfg(not(target_arch = "x86_64"))]
         let _ = enabled;
@@ -780,7 +780,7 @@ impl Scene {
         }
         #[cfg(target_arch = "x86_64")]
         if self.avx {
-            // SAFETY: `avx` is only set when `is_x86_feature_detected!("avx")` said so.
+            // SAFETY: `avx` is only set when `simd::wide_simd` said so.
             return unsafe { self.intersect_avx::<UV>(ray, t_min, t_max, filter) };
         }
         self.intersect_with::<false, UV>(ray, t_min, t_max, filter)
@@ -1216,14 +1216,13 @@ impl Scene {
             return self.occluded_placed::<AVX>(only, ray, t_min, t_max, filter);
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
-        let mut tm = t_max;
         let mut hit = false;
-        self.top.traverse::<_, AVX>(
+        self.top.traverse_any::<_, AVX>(
             &rb,
             t_min,
-            &mut tm,
+            t_max,
             #[inline(always)]
-            |first, count, _| {
+            |first, count| {
                 for p in self.placed.get(first..first + count).unwrap_or_default() {
                     if self.occluded_placed::<AVX>(p, ray, t_min, t_max, filter) {
                         hit = true;
@@ -1717,14 +1716,17 @@ fn mesh_closest<const AVX: bool>(
     p: &Placed,
     best: &mut Best,
 ) {
-    let tr = &TriRay4::new(o, d);
+    let boxes = BoxRay4::new(o, d);
+    // The triangle test's setup waits for the first leaf.
+    let mut tri: Option<TriRay4> = None;
     let mut tm = best.t;
     mesh.bvh.traverse::<_, AVX>(
-        &tr.boxes,
+        &boxes,
         t_min,
         &mut tm,
         #[inline(always)]
         |first, count, tm| {
+            let tr = lazy_tri_ray(&mut tri, o, d);
             for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
                 offer_packet(tr, pk, t_min, p, best);
             }
@@ -1732,6 +1734,17 @@ fn mesh_closest<const AVX: bool>(
             false
         },
     );
+}
+
+/// The triangle test's ray setup, made the first time a walk reaches a leaf (most camera rays
+/// of a sparse scene miss every leaf). Written out rather than `Option::get_or_insert_with`,
+/// which the compiler left as a call in the AVX walk.
+#[inline(always)]
+fn lazy_tri_ray(slot: &mut Option<TriRay4>, o: Vec3, d: Vec3) -> &TriRay4 {
+    match slot {
+        Some(tr) => tr,
+        None => slot.insert(TriRay4::new(o, d)),
+    }
 }
 
 /// Any hit with `t_min < t < t_max` in one mesh instance.
@@ -1744,15 +1757,16 @@ fn mesh_any<const AVX: bool>(
     t_max: f32,
     cull_back: bool,
 ) -> bool {
-    let tr = &TriRay4::new(o, d);
-    let mut tm = t_max;
+    let boxes = BoxRay4::new(o, d);
+    let mut tri: Option<TriRay4> = None;
     let mut hit = false;
-    mesh.bvh.traverse::<_, AVX>(
-        &tr.boxes,
+    mesh.bvh.traverse_any::<_, AVX>(
+        &boxes,
         t_min,
-        &mut tm,
+        t_max,
         #[inline(always)]
-        |first, count, _| {
+        |first, count| {
+            let tr = lazy_tri_ray(&mut tri, o, d);
             for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
                 let h = triangle::intersect4(tr, pk, t_min, t_max, cull_back);
                 // t ≤ t_max from the test; the any-hit range is open at t_max.
@@ -2103,7 +2117,7 @@ mod tests {
 
     #[test]
     fn beam_answers_equal_single_rays() {
-        let avx = cfg!(target_arch = "x86_64") && std::is_x86_feature_detected!("avx");
+        let avx = cfg!(target_arch = "x86_64") && crate::simd::wide_simd();
         let mut rng = Rng(11);
         let (mut used, mut bundles, mut hits, mut rays, mut meshes) = (0, 0, 0, 0, 0);
         let mut beam = Beam::default();
@@ -2323,7 +2337,7 @@ mod tests {
     #[test]
     fn packets_equal_single_rays() {
         assert!(
-            !cfg!(target_arch = "x86_64") || std::is_x86_feature_detected!("avx"),
+            !cfg!(target_arch = "x86_64") || crate::simd::wide_simd(),
             "the packet kernels need AVX, which this x86_64 CPU lacks: nothing would be tested"
         );
         #[cfg(target_arch = "x86_64")]
@@ -2466,6 +2480,49 @@ mod tests {
                  differently from the single ray's traversal"
             );
         }
+    }
+
+    #[test]
+    fn any_hit_walk_agrees_with_closest_hit() {
+        // The any-hit walk visits children unordered and stops at the first hit: it must
+        // still say "blocked" exactly when a closest hit exists in the same open range, on
+        // incoherent rays (origins inside and outside the field, every direction, axis-aligned
+        // and grazing ones) with and without the wide node test.
+        let mut rng = Rng(11);
+        let mut s = field(3);
+        let (mut blocked, mut rays) = (0, 0);
+        for wide in [true, false] {
+            s.set_wide_simd(wide);
+            for k in 0..20_000 {
+                let origin = rng.v(-12.0, 12.0);
+                let mut dir = rng.v(-1.0, 1.0);
+                // Axis-aligned directions: infinite reciprocals in the slab test.
+                match k % 7 {
+                    0 => dir = Vec3::new(dir.x, 0.0, 0.0),
+                    1 => dir = Vec3::new(0.0, dir.y, dir.z),
+                    _ => {}
+                }
+                let ray = Ray::new(origin, dir);
+                let (t_min, t_max) = match k % 3 {
+                    0 => (0.0, f32::INFINITY),
+                    1 => (rng.f(0.0, 5.0), rng.f(5.0, 30.0)),
+                    _ => (0.0, rng.f(0.0, 3.0)),
+                };
+                let want = s.intersect(&ray, t_min, t_max).is_some();
+                assert_eq!(
+                    s.occluded(&ray, t_min, t_max),
+                    want,
+                    "ray {k} wide {wide}: {ray:?}"
+                );
+                blocked += want as u32;
+                rays += 1;
+            }
+        }
+        // Not vacuous: a share of the rays is blocked (about 8 %), most are not.
+        assert!(
+            blocked * 20 > rays && blocked * 2 < rays,
+            "{blocked} of {rays}"
+        );
     }
 
     #[test]

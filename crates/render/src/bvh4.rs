@@ -137,8 +137,64 @@ impl<const Q: usize> WideBvh<Q> {
     /// `leaf(first_item, items, t_max)` tests the leaf's items, may lower `*t_max`, and
     /// returns true to stop (any-hit queries).
     ///
-    /// With `AVX` the 8-wide node test uses 256-bit registers: only call it that way from a
+    /// Conservative slab test of a node's children (Ize 2013): the bit mask of the children
+    /// the ray meets within `[t_min, t_max]`, and each child's entry distance. NaN-safe: a
+    /// lane is NaN only for 0·∞ (origin on a slab plane, direction parallel to it), and
+    /// maxps/minps then keep the accumulator, so that slab counts as inside.
+    ///
+    /// With `AVX` the 8-wide test uses 256-bit registers: only call it that way from a
     /// function compiled with `#[target_feature(enable = "avx")]` after checking the CPU.
+    #[inline(always)]
+    fn test_children<const AVX: bool>(
+        node: &WideNode<Q>,
+        ray: &BoxRay4,
+        t_min: f32,
+        t_max: f32,
+    ) -> (u32, [f32; 8]) {
+        let mut mask = 0u32;
+        let mut d = [0.0f32; 8];
+        #[cfg(target_arch = "x86_64")]
+        if AVX && Q == 2 {
+            use crate::simd::avx::F8;
+            let mut near = F8::splat(t_min);
+            let mut far = F8::splat(t_max);
+            for a in 0..3 {
+                let (ni, fi) = ray.slab[a];
+                let (o, inv, inv_far) = (
+                    F8::splat(ray.org[a]),
+                    F8::splat(ray.inv[a]),
+                    F8::splat(ray.inv_far[a]),
+                );
+                let lo = F8::load(node.b[ni].first_chunk::<2>().unwrap_or(&[[0.0; 4]; 2]));
+                let hi = F8::load(node.b[fi].first_chunk::<2>().unwrap_or(&[[0.0; 4]; 2]));
+                near = lo.sub(o).mul(inv).max_keep(near);
+                far = hi.sub(o).mul(inv_far).min_keep(far);
+            }
+            mask = near.le_bits(far);
+            d = near.to_array();
+            return (mask, d);
+        }
+        for q in 0..Q {
+            let mut near = F4::splat(t_min);
+            let mut far = F4::splat(t_max);
+            for a in 0..3 {
+                let (ni, fi) = ray.slab[a];
+                let lo = F4::load(&node.b[ni][q]);
+                let hi = F4::load(&node.b[fi][q]);
+                near = ((lo - ray.org4[a]) * ray.inv4[a]).max_keep(near);
+                far = ((hi - ray.org4[a]) * ray.inv_far4[a]).min_keep(far);
+            }
+            mask |= near.le(far).bits() << (4 * q);
+            d[4 * q..4 * q + 4].copy_from_slice(&near.to_array());
+        }
+        (mask, d)
+    }
+
+    /// Visits the leaves `ray` meets with `t_min ≤ t ≤ t_max`, nearest box first (closest-hit
+    /// queries). `leaf(first, count, t_max)` tests a leaf, may lower `t_max` (boxes starting
+    /// beyond it are then skipped) and returns true to end the walk.
+    ///
+    /// With `AVX`, as for [`WideBvh::test_children`].
     #[inline(always)]
     pub fn traverse<F, const AVX: bool>(
         &self,
@@ -155,7 +211,6 @@ impl<const Q: usize> WideBvh<Q> {
         }
         let mut stack = Stack::<STACK_WIDE>::new();
         let mut cur = 0u32;
-        let t_min4 = F4::splat(t_min);
         loop {
             if cur & LEAF != 0 {
                 let first = ((cur & !LEAF) >> 3) as usize;
@@ -164,48 +219,7 @@ impl<const Q: usize> WideBvh<Q> {
                     return;
                 }
             } else if let Some(node) = nodes.get(cur as usize) {
-                // Conservative slab test of the four children (Ize 2013). NaN-safe: a lane
-                // is NaN only for 0·∞ (origin on a slab plane, direction parallel to it),
-                // and maxps/minps then keep the accumulator, so that slab counts as inside.
-                let mut mask = 0u32;
-                let mut d = [0.0f32; 8];
-                #[cfg(target_arch = "x86_64")]
-                if AVX && Q == 2 {
-                    use crate::simd::avx::F8;
-                    let mut near = F8::splat(t_min);
-                    let mut far = F8::splat(*t_max);
-                    for a in 0..3 {
-                        let (ni, fi) = ray.slab[a];
-                        let (o, inv, inv_far) = (
-                            F8::splat(ray.org[a]),
-                            F8::splat(ray.inv[a]),
-                            F8::splat(ray.inv_far[a]),
-                        );
-                        let lo = F8::load(node.b[ni].first_chunk::<2>().unwrap_or(&[[0.0; 4]; 2]));
-                        let hi = F8::load(node.b[fi].first_chunk::<2>().unwrap_or(&[[0.0; 4]; 2]));
-                        near = lo.sub(o).mul(inv).max_keep(near);
-                        far = hi.sub(o).mul(inv_far).min_keep(far);
-                    }
-                    mask = near.le_bits(far);
-                    d = near.to_array();
-                }
-                for q in 0..if AVX && cfg!(target_arch = "x86_64") && Q == 2 {
-                    0
-                } else {
-                    Q
-                } {
-                    let mut near = t_min4;
-                    let mut far = F4::splat(*t_max);
-                    for a in 0..3 {
-                        let (ni, fi) = ray.slab[a];
-                        let lo = F4::load(&node.b[ni][q]);
-                        let hi = F4::load(&node.b[fi][q]);
-                        near = ((lo - ray.org4[a]) * ray.inv4[a]).max_keep(near);
-                        far = ((hi - ray.org4[a]) * ray.inv_far4[a]).min_keep(far);
-                    }
-                    mask |= near.le(far).bits() << (4 * q);
-                    d[4 * q..4 * q + 4].copy_from_slice(&near.to_array());
-                }
+                let (mut mask, d) = Self::test_children::<AVX>(node, ray, t_min, *t_max);
                 let children = node.child.as_flattened();
                 let child = |lane: usize| children[lane];
                 if mask != 0 {
@@ -256,6 +270,53 @@ impl<const Q: usize> WideBvh<Q> {
                     break;
                 }
             }
+        }
+    }
+
+    /// Visits the leaves `ray` meets with `t_min ≤ t ≤ t_max` in no particular order (any-hit
+    /// queries: shadow rays), until `leaf(first, count)` returns true. Without a closest hit
+    /// to approach there is nothing to gain from visiting near boxes first, so the children
+    /// a node test admits are pushed as they come: no sort, and no distance on the stack.
+    ///
+    /// With `AVX`, as for [`WideBvh::test_children`].
+    #[inline(always)]
+    pub fn traverse_any<F, const AVX: bool>(
+        &self,
+        ray: &BoxRay4,
+        t_min: f32,
+        t_max: f32,
+        mut leaf: F,
+    ) where
+        F: FnMut(usize, usize) -> bool,
+    {
+        let nodes = self.nodes.as_slice();
+        if nodes.is_empty() {
+            return;
+        }
+        let mut stack = Stack::<STACK_WIDE>::new();
+        let mut cur = 0u32;
+        loop {
+            if cur & LEAF != 0 {
+                let first = ((cur & !LEAF) >> 3) as usize;
+                let count = (cur & 7) as usize + 1;
+                if leaf(first, count) {
+                    return;
+                }
+            } else if let Some(node) = nodes.get(cur as usize) {
+                let (mut mask, _) = Self::test_children::<AVX>(node, ray, t_min, t_max);
+                if mask != 0 {
+                    let children = node.child.as_flattened();
+                    cur = children[mask.trailing_zeros() as usize];
+                    mask &= mask - 1;
+                    while mask != 0 {
+                        stack.push((children[mask.trailing_zeros() as usize], 0.0));
+                        mask &= mask - 1;
+                    }
+                    continue;
+                }
+            }
+            let Some((n, _)) = stack.pop() else { return };
+            cur = n;
         }
     }
 }

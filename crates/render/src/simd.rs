@@ -248,9 +248,16 @@ pub(crate) fn trunc3(v: glam::Vec3A) -> [u32; 3] {
     }
 }
 
+/// Whether the CPU runs the wide kernels (AVX: 256-bit registers), detected at run time; the
+/// one place that decides it. Without AVX the 128-bit paths run.
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn wide_simd() -> bool {
+    std::is_x86_feature_detected!("avx")
+}
+
 /// Eight f32 lanes with AVX, for the 8-wide node test. Only to be executed after
-/// `is_x86_feature_detected!("avx")`: the methods are inlined into code compiled with
-/// `#[target_feature(enable = "avx")]`, and executing them without AVX would fault.
+/// [`wide_simd`]: the methods are inlined into code compiled with
+/// `#[target_feature(enable = "avx")]`, and executing them without AVX and FMA would fault.
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx {
     #![allow(unused_unsafe)]
@@ -413,7 +420,7 @@ mod tests {
     #[test]
     fn avx_lanes_compare_select_and_divide() {
         #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx") {
+        if crate::simd::wide_simd() {
             // SAFETY: the CPU has AVX.
             unsafe { eight_lanes() };
         }

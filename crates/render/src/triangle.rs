@@ -2,7 +2,6 @@
 
 use glam::Vec3;
 
-use crate::bvh4::BoxRay4;
 use crate::simd::F4;
 
 /// A triangle as stored in a mesh BVH leaf: its three object-space vertices inline (no index
@@ -27,7 +26,7 @@ pub(crate) struct TriRay {
 
 impl TriRay {
     /// Prepares `origin + t·dir`. `dir` must be non-zero and finite.
-    #[inline]
+    #[inline(always)]
     pub fn new(origin: Vec3, dir: Vec3) -> TriRay {
         let a = dir.abs();
         // kz: the dominant axis of the direction, so the division by dir[kz] is safe.
@@ -175,11 +174,12 @@ impl Tri4 {
     }
 }
 
-/// A ray prepared for a mesh: the 4-wide slab test's data and the watertight test's, the
-/// latter broadcast to four lanes.
+/// A ray prepared for the watertight test of [`Tri4`] packets: [`TriRay`] and its constants
+/// broadcast to four lanes. The box test's [`crate::bvh4::BoxRay4`] is prepared apart, so a
+/// ray that reaches no leaf (most camera rays of a view-all image miss below the root) never
+/// pays for this one.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct TriRay4 {
-    pub boxes: BoxRay4,
     pub scalar: TriRay,
     po: [F4; 3],
     s: [F4; 3],
@@ -187,11 +187,10 @@ pub(crate) struct TriRay4 {
 
 impl TriRay4 {
     /// Prepares `origin + t·dir`; `dir` must be finite and non-zero.
-    #[inline]
+    #[inline(always)]
     pub fn new(origin: Vec3, dir: Vec3) -> TriRay4 {
         let scalar = TriRay::new(origin, dir);
         TriRay4 {
-            boxes: BoxRay4::new(origin, dir),
             scalar,
             po: std::array::from_fn(|a| F4::splat(scalar.org[a])),
             s: std::array::from_fn(|a| F4::splat(scalar.s[a])),
