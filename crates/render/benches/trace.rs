@@ -322,8 +322,8 @@ fn main() {
         t.elapsed().as_secs_f64()
     });
 
-    // Packets: the same rays through the batch API (consecutive rays of a tile row as
-    // bundles, eight to a packet), closest and any hit.
+    // The same rays through the batch API: closest hits as packets (consecutive rays of a
+    // tile row as bundles, eight to a packet), any hits one walk a ray (`occluded_many`).
     let mut batch_hits = vec![None; rays.len()];
     let mut packet_cpu = f64::INFINITY;
     let packet = best_of(a.reps, || {
@@ -433,11 +433,11 @@ fn main() {
         mr(packet_cpu)
     );
     println!(
-        "  packets, any hit, 1 thread      {:.2} Mrays/s",
+        "  batch, any hit, 1 thread        {:.2} Mrays/s",
         mr(occl_packet)
     );
     println!(
-        "  shadow rays ({} toward a point light), 1 thread: single {:.2}, packets {:.2} \
+        "  shadow rays ({} toward a point light), 1 thread: single {:.2}, batch {:.2} \
          Mrays/s ({shadow_differ} answers differ)",
         shadow.len(),
         mr_shadow(shadow_single),

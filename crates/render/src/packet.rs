@@ -17,7 +17,7 @@
 //! order. A lane may test more than its single ray would (a leaf its traversal culled higher
 //! up), never less, so answers are bit for bit those of single rays.
 
-use super::{Beam, Best, Filter, Scene};
+use super::{valid, Beam, Best, Filter, Scene};
 use crate::ray::{Hit, Ray};
 
 /// Rays in a packet: one 256-bit register of f32 lanes.
@@ -213,7 +213,13 @@ impl Scene {
         }
     }
 
-    /// [`Scene::occluded_many`]'s work, compiled with AVX or not.
+    /// [`Scene::occluded_many`]'s work, compiled with AVX or not: one any-hit walk a ray.
+    /// A batch's rays share no gathered bundle here (rays from different hit points toward
+    /// one light diverge at the far end), and an any-hit walk ends early, so packets' shared
+    /// gathering cost more than it saved: on the samples' shadow rays (`trace_dump --only
+    /// shadow` against `--only shadow1`) 8-ray packets ran at a third to a half of single
+    /// any-hit rays' speed. The frames' shadow bundles (a block's rays toward one light,
+    /// spheres.iv's analytic shapes) still use packets: there they measured slightly ahead.
     #[inline(always)]
     pub(crate) fn occluded_many_with<const AVX: bool>(
         &self,
@@ -222,16 +228,8 @@ impl Scene {
         t_max: f32,
         blocked: &mut [bool],
     ) {
-        let mut beam = Beam::default();
-        for (chunk, out) in rays.chunks(BATCH).zip(blocked.chunks_mut(BATCH)) {
-            self.batch_beam::<AVX>(&mut beam, chunk, t_max);
-            for (k, o) in out.chunks_mut(LANES).enumerate() {
-                let q = Query {
-                    cull: true,
-                    ..Query::uniform(k * LANES, o.len(), t_min, t_max)
-                };
-                self.occluded_packet::<AVX>(&beam, &q, o);
-            }
+        for (r, b) in rays.iter().zip(blocked.iter_mut()) {
+            *b = valid(r) && self.occluded_with::<AVX>(r, t_min, t_max, Filter::ALL);
         }
     }
 
