@@ -11,7 +11,7 @@
 
 use std::fmt;
 
-use glam::{Affine3A, Mat3A, Vec2, Vec3};
+use glam::{Affine3A, Mat3A, Vec2, Vec3, Vec3A};
 use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
@@ -290,6 +290,9 @@ pub struct Scene {
     stats: SceneStats,
     /// Union of the instances' object boxes' transformed corners.
     bounds: Aabb,
+    /// The union of the instances' world boxes (the top level's), padded outward: see
+    /// [`Scene::may_reach`].
+    reach: Aabb,
     /// Some surface can have a transparency above 0 ([`Scene::has_transparency`]).
     transparent: bool,
     /// The CPU has AVX: mesh traversal uses the 256-bit node test.
@@ -668,6 +671,7 @@ impl Scene {
             });
         }
 
+        let reach = padded(boxes.iter().fold(Aabb::EMPTY, |u, b| u.union(b)));
         let top_bin = Bvh::build(&boxes, BuildParams::INSTANCES);
         let placed: Vec<Placed> = top_bin.order.iter().map(|&i| placed[i as usize]).collect();
         // Leaves hold up to max_leaf = 2 instances, referenced in place.
@@ -703,6 +707,7 @@ impl Scene {
             skipped,
             stats,
             bounds,
+            reach,
             #[cfg(target_arch = "x86_64")]
             avx: crate::simd::wide_simd(),
         })
@@ -775,7 +780,7 @@ impl Scene {
         t_max: f32,
         filter: Filter,
     ) -> Option<Hit> {
-        if !valid(ray) {
+        if !valid(ray) || !self.may_reach(ray, t_min, t_max) {
             return None;
         }
         #[cfg(target_arch = "x86_64")]
@@ -784,6 +789,31 @@ impl Scene {
             return unsafe { self.intersect_avx::<UV>(ray, t_min, t_max, filter) };
         }
         self.intersect_with::<false, UV>(ray, t_min, t_max, filter)
+    }
+
+    /// False only when `ray` (valid) surely misses every instance within `[t_min, t_max]`:
+    /// one conservative slab test (Ize 2013, as the node tests) against the scene's padded
+    /// world box, before any instance's transform or ray setup. Most camera rays of a model
+    /// that does not fill the frame miss it, and this is a fifth of what the walk's setup
+    /// and root test cost them. Answers are unchanged: a ray the walk could report a hit for
+    /// passes within a few ulps of a point inside the instances' world boxes, and the pad is
+    /// orders of magnitude wider than that.
+    #[inline(always)]
+    fn may_reach(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
+        let inv = Vec3A::ONE / Vec3A::from(ray.dir);
+        let o = Vec3A::from(ray.origin);
+        let neg = inv.cmplt(Vec3A::ZERO);
+        let (lo, hi) = (Vec3A::from(self.reach.min), Vec3A::from(self.reach.max));
+        let near = (Vec3A::select(neg, hi, lo) - o) * inv;
+        let far = (Vec3A::select(neg, lo, hi) - o) * (inv * crate::bvh::FAR_SCALE);
+        // 0·∞ (origin on a plane, direction parallel to it) is NaN, and a comparison with
+        // NaN is false: that axis keeps the bound and does not cull.
+        let (mut n, mut f) = (t_min, t_max);
+        for a in 0..3 {
+            n = if near[a] > n { near[a] } else { n };
+            f = if far[a] < f { far[a] } else { f };
+        }
+        n <= f
     }
 
     /// Whether queries from an AVX-compiled caller may use [`Scene::intersect_no_uv_inline`]
@@ -1183,6 +1213,7 @@ impl Scene {
     /// [`Scene::intersect_from`].
     #[inline]
     pub(crate) fn occluded_from(&self, ray: &Ray, t_min: f32, t_max: f32, filter: Filter) -> bool {
+        // No `may_reach` here: shadow rays start on a surface, inside the scene's box.
         if !valid(ray) {
             return false;
         }
@@ -1704,6 +1735,22 @@ fn intersect_fast(p: &Placed, ray: &Ray, t_min: f32, t_max: f32) -> Option<Optio
     }
 }
 
+/// `b` grown on each side by 2⁻¹⁶ of its extent plus its coordinates' magnitude there
+/// ([`Scene::may_reach`]'s box): far wider than the few ulps by which a hit reported in an
+/// instance's object space can stray outside its world box, yet it culls almost nothing a
+/// tighter box would not. The empty box stays empty.
+fn padded(b: Aabb) -> Aabb {
+    if b.is_empty() {
+        return b;
+    }
+    const PAD: f32 = 1.0 / 65536.0;
+    let extent = b.max - b.min;
+    Aabb {
+        min: b.min - (extent + b.min.abs()) * PAD - Vec3::splat(f32::MIN_POSITIVE),
+        max: b.max + (extent + b.max.abs()) * PAD + Vec3::splat(f32::MIN_POSITIVE),
+    }
+}
+
 /// Closest hit in one mesh instance (object-space ray `o + t·d`), offered to `best`. The ray
 /// is prepared here, inside the (possibly AVX-compiled) caller, so that parts the chosen node
 /// test does not use are never computed.
@@ -1797,10 +1844,13 @@ fn offer_packet(tr: &TriRay4, pk: &Tri4, t_min: f32, p: &Placed, best: &mut Best
     }
 }
 
-/// Rays the traversal can handle: finite origin, finite non-zero direction.
+/// Rays the traversal can handle: finite origin, finite non-zero direction. In three
+/// vector operations: `x·0` is 0 exactly when `x` is finite (NaN for ±∞ and NaN), so the sum
+/// of both vectors times 0 is all zeros only when all six components are finite.
 #[inline(always)]
 fn valid(ray: &Ray) -> bool {
-    ray.origin.is_finite() && ray.dir.is_finite() && ray.dir != Vec3::ZERO
+    let (o, d) = (Vec3A::from(ray.origin), Vec3A::from(ray.dir));
+    (o * 0.0 + d * 0.0).cmpeq(Vec3A::ZERO).all() && d.cmpne(Vec3A::ZERO).any()
 }
 
 #[cfg(test)]

@@ -536,6 +536,65 @@ fn bvh_equals_brute_force_on_random_scenes() {
     }
 }
 
+#[test]
+fn rays_grazing_the_scene_box_are_answered_as_without_it() {
+    // The scene-box test before the walk must never reject a ray the walk would hit. One
+    // mesh under anisotropic scale and a far translation (no rotation: its extreme vertices
+    // then lie on the faces of the instance's world box); for the vertex with the
+    // smallest and the largest coordinate on each axis (on a face of the scene box), rays
+    // that skim that face almost parallel to it and cross a point of the vertex's triangle
+    // within 1e-4 of an edge of the vertex: they stay that shallow inside the box.
+    for seed in 0..4u64 {
+        let mut rng = Rng(77 + seed);
+        let mesh = random_mesh(&mut rng, 200);
+        let m = Affine3A::from_translation(rng.v(-1.0e3, 1.0e3))
+            * Affine3A::from_scale(rng.v(0.3, 3.0));
+        let world: Vec<Vec3> = mesh
+            .positions
+            .iter()
+            .map(|&p| m.transform_point3(p))
+            .collect();
+        let s = Scene::build(desc(vec![mesh], vec![inst(Shape::Mesh(MeshId(0)), m)]))
+            .expect("one mesh builds");
+        let size = (s.bounds().max - s.bounds().min).length();
+        let (mut hits, mut rays) = (0, 0);
+        for a in 0..3 {
+            let by = |i: &usize, j: &usize| world[*i][a].total_cmp(&world[*j][a]);
+            let ids = 0..world.len();
+            for k in [ids.clone().min_by(by), ids.max_by(by)]
+                .into_iter()
+                .flatten()
+            {
+                let tri = 3 * (k / 3);
+                let others: Vec<Vec3> = (tri..tri + 3)
+                    .filter(|&j| j != k)
+                    .map(|j| world[j])
+                    .collect();
+                for _ in 0..300 {
+                    let (u, v) = (rng.f(0.0, 1e-4), rng.f(0.0, 1e-4));
+                    let p = world[k] + (others[0] - world[k]) * u + (others[1] - world[k]) * v;
+                    // A direction in the face's plane, tilted off it by about 1e-7.
+                    let mut w = rng.v(-1.0, 1.0);
+                    w[a] = 0.0;
+                    let mut w = w.normalize_or(Vec3::ONE.with_x(0.0)) * size * 3.0;
+                    w[a] = size * rng.f(-3e-7, 3e-7);
+                    let r = Ray::new(p - w, w);
+                    let fast = s.intersect(&r, 0.0, INF);
+                    assert_eq!(
+                        fast,
+                        s.intersect_brute_force(&r, 0.0, INF),
+                        "seed {seed} {r:?}"
+                    );
+                    hits += fast.is_some() as u32;
+                    rays += 1;
+                }
+            }
+        }
+        // Not vacuous: most of these rays hit the triangle they were aimed at.
+        assert!(hits * 2 > rays, "seed {seed}: {hits} hits of {rays}");
+    }
+}
+
 /// A point on the surface of an analytic shape (object space), from three uniforms.
 fn surface_point(shape: &Shape, a: f32, b: f32, c: f32) -> Vec3 {
     let phi = std::f32::consts::TAU * a;
