@@ -788,6 +788,19 @@ impl Scene {
             // SAFETY: `avx` is only set when `simd::wide_simd` said so.
             return unsafe { self.intersect_avx::<UV>(ray, t_min, t_max, filter) };
         }
+        self.intersect_portable::<UV>(ray, t_min, t_max, filter)
+    }
+
+    /// [`Scene::intersect`] with the 128-bit node test, kept out of line: inlined into
+    /// `closest` its traversal stacks (12 KB of frame) made every AVX query pay for them too.
+    #[inline(never)]
+    fn intersect_portable<const UV: bool>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        filter: Filter,
+    ) -> Option<Hit> {
         self.intersect_with::<false, UV>(ray, t_min, t_max, filter)
     }
 
@@ -1222,6 +1235,13 @@ impl Scene {
             // SAFETY: as in `intersect`.
             return unsafe { self.occluded_avx(ray, t_min, t_max, filter) };
         }
+        self.occluded_portable(ray, t_min, t_max, filter)
+    }
+
+    /// [`Scene::occluded`] with the 128-bit node test, out of line as
+    /// [`Scene::intersect_portable`].
+    #[inline(never)]
+    fn occluded_portable(&self, ray: &Ray, t_min: f32, t_max: f32, filter: Filter) -> bool {
         self.occluded_with::<false>(ray, t_min, t_max, filter)
     }
 
