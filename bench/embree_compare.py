@@ -36,9 +36,11 @@ measured in the same run, interleaved):
     rays; shadow rays from each camera ray's hit toward a point light half a diagonal above
     the scene's box (dir = light − origin, t in (1e-4, 1)); incoherent rays (seeded random
     origins in the bounding sphere, uniform directions). ivray's side goes through the render
-    crate's public calls: `Scene::intersect` (single), `Scene::intersect_many` (packet, one
-    256-ray tile a call) and `Scene::occluded_many` (occluded); the C loop's through
-    rtcIntersect1/8/16, rtcOccluded1/8/16 (8 or 16 consecutive rays a packet).
+    crate's public calls: `Scene::intersect` (single), `Scene::intersect_many` (the batch
+    call, "packet" in the tables: one 256-ray tile a call; since 2026-12-23 it walks each ray
+    alone, which beat ivray's 8-ray packets) and `Scene::occluded_many` (occluded, also one
+    walk a ray); the C loop's through rtcIntersect1/8/16, rtcOccluded1/8/16 (8 or 16
+    consecutive rays a packet).
   * scaling (`--scaling`): the trace bench's displaced sphere at ≈10k to 1M triangles (same
     camera), ns a ray on one thread and the 1 → all-threads speed-up, both sides.
 

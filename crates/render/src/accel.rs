@@ -1136,14 +1136,9 @@ impl Scene {
     }
 
     /// [`Scene::intersect`] for each ray of a batch: `hits[i]` is the closest hit of `rays[i]`
-    /// with `t_min < t < t_max`, the answer of tracing it alone (hit, `t` bit for bit, ties
-    /// by instance then primitive), except where two surfaces in different BVH boxes are hit
-    /// at the same `t` or within an ulp or two of it: a tree walk can cull the second box
-    /// when its computed entry rounds past the first hit, so which of the two is reported
-    /// depends on the order the boxes are visited in. Consecutive rays are traced as bundles
-    /// of 16, eight to a packet (AVX; single rays without it, or when a bundle's rays
-    /// diverge), so neighbouring rays (a tile's camera rays, shadow rays toward one light)
-    /// should be neighbours in the slice.
+    /// with `t_min < t < t_max`, exactly the answer of tracing it alone (each ray walks the
+    /// trees itself: on these kernels that beat 8-ray packets, see `packet.rs`), in one call
+    /// compiled for the CPU's widest node test.
     ///
     /// # Panics
     /// When `hits` is shorter than `rays`.
@@ -1161,7 +1156,7 @@ impl Scene {
         self.intersect_many_with::<false>(rays, t_min, t_max, hits);
     }
 
-    /// [`Scene::intersect_many`] compiled with AVX (the packets need it).
+    /// [`Scene::intersect_many`] compiled with AVX.
     ///
     /// # Safety
     /// The CPU must support AVX.
@@ -2494,15 +2489,6 @@ mod tests {
                             packet_avx(s, &beam, &q, &mut got, &mut got_uv, &mut got_any)
                         };
                         packed += done.count_ones();
-                        // With the leaves' boxes tested too (the batch API's packets).
-                        let mut cull = [None; LANES];
-                        let mut cull_uv = [None; LANES];
-                        let mut cull_any = [false; LANES];
-                        let qc = Query { cull: true, ..q };
-                        // SAFETY: as above.
-                        unsafe {
-                            packet_avx(s, &beam, &qc, &mut cull, &mut cull_uv, &mut cull_any)
-                        };
                         for l in 0..q.n {
                             let ray = beam.rays()[first + l];
                             let (t0, t1, f) = (q.t_min[l], q.t_max[l], q.filter[l]);
@@ -2522,13 +2508,6 @@ mod tests {
                                 assert_eq!(got_uv[l], want_uv, "{ctx}");
                             }
                             assert_eq!(got_any[l], s.occluded_from(&ray, t0, t1, f), "{ctx}");
-                            assert_eq!(cull_any[l], got_any[l], "culled {ctx}");
-                            if !tie_scene {
-                                assert_eq!(cull[l], want, "culled {ctx}");
-                                assert_eq!(cull_uv[l], want_uv, "culled {ctx}");
-                            } else if cull[l] != want {
-                                same_but_tie(cull[l], want, &ctx);
-                            }
                             hits += want.is_some() as u32;
                             lanes += 1;
                         }
@@ -2619,11 +2598,8 @@ mod tests {
                 s.occluded_many(&rays, t_min, t_max, &mut blocked);
                 for (i, r) in rays.iter().enumerate() {
                     let want = s.intersect(r, t_min, t_max);
-                    if k == 0 || hits[i] == want {
-                        assert_eq!(hits[i], want, "ray {i}");
-                    } else {
-                        same_but_tie(hits[i], want, &format!("ray {i}"));
-                    }
+                    // Exactly the single ray's answer, ties included (scene {k}).
+                    assert_eq!(hits[i], want, "scene {k} ray {i}");
                     assert_eq!(blocked[i], s.occluded(r, t_min, t_max), "ray {i}");
                 }
                 assert!(hits[rays.len()..].iter().all(Option::is_none));

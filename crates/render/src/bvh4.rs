@@ -411,16 +411,13 @@ impl BeamRay {
     }
 }
 
-/// A leaf gathered by [`WideBvh::beam_leaves`]: a lower bound of the bundle's entry distance,
-/// the leaf's items, and its box (from its parent node), so that a packet can test its own
-/// rays against it before the items.
+/// A leaf gathered by [`WideBvh::beam_leaves`]: a lower bound of the bundle's entry distance
+/// and the leaf's items.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct BeamLeaf {
     pub near: f32,
     pub first: u32,
     pub count: u32,
-    pub lo: [f32; 3],
-    pub hi: [f32; 3],
 }
 
 impl<const Q: usize> WideBvh<Q> {
@@ -518,13 +515,10 @@ impl<const Q: usize> WideBvh<Q> {
                         if out.len() >= limit {
                             return false;
                         }
-                        let (q, l) = (lane / 4, lane % 4);
                         out.push(BeamLeaf {
                             near: d[lane],
                             first: (c & !LEAF) >> 3,
                             count: (c & 7) + 1,
-                            lo: [node.b[0][q][l], node.b[2][q][l], node.b[4][q][l]],
-                            hi: [node.b[1][q][l], node.b[3][q][l], node.b[5][q][l]],
                         });
                     } else {
                         stack.push((c, 0.0));

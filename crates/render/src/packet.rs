@@ -32,11 +32,6 @@ pub(crate) struct Query {
     pub t_min: [f32; LANES],
     pub t_max: [f32; LANES],
     pub filter: [Filter; LANES],
-    /// Test each gathered mesh leaf's box against the lanes first (the single ray's slab
-    /// test), skipping leaves no lane meets. Answers are then the single rays' rather than
-    /// the scalar beam walk's where the two differ: on exact ties across boxes (see
-    /// [`Scene::intersect_many`]). Off for frames, whose reference is the beam walk.
-    pub cull: bool,
 }
 
 impl Query {
@@ -49,7 +44,6 @@ impl Query {
             t_min: [t_min; LANES],
             t_max: [t_max; LANES],
             filter: [Filter::ALL; LANES],
-            cull: false,
         }
     }
 }
@@ -185,13 +179,13 @@ impl Best {
     }
 }
 
-/// Rays of a batch traced together by [`Scene::intersect_many`] and
-/// [`Scene::occluded_many`]: two packets, one bundle (a 4×4 block's worth of camera rays, as
-/// the frame loop traces them).
-pub(crate) const BATCH: usize = 2 * LANES;
-
 impl Scene {
-    /// [`Scene::intersect_many`]'s work, compiled with AVX or not.
+    /// [`Scene::intersect_many`]'s work, compiled with AVX or not: one walk a ray. A batch
+    /// has no bundle prepared for it, and on the samples' camera rays gathered bundles of
+    /// 16 with 8-ray packets ran at 0.36–0.6× of single rays once the single-ray walk lost
+    /// its setup costs (`trace_dump --only packet` against `--only camera`, 256²; about 1×
+    /// at 512²): a packet lane tests every gathered leaf up to its hit, a single ray only
+    /// those its own walk reaches.
     #[inline(always)]
     pub(crate) fn intersect_many_with<const AVX: bool>(
         &self,
@@ -200,26 +194,22 @@ impl Scene {
         t_max: f32,
         hits: &mut [Option<Hit>],
     ) {
-        let mut beam = Beam::default();
-        for (chunk, out) in rays.chunks(BATCH).zip(hits.chunks_mut(BATCH)) {
-            self.batch_beam::<AVX>(&mut beam, chunk, t_max);
-            for (k, o) in out.chunks_mut(LANES).enumerate() {
-                let q = Query {
-                    cull: true,
-                    ..Query::uniform(k * LANES, o.len(), t_min, t_max)
-                };
-                self.intersect_packet::<AVX, true>(&beam, &q, o);
-            }
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = if valid(r) && self.may_reach(r, t_min, t_max) {
+                self.intersect_with::<AVX, true>(r, t_min, t_max, Filter::ALL)
+            } else {
+                None
+            };
         }
     }
 
     /// [`Scene::occluded_many`]'s work, compiled with AVX or not: one any-hit walk a ray.
-    /// A batch's rays share no gathered bundle here (rays from different hit points toward
-    /// one light diverge at the far end), and an any-hit walk ends early, so packets' shared
-    /// gathering cost more than it saved: on the samples' shadow rays (`trace_dump --only
-    /// shadow` against `--only shadow1`) 8-ray packets ran at a third to a half of single
-    /// any-hit rays' speed. The frames' shadow bundles (a block's rays toward one light,
-    /// spheres.iv's analytic shapes) still use packets: there they measured slightly ahead.
+    /// Rays from different points toward one light share no bundle here, and an any-hit
+    /// walk ends early, so packets cost more than they saved: on the samples' shadow rays
+    /// (`trace_dump --only shadow` against `--only shadow1`) 8-ray packets ran at a third to
+    /// a half of single any-hit rays' speed. The frames' shadow bundles (a block's rays
+    /// toward one light) still use packets: on spheres.iv's analytic shapes they measured
+    /// slightly ahead.
     #[inline(always)]
     pub(crate) fn occluded_many_with<const AVX: bool>(
         &self,
@@ -230,22 +220,6 @@ impl Scene {
     ) {
         for (r, b) in rays.iter().zip(blocked.iter_mut()) {
             *b = valid(r) && self.occluded_with::<AVX>(r, t_min, t_max, Filter::ALL);
-        }
-    }
-
-    /// Fills `beam` with `rays` and gathers what they reach up to `t_max` (only with AVX:
-    /// without it the packets are single rays, which walk the trees themselves).
-    #[inline(always)]
-    fn batch_beam<const AVX: bool>(&self, beam: &mut Beam, rays: &[Ray], t_max: f32) {
-        beam.clear();
-        for r in rays {
-            beam.push(*r);
-        }
-        if t_max < f32::INFINITY {
-            beam.set_far(t_max);
-        }
-        if AVX && rays.len() >= crate::integrator::BEAM_MIN_RAYS {
-            self.prepare_beam::<AVX>(beam);
         }
     }
 }
@@ -428,10 +402,6 @@ mod avx {
     /// The lanes' rays in one mesh instance's object space, prepared for the watertight test
     /// exactly as `TriRay::new` prepares a single ray.
     struct MeshRays {
-        /// The slab test's origin, reciprocal and far reciprocal (only with `Query::cull`).
-        org: [F8; 3],
-        inv: [F8; 3],
-        inv_far: [F8; 3],
         /// Per lane: the watertight test's permutation, permuted origin and shear.
         tri: [TriRay; LANES],
         po: [F8; 3],
@@ -445,10 +415,7 @@ mod avx {
 
     impl MeshRays {
         #[inline(always)]
-        fn new(p: &Placed, rays: &[Ray; LANES], want: u32, slabs: bool) -> MeshRays {
-            let mut org = [[0.0f32; LANES]; 3];
-            let mut inv = [[0.0f32; LANES]; 3];
-            let mut inv_far = [[0.0f32; LANES]; 3];
+        fn new(p: &Placed, rays: &[Ray; LANES], want: u32) -> MeshRays {
             let mut po = [[0.0f32; LANES]; 3];
             let mut sh = [[0.0f32; LANES]; 3];
             let mut ky = [[0.0f32; LANES]; 3];
@@ -463,16 +430,6 @@ mod avx {
                 let o = p.object_from_world.transform_point3(r.origin);
                 let d = p.object_from_world.transform_vector3(r.dir);
                 let t = TriRay::new(o, d);
-                if slabs {
-                    // As `BoxRay4::new`: one correctly rounded division per axis.
-                    let i = Vec3::from(glam::Vec3A::ONE / glam::Vec3A::from(d));
-                    let i_far = i * crate::bvh::FAR_SCALE;
-                    for a in 0..3 {
-                        org[a][l] = o[a];
-                        inv[a][l] = i[a];
-                        inv_far[a][l] = i_far[a];
-                    }
-                }
                 for a in 0..3 {
                     po[a][l] = t.org[a];
                     sh[a][l] = t.s[a];
@@ -488,9 +445,6 @@ mod avx {
             }
             let f = |a: &[[f32; LANES]; 3]| std::array::from_fn(|k| F8::from_array(&a[k]));
             MeshRays {
-                org: f(&org),
-                inv: f(&inv),
-                inv_far: f(&inv_far),
                 tri,
                 po: f(&po),
                 sh: f(&sh),
@@ -505,10 +459,10 @@ mod avx {
     /// triangles by eight-lane watertight tests for the lanes whose closest hit so far is not
     /// before the leaf's bound, exactly the leaves `Scene::walk_beam` tests for each lane.
     ///
-    /// With `Query::cull` each leaf's box gets the lanes' slab test first. Without it (frames)
-    /// every lane tests the leaves its scalar walk tests: with the box test a lane can skip
-    /// a leaf holding a surface tied with its hit (a box's computed entry can round past the
-    /// hit's t), and which of the tied surfaces it reports would then depend on the order.
+    /// Every lane tests the leaves its scalar walk tests, with no box test of its own: with
+    /// one a lane could skip a leaf holding a surface tied with its hit (a box's computed
+    /// entry can round past the hit's t), and which of the tied surfaces it reports would
+    /// then depend on the order.
     #[inline(always)]
     fn mesh_lanes<const ANY: bool>(
         mesh: &MeshAccel,
@@ -519,7 +473,7 @@ mod avx {
         want: u32,
         best: &mut [Best; LANES],
     ) {
-        let mr = MeshRays::new(p, rays, want, q.cull);
+        let mr = MeshRays::new(p, rays, want);
         let t_min = F8::from_array(&q.t_min);
         let mut tmax: [f32; LANES] = std::array::from_fn(|l| best[l].t);
         let mut live = want;
@@ -532,24 +486,6 @@ mod avx {
             }
             if lanes == 0 {
                 break;
-            }
-            if q.cull {
-                // `WideBvh::traverse`'s slab test, lane by lane: the near plane chosen by the
-                // sign of the reciprocal (a selection, exact), NaN (0·∞) keeping the
-                // accumulator.
-                let mut near = t_min;
-                let mut far = F8::from_array(&tmax);
-                for a in 0..3 {
-                    let (lo, hi) = (F8::splat(leaf.lo[a]), F8::splat(leaf.hi[a]));
-                    let neg = mr.inv[a].sign_mask();
-                    let (np, fp) = (lo.select(hi, neg), hi.select(lo, neg));
-                    near = np.sub(mr.org[a]).mul(mr.inv[a]).max_keep(near);
-                    far = fp.sub(mr.org[a]).mul(mr.inv_far[a]).min_keep(far);
-                }
-                lanes &= near.le_bits(far);
-                if lanes == 0 {
-                    continue;
-                }
             }
             let (first, count) = (leaf.first as usize, leaf.count as usize);
             for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
