@@ -5,7 +5,7 @@
 
 use std::mem::MaybeUninit;
 
-use glam::{Affine3A, Vec3, Vec3A};
+use glam::{Affine3A, BVec4A, IVec4, Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
 
 /// An axis-aligned box. The empty box has `min = +∞`, `max = −∞`, so that unions with it are
@@ -452,7 +452,10 @@ fn subtree(
 ) -> (u32, usize) {
     let n = refs.len();
     let leaf = Node::from_box(&bounds.b.aabb(), offset as u32, n as u32);
-    if n <= 1 {
+    // A split costs at least a node visit (the children's area-weighted tests are never
+    // negative), so when one visit costs as much as testing all n as a leaf, the SAH sweep
+    // would pick the leaf: skip binning it (with 4-wide leaves, every node of up to four).
+    if n <= 1 || (n <= p.max_leaf && p.traversal_cost >= p.intersect_cost * p.blocks(n)) {
         *me = leaf;
         return (depth, 0);
     }
@@ -517,23 +520,25 @@ fn median_split(refs: &mut [PrimRef], ext: Vec3A) -> (usize, Bounds, Bounds) {
 }
 
 /// Per-axis bins: primitive counts and boxes. A node uses the first `nb` of each axis.
+/// Counts are stored bin-major with the axis in the lane (`count[k][axis]`, lane 3 unused),
+/// so that the SAH sweep reads the three axes' counts of a bin as one vector.
 struct Bins {
-    count: [[u32; BINS]; 3],
+    count: [[u32; 4]; BINS],
     b: [[B3; BINS]; 3],
 }
 
 impl Bins {
     fn new() -> Self {
         Bins {
-            count: [[0; BINS]; 3],
+            count: [[0; 4]; BINS],
             b: [[B3::EMPTY; BINS]; 3],
         }
     }
     /// Empties the first `nb` bins of each axis, the only ones the node reads.
     #[inline(always)]
     fn reset(&mut self, nb: usize) {
+        self.count[..nb].fill([0; 4]);
         for axis in 0..3 {
-            self.count[axis][..nb].fill(0);
             self.b[axis][..nb].fill(B3::EMPTY);
         }
     }
@@ -545,19 +550,38 @@ impl Bins {
                 // `BinMap::bin` clamps to nb − 1 < BINS; `min` lets the compiler drop the
                 // bounds check.
                 let k = (k as usize).min(BINS - 1);
-                self.count[axis][k] += 1;
+                self.count[k][axis] += 1;
                 self.b[axis][k] = self.b[axis][k].union(&b);
             }
         }
     }
     fn merge(&mut self, o: &Self, nb: usize) {
+        for k in 0..nb {
+            for axis in 0..3 {
+                self.count[k][axis] += o.count[k][axis];
+            }
+        }
         for axis in 0..3 {
             for k in 0..nb {
-                self.count[axis][k] += o.count[axis][k];
                 self.b[axis][k] = self.b[axis][k].union(&o.b[axis][k]);
             }
         }
     }
+}
+
+/// The surface areas of three boxes, one a lane (lane 3 is 0), with exactly the operations
+/// of [`B3::area`] lane by lane, so that the vector sweep picks the planes the scalar one did.
+#[inline(always)]
+fn area3(b: &[B3; 3]) -> Vec4 {
+    let e = [
+        (b[0].max - b[0].min).max(Vec3A::ZERO),
+        (b[1].max - b[1].min).max(Vec3A::ZERO),
+        (b[2].max - b[2].min).max(Vec3A::ZERO),
+    ];
+    let x = Vec4::new(e[0].x, e[1].x, e[2].x, 0.0);
+    let y = Vec4::new(e[0].y, e[1].y, e[2].y, 0.0);
+    let z = Vec4::new(e[0].z, e[1].z, e[2].z, 0.0);
+    2.0 * (x * y + y * z + z * x)
 }
 
 /// Doubled centroid → bin, per axis: `nb` equal spans of the node's doubled-centroid box.
@@ -618,29 +642,59 @@ fn sah_split(
     } else {
         bins.fill(refs, &map);
     }
+    // The three axes side by side, one a lane: the same sums and comparisons as one sweep
+    // per axis, in a third of the instructions (the sweep costs about as much as the binning
+    // at small nodes, where there are about as many bins as primitives).
+    let blocks = |c: IVec4| -> Vec4 {
+        if p.block == 4 {
+            // Counts stay below 2³¹ (references are counted in u32), as i32 lanes.
+            ((c + IVec4::splat(3)) >> 2_i32).as_vec4()
+        } else {
+            Vec4::new(
+                p.blocks(c.x as usize),
+                p.blocks(c.y as usize),
+                p.blocks(c.z as usize),
+                0.0,
+            )
+        }
+    };
+    let count = |k: usize| IVec4::from_array(bins.count[k].map(|c| c as i32));
+    // Sweep from the right: cost of everything right of plane k (between bins k−1, k).
+    let mut right_cost = [Vec4::ZERO; BINS];
+    let mut acc = [B3::EMPTY; 3];
+    let mut cnt = IVec4::ZERO;
+    for k in (1..nb).rev() {
+        for (axis, a) in acc.iter_mut().enumerate() {
+            *a = a.union(&bins.b[axis][k]);
+        }
+        cnt += count(k);
+        right_cost[k] = area3(&acc) * blocks(cnt);
+    }
+    // Axes with no centroid extent have all centroids in bin 0 and no plane.
+    let usable = Vec4::from((ext, 0.0)).cmple(Vec4::ZERO) ^ BVec4A::TRUE;
+    let n4 = IVec4::splat(n as i32);
+    let mut best_cost = Vec4::INFINITY;
+    let mut best_k = Vec4::ZERO;
+    let mut acc = [B3::EMPTY; 3];
+    let mut cnt = IVec4::ZERO;
+    for (k, &right) in right_cost.iter().enumerate().take(nb).skip(1) {
+        for (axis, a) in acc.iter_mut().enumerate() {
+            *a = a.union(&bins.b[axis][k - 1]);
+        }
+        cnt += count(k - 1);
+        let cost = area3(&acc) * blocks(cnt) + right;
+        // 0 < cnt < n, compared as floats: conversion keeps the sign, so it is exact.
+        let ok = cnt.as_vec4().cmpgt(Vec4::ZERO) & (n4 - cnt).as_vec4().cmpgt(Vec4::ZERO) & usable;
+        let better = ok & cost.cmplt(best_cost);
+        best_cost = Vec4::select(better, cost, best_cost);
+        best_k = Vec4::select(better, Vec4::splat(k as f32), best_k);
+    }
+    // The first axis with the cheapest plane (on ties the lower axis, then the lower plane,
+    // as the per-axis sweeps in axis order chose).
     let mut best = (f32::INFINITY, 0usize, 0usize);
     for axis in 0..3 {
-        if ext[axis] <= 0.0 {
-            continue;
-        }
-        // Sweep from the right: cost of everything right of plane k (between bins k−1, k).
-        let mut right_cost = [0.0f32; BINS];
-        let mut acc = B3::EMPTY;
-        let mut cnt = 0usize;
-        for k in (1..nb).rev() {
-            acc = acc.union(&bins.b[axis][k]);
-            cnt += bins.count[axis][k] as usize;
-            right_cost[k] = acc.area() * p.blocks(cnt);
-        }
-        let mut acc = B3::EMPTY;
-        let mut cnt = 0usize;
-        for (k, &right) in right_cost.iter().enumerate().take(nb).skip(1) {
-            acc = acc.union(&bins.b[axis][k - 1]);
-            cnt += bins.count[axis][k - 1] as usize;
-            let cost = acc.area() * p.blocks(cnt) + right;
-            if cnt > 0 && cnt < n && cost < best.0 {
-                best = (cost, axis, k);
-            }
+        if best_cost[axis] < best.0 {
+            best = (best_cost[axis], axis, best_k[axis] as usize);
         }
     }
     let area = bounds.b.area();
