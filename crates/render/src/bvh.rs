@@ -219,8 +219,9 @@ impl<const N: usize> Stack<N> {
     }
 }
 
-/// SAH bins per axis.
+/// SAH bins per axis (at most 256: [`PrimRef::bins`] holds a bin a byte).
 const BINS: usize = 32;
+const _: () = assert!(BINS <= 256);
 /// Past this depth the builder splits at the object median, which halves the count, so the
 /// tree never gets deeper than `SAH_DEPTH + 32` and a fixed traversal stack suffices.
 const SAH_DEPTH: u32 = 64;
@@ -281,7 +282,10 @@ struct PrimRef {
     lo: [f32; 3],
     id: u32,
     hi: [f32; 3],
-    _pad: u32,
+    /// The reference's bins at the node being split, one byte an axis (x in the low byte),
+    /// written by [`Bins::fill`] and read by the partition that follows, so that the
+    /// partition need not map its centroid to bins again.
+    bins: u32,
 }
 
 impl PrimRef {
@@ -291,7 +295,7 @@ impl PrimRef {
             lo: b.min.to_array(),
             id,
             hi: b.max.to_array(),
-            _pad: 0,
+            bins: 0,
         }
     }
     #[inline(always)]
@@ -542,14 +546,15 @@ impl Bins {
             self.b[axis][..nb].fill(B3::EMPTY);
         }
     }
-    fn fill(&mut self, refs: &[PrimRef], map: &BinMap) {
+    /// Bins the references and records each one's bins in [`PrimRef::bins`].
+    fn fill(&mut self, refs: &mut [PrimRef], map: &BinMap) {
         for r in refs {
             let b = r.b3();
-            let k = map.bin(b.min + b.max);
+            // `BinMap::bin` clamps to nb − 1 < BINS; `min` lets the compiler drop the bounds
+            // checks.
+            let k = map.bin(b.min + b.max).map(|k| (k as usize).min(BINS - 1));
+            r.bins = (k[0] | (k[1] << 8) | (k[2] << 16)) as u32;
             for (axis, &k) in k.iter().enumerate() {
-                // `BinMap::bin` clamps to nb − 1 < BINS; `min` lets the compiler drop the
-                // bounds check.
-                let k = (k as usize).min(BINS - 1);
                 self.count[k][axis] += 1;
                 self.b[axis][k] = self.b[axis][k].union(&b);
             }
@@ -629,7 +634,7 @@ fn sah_split(
     bins.reset(nb);
     if n >= PARALLEL_BIN_MIN {
         let chunks: Vec<Bins> = refs
-            .par_chunks(CHUNK)
+            .par_chunks_mut(CHUNK)
             .map(|c| {
                 let mut b = Bins::new();
                 b.fill(c, &map);
@@ -705,7 +710,9 @@ fn sah_split(
         return None;
     }
     let (_, axis, k) = best;
-    let (split, l, r) = partition(refs, |r| (map.bin(r.c2())[axis] as usize) < k);
+    // The bins `fill` recorded are `map.bin` of the centroid, as a recomputation would give.
+    let shift = 8 * axis as u32;
+    let (split, l, r) = partition(refs, |r| ((r.bins >> shift) & 0xff) < k as u32);
     (split > 0 && split < n).then_some((split, l, r))
 }
 

@@ -94,19 +94,38 @@ impl<const Q: usize> WideBvh<Q> {
         if root.count > 0 {
             kids[0] = at;
         } else {
-            kids[..2].copy_from_slice(&[root.index as usize, root.index as usize + 1]);
+            // Each child's surface area, computed once (the pick below compares them at
+            // every opening), and whether it is an inner node that can be opened.
+            let mut areas = [0.0f32; 8];
+            let mut inner = [false; 8];
+            let c = root.index as usize;
+            kids[..2].copy_from_slice(&[c, c + 1]);
+            let look = |k: usize| {
+                let n = &bin.nodes[k];
+                if n.count == 0 {
+                    (area(n), true)
+                } else {
+                    (0.0, false)
+                }
+            };
+            (areas[0], inner[0]) = look(c);
+            (areas[1], inner[1]) = look(c + 1);
             while len < (4 * Q).min(8) {
-                // Open the inner child with the largest surface area.
-                let pick = kids[..len]
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, &k)| bin.nodes[k].count == 0)
-                    .max_by(|a, b| area(&bin.nodes[*a.1]).total_cmp(&area(&bin.nodes[*b.1])))
-                    .map(|(i, _)| i);
+                // Open the inner child with the largest surface area (the last of equal
+                // ones, as `Iterator::max_by` picks).
+                let mut pick = None;
+                for i in 0..len {
+                    if inner[i] && pick.is_none_or(|p: usize| areas[i].total_cmp(&areas[p]).is_ge())
+                    {
+                        pick = Some(i);
+                    }
+                }
                 let Some(i) = pick else { break };
                 let c = bin.nodes[kids[i]].index as usize;
                 kids[i] = c;
                 kids[len] = c + 1;
+                (areas[i], inner[i]) = look(c);
+                (areas[len], inner[len]) = look(c + 1);
                 len += 1;
             }
         }
