@@ -478,28 +478,37 @@ fn mesh_world_box(bvh: &Bvh8, m: &Affine3A) -> Aabb {
 /// or zero area (their cross product is exactly zero: they can never be hit).
 fn build_mesh(mesh: &Mesh) -> MeshAccel {
     // In parallel, order kept: one thread's pass over a million triangles was a few percent
-    // of the build.
-    let tris: Vec<([Vec3; 3], u32)> = mesh
+    // of the build. An indexed map writes the result in place (a `filter_map` collects pieces
+    // and copies them together); the rare unusable triangles are marked with a NaN vertex,
+    // counted, and removed afterwards only when there are some.
+    let bad = std::sync::atomic::AtomicUsize::new(0);
+    let mut tris: Vec<([Vec3; 3], u32)> = mesh
         .triangles
         .par_iter()
         .enumerate()
         .with_min_len(1 << 14)
-        .filter_map(|(i, idx)| {
-            let [Some(a), Some(b), Some(c)] = idx.map(|k| mesh.positions.get(k as usize).copied())
-            else {
-                return None;
+        .map(|(i, idx)| {
+            let usable = |[a, b, c]: [Vec3; 3]| {
+                if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+                    return false;
+                }
+                let n = (b - a).cross(c - a);
+                n != Vec3::ZERO && n.is_finite()
             };
-            if !(a.is_finite() && b.is_finite() && c.is_finite()) {
-                return None;
+            match idx.map(|k| mesh.positions.get(k as usize).copied()) {
+                [Some(a), Some(b), Some(c)] if usable([a, b, c]) => ([a, b, c], i as u32),
+                _ => {
+                    bad.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    ([Vec3::NAN; 3], i as u32)
+                }
             }
-            let n = (b - a).cross(c - a);
-            if n == Vec3::ZERO || !n.is_finite() {
-                return None;
-            }
-            Some(([a, b, c], i as u32))
         })
         .collect();
-    let dropped = mesh.triangles.len() - tris.len();
+    let dropped = bad.into_inner();
+    if dropped > 0 {
+        // Usable triangles have finite vertices.
+        tris.retain(|t| !t.0[0].x.is_nan());
+    }
     let bin = Bvh::build_with(
         tris.len(),
         |i| Aabb::from_points(tris[i].0),

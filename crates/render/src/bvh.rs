@@ -221,7 +221,7 @@ impl<const N: usize> Stack<N> {
 
 /// SAH bins per axis (at most 256: [`PrimRef::bins`] holds a bin a byte).
 const BINS: usize = 32;
-const _: () = assert!(BINS <= 256);
+const _: () = assert!(BINS <= 256 && BINS.is_power_of_two());
 /// Past this depth the builder splits at the object median, which halves the count, so the
 /// tree never gets deeper than `SAH_DEPTH + 32` and a fixed traversal stack suffices.
 const SAH_DEPTH: u32 = 64;
@@ -529,6 +529,9 @@ fn median_split(refs: &mut [PrimRef], ext: Vec3A) -> (usize, Bounds, Bounds) {
 struct Bins {
     count: [[u32; 4]; BINS],
     b: [[B3; BINS]; 3],
+    /// The SAH sweep's right-side costs (scratch: written before read at every node, kept
+    /// here so that no node clears a fresh array).
+    right: [Vec4; BINS],
 }
 
 impl Bins {
@@ -536,6 +539,7 @@ impl Bins {
         Bins {
             count: [[0; 4]; BINS],
             b: [[B3::EMPTY; BINS]; 3],
+            right: [Vec4::ZERO; BINS],
         }
     }
     /// Empties the first `nb` bins of each axis, the only ones the node reads.
@@ -550,11 +554,12 @@ impl Bins {
     fn fill(&mut self, refs: &mut [PrimRef], map: &BinMap) {
         for r in refs {
             let b = r.b3();
-            // `BinMap::bin` clamps to nb − 1 < BINS; `min` lets the compiler drop the bounds
-            // checks.
-            let k = map.bin(b.min + b.max).map(|k| (k as usize).min(BINS - 1));
-            r.bins = (k[0] | (k[1] << 8) | (k[2] << 16)) as u32;
-            for (axis, &k) in k.iter().enumerate() {
+            let k = map.bin_packed(b.min + b.max);
+            r.bins = k;
+            for axis in 0..3 {
+                // `BinMap` clamps to nb − 1 < BINS, a power of two: the mask changes nothing
+                // but lets the compiler drop the bounds checks.
+                let k = ((k >> (8 * axis)) & (BINS as u32 - 1)) as usize;
                 self.count[k][axis] += 1;
                 self.b[axis][k] = self.b[axis][k].union(&b);
             }
@@ -597,13 +602,34 @@ struct BinMap {
 }
 
 impl BinMap {
+    /// The bin of a doubled centroid on each axis (truncated, clamped to `0..nb`), packed a
+    /// byte an axis (x in the low byte) as [`PrimRef::bins`] holds it: one vector
+    /// conversion, then two saturating packs (bins are below 256).
     #[inline(always)]
-    fn bin(&self, c2: Vec3A) -> [u32; 3] {
-        crate::simd::trunc3(
-            ((c2 - self.min) * self.scale)
-                .min(self.top)
-                .max(Vec3A::ZERO),
-        )
+    fn bin_packed(&self, c2: Vec3A) -> u32 {
+        let v = ((c2 - self.min) * self.scale)
+            .min(self.top)
+            .max(Vec3A::ZERO);
+        let plain = || {
+            let k = crate::simd::trunc3(v);
+            k[0] | (k[1] << 8) | (k[2] << 16)
+        };
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{
+                __m128, _mm_cvtsi128_si32, _mm_cvttps_epi32, _mm_packs_epi32, _mm_packus_epi16,
+            };
+            // SAFETY: SSE2 is part of x86_64; the intrinsics only touch registers.
+            let packed = unsafe {
+                let i = _mm_cvttps_epi32(__m128::from(v));
+                let w = _mm_packs_epi32(i, i);
+                _mm_cvtsi128_si32(_mm_packus_epi16(w, w)) as u32
+            } & 0x00ff_ffff;
+            debug_assert_eq!(packed, plain());
+            packed
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        plain()
     }
 }
 
@@ -665,7 +691,7 @@ fn sah_split(
     };
     let count = |k: usize| IVec4::from_array(bins.count[k].map(|c| c as i32));
     // Sweep from the right: cost of everything right of plane k (between bins k−1, k).
-    let mut right_cost = [Vec4::ZERO; BINS];
+    let right_cost = &mut bins.right;
     let mut acc = [B3::EMPTY; 3];
     let mut cnt = IVec4::ZERO;
     for k in (1..nb).rev() {
