@@ -300,6 +300,25 @@ impl PrimRef {
     }
     #[inline(always)]
     fn b3(&self) -> B3 {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_and_ps, _mm_castsi128_ps, _mm_load_ps, _mm_set_epi32};
+            // Each corner with its neighbouring word is one aligned 16-byte load; the mask
+            // clears that word's lane (w = 0; nothing reads w). The binning and the
+            // partition read every reference's box at every level.
+            // SAFETY: `PrimRef` is `repr(C, align(32))` with `lo, id` in bytes 0..16 and
+            // `hi, bins` in 16..32, so both loads are aligned and inside `self`; SSE2 is part
+            // of x86_64.
+            unsafe {
+                let p = (self as *const PrimRef).cast::<f32>();
+                let xyz = _mm_castsi128_ps(_mm_set_epi32(0, -1, -1, -1));
+                B3 {
+                    min: Vec3A::from(_mm_and_ps(_mm_load_ps(p), xyz)),
+                    max: Vec3A::from(_mm_and_ps(_mm_load_ps(p.add(4)), xyz)),
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
         B3 {
             min: Vec3A::from_array(self.lo),
             max: Vec3A::from_array(self.hi),
@@ -309,7 +328,8 @@ impl PrimRef {
     /// left out everywhere (bins are spans of doubled centroids).
     #[inline(always)]
     fn c2(&self) -> Vec3A {
-        Vec3A::from_array(self.lo) + Vec3A::from_array(self.hi)
+        let b = self.b3();
+        b.min + b.max
     }
 }
 
