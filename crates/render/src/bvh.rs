@@ -231,10 +231,11 @@ pub(crate) const STACK: usize = SAH_DEPTH as usize + 40;
 const PARALLEL_MIN: usize = 4096;
 /// Nodes with more primitives than this are binned (and their primitive references made and
 /// bounded) in parallel chunks of `CHUNK`: near the root there are fewer subtrees than
-/// cores, and the root alone is a whole pass over the primitives.
-const PARALLEL_BIN_MIN: usize = 1 << 16;
-/// Chunk of a parallel pass over primitive references (512 KiB of references).
-const CHUNK: usize = 1 << 14;
+/// cores, and the root alone is a whole pass over the primitives (for meshes of a few ten
+/// thousand triangles too, such as the samples' teapot).
+const PARALLEL_BIN_MIN: usize = 1 << 14;
+/// Chunk of a parallel pass over primitive references (256 KiB of references).
+const CHUNK: usize = 1 << 13;
 
 /// Box with SIMD-friendly corners, for the builder's inner loops.
 #[derive(Clone, Copy, Debug)]
