@@ -234,6 +234,8 @@ const PARALLEL_MIN: usize = 4096;
 /// cores, and the root alone is a whole pass over the primitives (for meshes of a few ten
 /// thousand triangles too, such as the samples' teapot).
 const PARALLEL_BIN_MIN: usize = 1 << 14;
+/// Nodes with at least this many references are binned into two sets of bins.
+const TWO_SETS_MIN: usize = 128;
 /// Chunk of a parallel pass over primitive references (256 KiB of references).
 const CHUNK: usize = 1 << 13;
 
@@ -550,6 +552,11 @@ fn median_split(refs: &mut [PrimRef], ext: Vec3A) -> (usize, Bounds, Bounds) {
 struct Bins {
     count: [[u32; 4]; BINS],
     b: [[B3; BINS]; 3],
+    /// A second set of bins that large nodes bin every other reference into (merged into
+    /// the first afterwards): neighbouring references mostly fall into the same bins, and one
+    /// set makes each update wait for the previous one's store.
+    count1: [[u32; 4]; BINS],
+    b1: [[B3; BINS]; 3],
     /// The SAH sweep's right-side costs (scratch: written before read at every node, kept
     /// here so that no node clears a fresh array).
     right: [Vec4; BINS],
@@ -560,6 +567,8 @@ impl Bins {
         Bins {
             count: [[0; 4]; BINS],
             b: [[B3::EMPTY; BINS]; 3],
+            count1: [[0; 4]; BINS],
+            b1: [[B3::EMPTY; BINS]; 3],
             right: [Vec4::ZERO; BINS],
         }
     }
@@ -571,9 +580,16 @@ impl Bins {
             self.b[axis][..nb].fill(B3::EMPTY);
         }
     }
-    /// Bins the references and records each one's bins in [`PrimRef::bins`].
-    fn fill(&mut self, refs: &mut [PrimRef], map: &BinMap) {
-        for r in refs {
+    /// Bins the references and records each one's bins in [`PrimRef::bins`]. Only the
+    /// first `nb` bins are used; `reset(nb)` must have cleared them.
+    fn fill(&mut self, refs: &mut [PrimRef], map: &BinMap, nb: usize) {
+        #[inline(always)]
+        fn add(
+            count: &mut [[u32; 4]; BINS],
+            bins: &mut [[B3; BINS]; 3],
+            r: &mut PrimRef,
+            map: &BinMap,
+        ) {
             let b = r.b3();
             let k = map.bin_packed(b.min + b.max);
             r.bins = k;
@@ -581,8 +597,36 @@ impl Bins {
                 // `BinMap` clamps to nb − 1 < BINS, a power of two: the mask changes nothing
                 // but lets the compiler drop the bounds checks.
                 let k = ((k >> (8 * axis)) & (BINS as u32 - 1)) as usize;
-                self.count[k][axis] += 1;
-                self.b[axis][k] = self.b[axis][k].union(&b);
+                count[k][axis] += 1;
+                bins[axis][k] = bins[axis][k].union(&b);
+            }
+        }
+        if refs.len() < TWO_SETS_MIN {
+            for r in refs {
+                add(&mut self.count, &mut self.b, r, map);
+            }
+            return;
+        }
+        self.count1[..nb].fill([0; 4]);
+        for axis in 0..3 {
+            self.b1[axis][..nb].fill(B3::EMPTY);
+        }
+        let mut pairs = refs.chunks_exact_mut(2);
+        for pair in &mut pairs {
+            let [r0, r1] = pair else {
+                unreachable!("chunks of two")
+            };
+            add(&mut self.count, &mut self.b, r0, map);
+            add(&mut self.count1, &mut self.b1, r1, map);
+        }
+        for r in pairs.into_remainder() {
+            add(&mut self.count, &mut self.b, r, map);
+        }
+        // Sums and min/max are exact in any order: the same bins as one set gives.
+        for k in 0..nb {
+            for axis in 0..3 {
+                self.count[k][axis] += self.count1[k][axis];
+                self.b[axis][k] = self.b[axis][k].union(&self.b1[axis][k]);
             }
         }
     }
@@ -684,7 +728,7 @@ fn sah_split(
             .par_chunks_mut(CHUNK)
             .map(|c| {
                 let mut b = Bins::new();
-                b.fill(c, &map);
+                b.fill(c, &map, nb);
                 b
             })
             .collect();
@@ -692,7 +736,7 @@ fn sah_split(
             bins.merge(c, nb);
         }
     } else {
-        bins.fill(refs, &map);
+        bins.fill(refs, &map, nb);
     }
     // The three axes side by side, one a lane: the same sums and comparisons as one sweep
     // per axis, in a third of the instructions (the sweep costs about as much as the binning
