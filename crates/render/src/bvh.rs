@@ -739,7 +739,7 @@ fn sah_split(
         bins.fill(refs, &map, nb);
     }
     // The three axes side by side, one a lane: the same sums and comparisons as one sweep
-    // per axis, in a third of the instructions (the sweep costs about as much as the binning
+    // per axis, in one pass instead of three (the sweep costs about as much as the binning
     // at small nodes, where there are about as many bins as primitives).
     let blocks = |c: IVec4| -> Vec4 {
         if p.block == 4 {
@@ -801,7 +801,8 @@ fn sah_split(
         return None;
     }
     let (_, axis, k) = best;
-    // The bins `fill` recorded are `map.bin` of the centroid, as a recomputation would give.
+    // The bins `fill` recorded are `map.bin_packed` of the centroid, as a recomputation
+    // would give.
     let shift = 8 * axis as u32;
     let (split, l, r) = partition(refs, |r| ((r.bins >> shift) & 0xff) < k as u32);
     (split > 0 && split < n).then_some((split, l, r))
