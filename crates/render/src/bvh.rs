@@ -5,7 +5,7 @@
 
 use std::mem::MaybeUninit;
 
-use glam::{Affine3A, Vec3, Vec3A};
+use glam::{Affine3A, BVec4A, IVec4, Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
 
 /// An axis-aligned box. The empty box has `min = +∞`, `max = −∞`, so that unions with it are
@@ -219,8 +219,9 @@ impl<const N: usize> Stack<N> {
     }
 }
 
-/// SAH bins per axis.
+/// SAH bins per axis (at most 256: [`PrimRef::bins`] holds a bin a byte).
 const BINS: usize = 32;
+const _: () = assert!(BINS <= 256 && BINS.is_power_of_two());
 /// Past this depth the builder splits at the object median, which halves the count, so the
 /// tree never gets deeper than `SAH_DEPTH + 32` and a fixed traversal stack suffices.
 const SAH_DEPTH: u32 = 64;
@@ -230,10 +231,13 @@ pub(crate) const STACK: usize = SAH_DEPTH as usize + 40;
 const PARALLEL_MIN: usize = 4096;
 /// Nodes with more primitives than this are binned (and their primitive references made and
 /// bounded) in parallel chunks of `CHUNK`: near the root there are fewer subtrees than
-/// cores, and the root alone is a whole pass over the primitives.
-const PARALLEL_BIN_MIN: usize = 1 << 16;
-/// Chunk of a parallel pass over primitive references (512 KiB of references).
-const CHUNK: usize = 1 << 14;
+/// cores, and the root alone is a whole pass over the primitives (for meshes of a few ten
+/// thousand triangles too, such as the samples' teapot).
+const PARALLEL_BIN_MIN: usize = 1 << 14;
+/// Nodes with at least this many references are binned into two sets of bins.
+const TWO_SETS_MIN: usize = 128;
+/// Chunk of a parallel pass over primitive references (256 KiB of references).
+const CHUNK: usize = 1 << 13;
 
 /// Box with SIMD-friendly corners, for the builder's inner loops.
 #[derive(Clone, Copy, Debug)]
@@ -281,7 +285,10 @@ struct PrimRef {
     lo: [f32; 3],
     id: u32,
     hi: [f32; 3],
-    _pad: u32,
+    /// The reference's bins at the node being split, one byte an axis (x in the low byte),
+    /// written by [`Bins::fill`] and read by the partition that follows, so that the
+    /// partition need not map its centroid to bins again.
+    bins: u32,
 }
 
 impl PrimRef {
@@ -291,11 +298,30 @@ impl PrimRef {
             lo: b.min.to_array(),
             id,
             hi: b.max.to_array(),
-            _pad: 0,
+            bins: 0,
         }
     }
     #[inline(always)]
     fn b3(&self) -> B3 {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_and_ps, _mm_castsi128_ps, _mm_load_ps, _mm_set_epi32};
+            // Each corner with its neighbouring word is one aligned 16-byte load; the mask
+            // clears that word's lane (w = 0; nothing reads w). The binning and the
+            // partition read every reference's box at every level.
+            // SAFETY: `PrimRef` is `repr(C, align(32))` with `lo, id` in bytes 0..16 and
+            // `hi, bins` in 16..32, so both loads are aligned and inside `self`; SSE2 is part
+            // of x86_64.
+            unsafe {
+                let p = (self as *const PrimRef).cast::<f32>();
+                let xyz = _mm_castsi128_ps(_mm_set_epi32(0, -1, -1, -1));
+                B3 {
+                    min: Vec3A::from(_mm_and_ps(_mm_load_ps(p), xyz)),
+                    max: Vec3A::from(_mm_and_ps(_mm_load_ps(p.add(4)), xyz)),
+                }
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
         B3 {
             min: Vec3A::from_array(self.lo),
             max: Vec3A::from_array(self.hi),
@@ -305,7 +331,8 @@ impl PrimRef {
     /// left out everywhere (bins are spans of doubled centroids).
     #[inline(always)]
     fn c2(&self) -> Vec3A {
-        Vec3A::from_array(self.lo) + Vec3A::from_array(self.hi)
+        let b = self.b3();
+        b.min + b.max
     }
 }
 
@@ -452,7 +479,10 @@ fn subtree(
 ) -> (u32, usize) {
     let n = refs.len();
     let leaf = Node::from_box(&bounds.b.aabb(), offset as u32, n as u32);
-    if n <= 1 {
+    // A split costs at least a node visit (the children's area-weighted tests are never
+    // negative), so when one visit costs as much as testing all n as a leaf, the SAH sweep
+    // would pick the leaf: skip binning it (with 4-wide leaves, every node of up to four).
+    if n <= 1 || (n <= p.max_leaf && p.traversal_cost >= p.intersect_cost * p.blocks(n)) {
         *me = leaf;
         return (depth, 0);
     }
@@ -517,47 +547,116 @@ fn median_split(refs: &mut [PrimRef], ext: Vec3A) -> (usize, Bounds, Bounds) {
 }
 
 /// Per-axis bins: primitive counts and boxes. A node uses the first `nb` of each axis.
+/// Counts are stored bin-major with the axis in the lane (`count[k][axis]`, lane 3 unused),
+/// so that the SAH sweep reads the three axes' counts of a bin as one vector.
 struct Bins {
-    count: [[u32; BINS]; 3],
+    count: [[u32; 4]; BINS],
     b: [[B3; BINS]; 3],
+    /// A second set of bins that large nodes bin every other reference into (merged into
+    /// the first afterwards): neighbouring references mostly fall into the same bins, and one
+    /// set makes each update wait for the previous one's store.
+    count1: [[u32; 4]; BINS],
+    b1: [[B3; BINS]; 3],
+    /// The SAH sweep's right-side costs (scratch: written before read at every node, kept
+    /// here so that no node clears a fresh array).
+    right: [Vec4; BINS],
 }
 
 impl Bins {
     fn new() -> Self {
         Bins {
-            count: [[0; BINS]; 3],
+            count: [[0; 4]; BINS],
             b: [[B3::EMPTY; BINS]; 3],
+            count1: [[0; 4]; BINS],
+            b1: [[B3::EMPTY; BINS]; 3],
+            right: [Vec4::ZERO; BINS],
         }
     }
     /// Empties the first `nb` bins of each axis, the only ones the node reads.
     #[inline(always)]
     fn reset(&mut self, nb: usize) {
+        self.count[..nb].fill([0; 4]);
         for axis in 0..3 {
-            self.count[axis][..nb].fill(0);
             self.b[axis][..nb].fill(B3::EMPTY);
         }
     }
-    fn fill(&mut self, refs: &[PrimRef], map: &BinMap) {
-        for r in refs {
+    /// Bins the references and records each one's bins in [`PrimRef::bins`]. Only the
+    /// first `nb` bins are used; `reset(nb)` must have cleared them.
+    fn fill(&mut self, refs: &mut [PrimRef], map: &BinMap, nb: usize) {
+        #[inline(always)]
+        fn add(
+            count: &mut [[u32; 4]; BINS],
+            bins: &mut [[B3; BINS]; 3],
+            r: &mut PrimRef,
+            map: &BinMap,
+        ) {
             let b = r.b3();
-            let k = map.bin(b.min + b.max);
-            for (axis, &k) in k.iter().enumerate() {
-                // `BinMap::bin` clamps to nb − 1 < BINS; `min` lets the compiler drop the
-                // bounds check.
-                let k = (k as usize).min(BINS - 1);
-                self.count[axis][k] += 1;
-                self.b[axis][k] = self.b[axis][k].union(&b);
+            let k = map.bin_packed(b.min + b.max);
+            r.bins = k;
+            for axis in 0..3 {
+                // `BinMap` clamps to nb − 1 < BINS, a power of two: the mask changes nothing
+                // but lets the compiler drop the bounds checks.
+                let k = ((k >> (8 * axis)) & (BINS as u32 - 1)) as usize;
+                count[k][axis] += 1;
+                bins[axis][k] = bins[axis][k].union(&b);
+            }
+        }
+        if refs.len() < TWO_SETS_MIN {
+            for r in refs {
+                add(&mut self.count, &mut self.b, r, map);
+            }
+            return;
+        }
+        self.count1[..nb].fill([0; 4]);
+        for axis in 0..3 {
+            self.b1[axis][..nb].fill(B3::EMPTY);
+        }
+        let mut pairs = refs.chunks_exact_mut(2);
+        for pair in &mut pairs {
+            let [r0, r1] = pair else {
+                unreachable!("chunks of two")
+            };
+            add(&mut self.count, &mut self.b, r0, map);
+            add(&mut self.count1, &mut self.b1, r1, map);
+        }
+        for r in pairs.into_remainder() {
+            add(&mut self.count, &mut self.b, r, map);
+        }
+        // Sums and min/max are exact in any order: the same bins as one set gives.
+        for k in 0..nb {
+            for axis in 0..3 {
+                self.count[k][axis] += self.count1[k][axis];
+                self.b[axis][k] = self.b[axis][k].union(&self.b1[axis][k]);
             }
         }
     }
     fn merge(&mut self, o: &Self, nb: usize) {
+        for k in 0..nb {
+            for axis in 0..3 {
+                self.count[k][axis] += o.count[k][axis];
+            }
+        }
         for axis in 0..3 {
             for k in 0..nb {
-                self.count[axis][k] += o.count[axis][k];
                 self.b[axis][k] = self.b[axis][k].union(&o.b[axis][k]);
             }
         }
     }
+}
+
+/// The surface areas of three boxes, one a lane (lane 3 is 0), with exactly the operations
+/// of [`B3::area`] lane by lane, so that the vector sweep picks the planes the scalar one did.
+#[inline(always)]
+fn area3(b: &[B3; 3]) -> Vec4 {
+    let e = [
+        (b[0].max - b[0].min).max(Vec3A::ZERO),
+        (b[1].max - b[1].min).max(Vec3A::ZERO),
+        (b[2].max - b[2].min).max(Vec3A::ZERO),
+    ];
+    let x = Vec4::new(e[0].x, e[1].x, e[2].x, 0.0);
+    let y = Vec4::new(e[0].y, e[1].y, e[2].y, 0.0);
+    let z = Vec4::new(e[0].z, e[1].z, e[2].z, 0.0);
+    2.0 * (x * y + y * z + z * x)
 }
 
 /// Doubled centroid → bin, per axis: `nb` equal spans of the node's doubled-centroid box.
@@ -568,13 +667,34 @@ struct BinMap {
 }
 
 impl BinMap {
+    /// The bin of a doubled centroid on each axis (truncated, clamped to `0..nb`), packed a
+    /// byte an axis (x in the low byte) as [`PrimRef::bins`] holds it: one vector
+    /// conversion, then two saturating packs (bins are below 256).
     #[inline(always)]
-    fn bin(&self, c2: Vec3A) -> [u32; 3] {
-        crate::simd::trunc3(
-            ((c2 - self.min) * self.scale)
-                .min(self.top)
-                .max(Vec3A::ZERO),
-        )
+    fn bin_packed(&self, c2: Vec3A) -> u32 {
+        let v = ((c2 - self.min) * self.scale)
+            .min(self.top)
+            .max(Vec3A::ZERO);
+        let plain = || {
+            let k = crate::simd::trunc3(v);
+            k[0] | (k[1] << 8) | (k[2] << 16)
+        };
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{
+                __m128, _mm_cvtsi128_si32, _mm_cvttps_epi32, _mm_packs_epi32, _mm_packus_epi16,
+            };
+            // SAFETY: SSE2 is part of x86_64; the intrinsics only touch registers.
+            let packed = unsafe {
+                let i = _mm_cvttps_epi32(__m128::from(v));
+                let w = _mm_packs_epi32(i, i);
+                _mm_cvtsi128_si32(_mm_packus_epi16(w, w)) as u32
+            } & 0x00ff_ffff;
+            debug_assert_eq!(packed, plain());
+            packed
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        plain()
     }
 }
 
@@ -605,10 +725,10 @@ fn sah_split(
     bins.reset(nb);
     if n >= PARALLEL_BIN_MIN {
         let chunks: Vec<Bins> = refs
-            .par_chunks(CHUNK)
+            .par_chunks_mut(CHUNK)
             .map(|c| {
                 let mut b = Bins::new();
-                b.fill(c, &map);
+                b.fill(c, &map, nb);
                 b
             })
             .collect();
@@ -616,31 +736,61 @@ fn sah_split(
             bins.merge(c, nb);
         }
     } else {
-        bins.fill(refs, &map);
+        bins.fill(refs, &map, nb);
     }
+    // The three axes side by side, one a lane: the same sums and comparisons as one sweep
+    // per axis, in one pass instead of three (the sweep costs about as much as the binning
+    // at small nodes, where there are about as many bins as primitives).
+    let blocks = |c: IVec4| -> Vec4 {
+        if p.block == 4 {
+            // Counts stay below 2³¹ (references are counted in u32), as i32 lanes.
+            ((c + IVec4::splat(3)) >> 2_i32).as_vec4()
+        } else {
+            Vec4::new(
+                p.blocks(c.x as usize),
+                p.blocks(c.y as usize),
+                p.blocks(c.z as usize),
+                0.0,
+            )
+        }
+    };
+    let count = |k: usize| IVec4::from_array(bins.count[k].map(|c| c as i32));
+    // Sweep from the right: cost of everything right of plane k (between bins k−1, k).
+    let right_cost = &mut bins.right;
+    let mut acc = [B3::EMPTY; 3];
+    let mut cnt = IVec4::ZERO;
+    for k in (1..nb).rev() {
+        for (axis, a) in acc.iter_mut().enumerate() {
+            *a = a.union(&bins.b[axis][k]);
+        }
+        cnt += count(k);
+        right_cost[k] = area3(&acc) * blocks(cnt);
+    }
+    // Axes with no centroid extent have all centroids in bin 0 and no plane.
+    let usable = Vec4::from((ext, 0.0)).cmple(Vec4::ZERO) ^ BVec4A::TRUE;
+    let n4 = IVec4::splat(n as i32);
+    let mut best_cost = Vec4::INFINITY;
+    let mut best_k = Vec4::ZERO;
+    let mut acc = [B3::EMPTY; 3];
+    let mut cnt = IVec4::ZERO;
+    for (k, &right) in right_cost.iter().enumerate().take(nb).skip(1) {
+        for (axis, a) in acc.iter_mut().enumerate() {
+            *a = a.union(&bins.b[axis][k - 1]);
+        }
+        cnt += count(k - 1);
+        let cost = area3(&acc) * blocks(cnt) + right;
+        // 0 < cnt < n, compared as floats: conversion keeps the sign, so it is exact.
+        let ok = cnt.as_vec4().cmpgt(Vec4::ZERO) & (n4 - cnt).as_vec4().cmpgt(Vec4::ZERO) & usable;
+        let better = ok & cost.cmplt(best_cost);
+        best_cost = Vec4::select(better, cost, best_cost);
+        best_k = Vec4::select(better, Vec4::splat(k as f32), best_k);
+    }
+    // The first axis with the cheapest plane (on ties the lower axis, then the lower plane,
+    // as the per-axis sweeps in axis order chose).
     let mut best = (f32::INFINITY, 0usize, 0usize);
     for axis in 0..3 {
-        if ext[axis] <= 0.0 {
-            continue;
-        }
-        // Sweep from the right: cost of everything right of plane k (between bins k−1, k).
-        let mut right_cost = [0.0f32; BINS];
-        let mut acc = B3::EMPTY;
-        let mut cnt = 0usize;
-        for k in (1..nb).rev() {
-            acc = acc.union(&bins.b[axis][k]);
-            cnt += bins.count[axis][k] as usize;
-            right_cost[k] = acc.area() * p.blocks(cnt);
-        }
-        let mut acc = B3::EMPTY;
-        let mut cnt = 0usize;
-        for (k, &right) in right_cost.iter().enumerate().take(nb).skip(1) {
-            acc = acc.union(&bins.b[axis][k - 1]);
-            cnt += bins.count[axis][k - 1] as usize;
-            let cost = acc.area() * p.blocks(cnt) + right;
-            if cnt > 0 && cnt < n && cost < best.0 {
-                best = (cost, axis, k);
-            }
+        if best_cost[axis] < best.0 {
+            best = (best_cost[axis], axis, best_k[axis] as usize);
         }
     }
     let area = bounds.b.area();
@@ -651,7 +801,10 @@ fn sah_split(
         return None;
     }
     let (_, axis, k) = best;
-    let (split, l, r) = partition(refs, |r| (map.bin(r.c2())[axis] as usize) < k);
+    // The bins `fill` recorded are `map.bin_packed` of the centroid, as a recomputation
+    // would give.
+    let shift = 8 * axis as u32;
+    let (split, l, r) = partition(refs, |r| ((r.bins >> shift) & 0xff) < k as u32);
     (split > 0 && split < n).then_some((split, l, r))
 }
 
