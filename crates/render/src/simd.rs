@@ -257,7 +257,7 @@ pub(crate) fn wide_simd() -> bool {
 
 /// Eight f32 lanes with AVX, for the 8-wide node test. Only to be executed after
 /// [`wide_simd`]: the methods are inlined into code compiled with
-/// `#[target_feature(enable = "avx")]`, and executing them without AVX and FMA would fault.
+/// `#[target_feature(enable = "avx")]`, and executing them without AVX would fault.
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx {
     #![allow(unused_unsafe)]
