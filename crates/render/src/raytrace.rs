@@ -197,6 +197,9 @@ pub(crate) struct Tracer<'a> {
     /// Some surface may be transparent: shadow rays must look at what they cross instead of
     /// stopping at the first hit.
     transparent: bool,
+    /// Opaque shadow rays walk the trees one by one instead of as bundles: the scene has
+    /// meshes (see [`Tracer::shadows`]).
+    single_shadows: bool,
     /// The scene has textures: hits look their texel up, and rays carry footprints.
     textured: bool,
     /// The camera rays' footprint.
@@ -263,6 +266,7 @@ impl<'a> Tracer<'a> {
                 settings.min_weight
             },
             transparent: scene.has_transparency(),
+            single_shadows: scene.stats().mesh_instances > 0,
             textured: !scene.desc().textures.is_empty(),
             cone: RayCone::for_view(ctx.view(), settings.spp),
         }
@@ -674,6 +678,25 @@ impl<'a> Tracer<'a> {
                 end += 1;
             }
             let group = order.get(start..end).unwrap_or_default();
+            if self.single_shadows && !self.transparent {
+                // Opaque scenes with meshes: one any-hit walk a ray. A bundle of shadow rays
+                // from a block's hit points spreads over the surface, so its interval bounds
+                // gather many mesh leaves and every ray tests them: on chesschairs.iv
+                // (`-s raytrace`, 400², one thread) the bundles cost 32 % more instructions
+                // than single walks. Scenes of analytic shapes only keep the bundles (they
+                // saved 1 % on spheres.iv; with transparency, 36 % on glass.iv).
+                for &k in group {
+                    if let Some(l) = lights.get_mut(k as u32 as usize) {
+                        if let Some((ray, t_max, filter)) = l.shadow {
+                            counts.shadow += 1;
+                            let blocked = self.scene.occluded_from(&ray, 0.0, t_max, filter);
+                            l.transmittance = if blocked { 0.0 } else { 1.0 };
+                        }
+                    }
+                }
+                start = end;
+                continue;
+            }
             shadow_beam.clear();
             let mut far = 0.0f32;
             for &k in group {
