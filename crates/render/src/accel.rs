@@ -290,9 +290,6 @@ pub struct Scene {
     stats: SceneStats,
     /// Union of the instances' object boxes' transformed corners.
     bounds: Aabb,
-    /// The union of the instances' world boxes (the top level's), padded outward: see
-    /// [`Scene::may_reach`].
-    reach: Aabb,
     /// Some surface can have a transparency above 0 ([`Scene::has_transparency`]).
     transparent: bool,
     /// The CPU has AVX: mesh traversal uses the 256-bit node test.
@@ -680,7 +677,6 @@ impl Scene {
             });
         }
 
-        let reach = padded(boxes.iter().fold(Aabb::EMPTY, |u, b| u.union(b)));
         let top_bin = Bvh::build(&boxes, BuildParams::INSTANCES);
         let placed: Vec<Placed> = top_bin.order.iter().map(|&i| placed[i as usize]).collect();
         // Leaves hold up to max_leaf = 2 instances, referenced in place.
@@ -716,7 +712,6 @@ impl Scene {
             skipped,
             stats,
             bounds,
-            reach,
             #[cfg(target_arch = "x86_64")]
             avx: crate::simd::wide_simd(),
         })
@@ -814,18 +809,21 @@ impl Scene {
     }
 
     /// False only when `ray` (valid) surely misses every instance within `[t_min, t_max]`:
-    /// one conservative slab test (Ize 2013, as the node tests) against the scene's padded
-    /// world box, before any instance's transform or ray setup. Most camera rays of a model
-    /// that does not fill the frame miss it, and this is a fifth of what the walk's setup
-    /// and root test cost them. Answers are unchanged: a ray the walk could report a hit for
-    /// passes within a few ulps of a point inside the instances' world boxes, and the pad is
-    /// orders of magnitude wider than that.
+    /// one conservative slab test (Ize 2013, as the node tests) against the top level's root
+    /// box, the union of the instances' world boxes, before any instance's transform or ray
+    /// setup. Most camera rays of a model that does not fill the frame miss it, and this is a
+    /// fifth of what the walk's setup and root test cost them. Answers are unchanged: those
+    /// boxes are already padded for the rounding of the object-space tests (`pad`), which the
+    /// top-level walk of a many-instance scene relies on in the same way.
     #[inline(always)]
     fn may_reach(&self, ray: &Ray, t_min: f32, t_max: f32) -> bool {
         let inv = Vec3A::ONE / Vec3A::from(ray.dir);
         let o = Vec3A::from(ray.origin);
         let neg = inv.cmplt(Vec3A::ZERO);
-        let (lo, hi) = (Vec3A::from(self.reach.min), Vec3A::from(self.reach.max));
+        let (lo, hi) = (
+            Vec3A::from(self.top.bounds.min),
+            Vec3A::from(self.top.bounds.max),
+        );
         let near = (Vec3A::select(neg, hi, lo) - o) * inv;
         let far = (Vec3A::select(neg, lo, hi) - o) * (inv * crate::bvh::FAR_SCALE);
         // 0·∞ (origin on a plane, direction parallel to it) is NaN, and a comparison with
@@ -1146,7 +1144,7 @@ impl Scene {
 
     /// [`Scene::intersect`] for each ray of a batch: `hits[i]` is the closest hit of `rays[i]`
     /// with `t_min < t < t_max`, exactly the answer of tracing it alone (each ray walks the
-    /// trees itself: on these kernels that beat 8-ray packets, see `packet.rs`), in one call
+    /// trees itself, which beat 8-ray packets: see `intersect_many_with`), in one call
     /// compiled for the CPU's widest node test.
     ///
     /// # Panics
@@ -1163,6 +1161,49 @@ impl Scene {
             return unsafe { self.intersect_many_avx(rays, t_min, t_max, hits) };
         }
         self.intersect_many_with::<false>(rays, t_min, t_max, hits);
+    }
+
+    /// [`Scene::intersect_many`]'s work, compiled with AVX or not: one walk a ray. A batch
+    /// has no bundle prepared for it, and on the samples' camera rays gathered bundles of
+    /// 16 with 8-ray packets ran at 0.36–0.6× of single rays once the single-ray walk lost
+    /// its setup costs (`trace_dump --only packet` against `--only camera`, 256²; about 1×
+    /// at 512²): a packet lane tests every gathered leaf up to its hit, a single ray only
+    /// those its own walk reaches.
+    #[inline(always)]
+    fn intersect_many_with<const AVX: bool>(
+        &self,
+        rays: &[Ray],
+        t_min: f32,
+        t_max: f32,
+        hits: &mut [Option<Hit>],
+    ) {
+        for (r, h) in rays.iter().zip(hits.iter_mut()) {
+            *h = if valid(r) && self.may_reach(r, t_min, t_max) {
+                self.intersect_with::<AVX, true>(r, t_min, t_max, Filter::ALL)
+            } else {
+                None
+            };
+        }
+    }
+
+    /// [`Scene::occluded_many`]'s work, compiled with AVX or not: one any-hit walk a ray.
+    /// Rays from different points toward one light share no bundle here, and an any-hit
+    /// walk ends early, so packets cost more than they saved: on the samples' shadow rays
+    /// (`trace_dump --only shadow` against `--only shadow1`) 8-ray packets ran at a third to
+    /// a half of single any-hit rays' speed. The frames' shadow bundles (a block's rays
+    /// toward one light) still use packets: on spheres.iv's analytic shapes they measured
+    /// slightly ahead.
+    #[inline(always)]
+    fn occluded_many_with<const AVX: bool>(
+        &self,
+        rays: &[Ray],
+        t_min: f32,
+        t_max: f32,
+        blocked: &mut [bool],
+    ) {
+        for (r, b) in rays.iter().zip(blocked.iter_mut()) {
+            *b = valid(r) && self.occluded_with::<AVX>(r, t_min, t_max, Filter::ALL);
+        }
     }
 
     /// [`Scene::intersect_many`] compiled with AVX.
@@ -1756,22 +1797,6 @@ fn intersect_fast(p: &Placed, ray: &Ray, t_min: f32, t_max: f32) -> Option<Optio
             let o = ray.origin - centre;
             Some(Analytic::Cuboid { half }.intersect(o, ray.dir, t_min, t_max, p.cull_back))
         }
-    }
-}
-
-/// `b` grown on each side by 2⁻¹⁶ of its extent plus its coordinates' magnitude there
-/// ([`Scene::may_reach`]'s box): far wider than the few ulps by which a hit reported in an
-/// instance's object space can stray outside its world box, yet it culls almost nothing a
-/// tighter box would not. The empty box stays empty.
-fn padded(b: Aabb) -> Aabb {
-    if b.is_empty() {
-        return b;
-    }
-    const PAD: f32 = 1.0 / 65536.0;
-    let extent = b.max - b.min;
-    Aabb {
-        min: b.min - (extent + b.min.abs()) * PAD - Vec3::splat(f32::MIN_POSITIVE),
-        max: b.max + (extent + b.max.abs()) * PAD + Vec3::splat(f32::MIN_POSITIVE),
     }
 }
 

@@ -232,9 +232,8 @@ impl<const Q: usize> WideBvh<Q> {
         let mut cur = 0u32;
         loop {
             if cur & LEAF != 0 {
-                let first = ((cur & !LEAF) >> 3) as usize;
-                let count = (cur & 7) as usize + 1;
-                if leaf(first, count, t_max) {
+                let (first, count) = leaf_items(cur);
+                if leaf(first as usize, count as usize, t_max) {
                     return;
                 }
             } else if let Some(node) = nodes.get(cur as usize) {
@@ -316,9 +315,8 @@ impl<const Q: usize> WideBvh<Q> {
         let mut cur = 0u32;
         loop {
             if cur & LEAF != 0 {
-                let first = ((cur & !LEAF) >> 3) as usize;
-                let count = (cur & 7) as usize + 1;
-                if leaf(first, count) {
+                let (first, count) = leaf_items(cur);
+                if leaf(first as usize, count as usize) {
                     return;
                 }
             } else if let Some(node) = nodes.get(cur as usize) {
@@ -338,6 +336,13 @@ impl<const Q: usize> WideBvh<Q> {
             cur = n;
         }
     }
+}
+
+/// The items of the leaf that child reference `c` (with [`LEAF`] set) points to: the first
+/// item and how many (1 to 8).
+#[inline(always)]
+fn leaf_items(c: u32) -> (u32, u32) {
+    ((c & !LEAF) >> 3, (c & 7) + 1)
 }
 
 /// A bundle of rays (one pixel's samples) as intervals, for a slab test that is
@@ -534,10 +539,11 @@ impl<const Q: usize> WideBvh<Q> {
                         if out.len() >= limit {
                             return false;
                         }
+                        let (first, count) = leaf_items(c);
                         out.push(BeamLeaf {
                             near: d[lane],
-                            first: (c & !LEAF) >> 3,
-                            count: (c & 7) + 1,
+                            first,
+                            count,
                         });
                     } else {
                         stack.push((c, 0.0));

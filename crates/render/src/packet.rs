@@ -17,8 +17,8 @@
 //! order. A lane may test more than its single ray would (a leaf its traversal culled higher
 //! up), never less, so answers are bit for bit those of single rays.
 
-use super::{valid, Beam, Best, Filter, Scene};
-use crate::ray::{Hit, Ray};
+use super::{Beam, Best, Filter, Scene};
+use crate::ray::Hit;
 
 /// Rays in a packet: one 256-bit register of f32 lanes.
 pub(crate) const LANES: usize = 8;
@@ -175,51 +175,6 @@ impl Best {
             u: h.u,
             v: h.v,
             found: true,
-        }
-    }
-}
-
-impl Scene {
-    /// [`Scene::intersect_many`]'s work, compiled with AVX or not: one walk a ray. A batch
-    /// has no bundle prepared for it, and on the samples' camera rays gathered bundles of
-    /// 16 with 8-ray packets ran at 0.36–0.6× of single rays once the single-ray walk lost
-    /// its setup costs (`trace_dump --only packet` against `--only camera`, 256²; about 1×
-    /// at 512²): a packet lane tests every gathered leaf up to its hit, a single ray only
-    /// those its own walk reaches.
-    #[inline(always)]
-    pub(crate) fn intersect_many_with<const AVX: bool>(
-        &self,
-        rays: &[Ray],
-        t_min: f32,
-        t_max: f32,
-        hits: &mut [Option<Hit>],
-    ) {
-        for (r, h) in rays.iter().zip(hits.iter_mut()) {
-            *h = if valid(r) && self.may_reach(r, t_min, t_max) {
-                self.intersect_with::<AVX, true>(r, t_min, t_max, Filter::ALL)
-            } else {
-                None
-            };
-        }
-    }
-
-    /// [`Scene::occluded_many`]'s work, compiled with AVX or not: one any-hit walk a ray.
-    /// Rays from different points toward one light share no bundle here, and an any-hit
-    /// walk ends early, so packets cost more than they saved: on the samples' shadow rays
-    /// (`trace_dump --only shadow` against `--only shadow1`) 8-ray packets ran at a third to
-    /// a half of single any-hit rays' speed. The frames' shadow bundles (a block's rays
-    /// toward one light) still use packets: on spheres.iv's analytic shapes they measured
-    /// slightly ahead.
-    #[inline(always)]
-    pub(crate) fn occluded_many_with<const AVX: bool>(
-        &self,
-        rays: &[Ray],
-        t_min: f32,
-        t_max: f32,
-        blocked: &mut [bool],
-    ) {
-        for (r, b) in rays.iter().zip(blocked.iter_mut()) {
-            *b = valid(r) && self.occluded_with::<AVX>(r, t_min, t_max, Filter::ALL);
         }
     }
 }

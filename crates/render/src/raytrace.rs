@@ -197,8 +197,8 @@ pub(crate) struct Tracer<'a> {
     /// Some surface may be transparent: shadow rays must look at what they cross instead of
     /// stopping at the first hit.
     transparent: bool,
-    /// Opaque shadow rays walk the trees one by one instead of as bundles: the scene has
-    /// meshes (see [`Tracer::shadows`]).
+    /// Shadow rays walk the trees one by one instead of as bundles: the scene is opaque and
+    /// has meshes (see [`Tracer::shadows`]).
     single_shadows: bool,
     /// The scene has textures: hits look their texel up, and rays carry footprints.
     textured: bool,
@@ -266,7 +266,7 @@ impl<'a> Tracer<'a> {
                 settings.min_weight
             },
             transparent: scene.has_transparency(),
-            single_shadows: scene.stats().mesh_instances > 0,
+            single_shadows: !scene.has_transparency() && scene.stats().mesh_instances > 0,
             textured: !scene.desc().textures.is_empty(),
             cone: RayCone::for_view(ctx.view(), settings.spp),
         }
@@ -678,7 +678,7 @@ impl<'a> Tracer<'a> {
                 end += 1;
             }
             let group = order.get(start..end).unwrap_or_default();
-            if self.single_shadows && !self.transparent {
+            if self.single_shadows {
                 // Opaque scenes with meshes: one any-hit walk a ray. A bundle of shadow rays
                 // from a block's hit points spreads over the surface, so its interval bounds
                 // gather many mesh leaves and every ray tests them: on chesschairs.iv
