@@ -253,6 +253,7 @@ impl<const Q: usize> WideBvh<Q> {
                     let (c0, c1) = ((child(l0), d[l0]), (child(l1), d[l1]));
                     let (near_c, far_c) = if c1.1 < c0.1 { (c1, c0) } else { (c0, c1) };
                     if mask == 0 {
+                        prefetch(nodes, far_c.0);
                         stack.push(far_c);
                         cur = near_c.0;
                         continue;
@@ -274,6 +275,7 @@ impl<const Q: usize> WideBvh<Q> {
                         nh += 1;
                     }
                     for &h in &hits[..nh - 1] {
+                        prefetch(nodes, h.0);
                         stack.push(h);
                     }
                     cur = hits[nh - 1].0;
@@ -326,7 +328,9 @@ impl<const Q: usize> WideBvh<Q> {
                     cur = children[mask.trailing_zeros() as usize];
                     mask &= mask - 1;
                     while mask != 0 {
-                        stack.push((children[mask.trailing_zeros() as usize], 0.0));
+                        let c = children[mask.trailing_zeros() as usize];
+                        prefetch(nodes, c);
+                        stack.push((c, 0.0));
                         mask &= mask - 1;
                     }
                     continue;
@@ -334,6 +338,23 @@ impl<const Q: usize> WideBvh<Q> {
             }
             let Some((n, _)) = stack.pop() else { return };
             cur = n;
+        }
+    }
+}
+
+/// Asks the memory system for inner node `c` (a pushed child, tested only after the rest
+/// of the walk above it): leaf references are left alone.
+#[inline(always)]
+fn prefetch<const Q: usize>(nodes: &[WideNode<Q>], c: u32) {
+    #[cfg(target_arch = "x86_64")]
+    if c & LEAF == 0 {
+        if let Some(n) = nodes.get(c as usize) {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            let p = (n as *const WideNode<Q>).cast::<i8>();
+            for off in (0..size_of::<WideNode<Q>>()).step_by(64) {
+                // SAFETY: a prefetch never faults; the address is inside the node.
+                unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(off)) };
+            }
         }
     }
 }
