@@ -15,7 +15,7 @@ use glam::{Affine3A, Mat3A, Vec2, Vec3, Vec3A};
 use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
-use crate::bvh4::{BeamLeaf, BeamRay, BoxRay4, Bvh8, WideNode};
+use crate::bvh4::{BeamLeaf, BeamRay, BoxRay4, Bvh8, WideNode, ROOT};
 use crate::ray::{gamma, inverse_mapping_error, transformed_error, Hit, Interaction, Ray};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
@@ -23,6 +23,9 @@ use crate::texture::{self, TexCoord};
 use crate::triangle::{self, Tri4, TriRay4};
 
 // A child module, so that the packet kernels see the scene's private layout.
+#[cfg(target_arch = "x86_64")]
+#[path = "hybrid.rs"]
+mod hybrid;
 #[path = "packet.rs"]
 mod packet;
 pub(crate) use packet::{Query, LANES};
@@ -1177,6 +1180,33 @@ impl Scene {
         t_max: f32,
         hits: &mut [Option<Hit>],
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            for (rs, hs) in rays.chunks(LANES).zip(hits.chunks_mut(LANES)) {
+                let mut lanes = 0u32;
+                for (l, r) in rs.iter().enumerate() {
+                    // Without branches: which rays pass is data, not a pattern to predict.
+                    lanes |= ((valid(r) & self.may_reach(r, t_min, t_max)) as u32) << l;
+                }
+                if lanes.count_ones() < 4 {
+                    for (l, (r, h)) in rs.iter().zip(hs.iter_mut()).enumerate() {
+                        *h = (lanes & (1 << l) != 0)
+                            .then(|| self.intersect_with::<AVX, true>(r, t_min, t_max, Filter::ALL))
+                            .flatten();
+                    }
+                    continue;
+                }
+                let lane_rays: [Ray; LANES] = std::array::from_fn(|l| {
+                    rs.get(l).copied().unwrap_or(Ray::new(Vec3::ZERO, Vec3::Z))
+                });
+                let mut best = [Best::new(t_max); LANES];
+                self.intersect_packet8(&lane_rays, lanes, t_min, &mut best);
+                for (l, (r, h)) in rs.iter().zip(hs.iter_mut()).enumerate() {
+                    *h = best[l].found.then(|| self.finish::<true>(r, &best[l]));
+                }
+            }
+            return;
+        }
         for (r, h) in rays.iter().zip(hits.iter_mut()) {
             *h = if valid(r) && self.may_reach(r, t_min, t_max) {
                 self.intersect_with::<AVX, true>(r, t_min, t_max, Filter::ALL)
@@ -1815,14 +1845,33 @@ fn mesh_closest<const AVX: bool>(
     let boxes = BoxRay4::new(o, d);
     // The triangle test's setup waits for the first leaf.
     let mut tri: Option<TriRay4> = None;
+    mesh_closest_from::<AVX>(mesh, ROOT, &boxes, &mut tri, o, d, t_min, p, best);
+}
+
+/// [`mesh_closest`] below child reference `start` of the mesh's tree, with the ray's box test
+/// setup made and its triangle test setup in `tri` (made at the first leaf if `None`).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn mesh_closest_from<const AVX: bool>(
+    mesh: &MeshAccel,
+    start: u32,
+    boxes: &BoxRay4,
+    tri: &mut Option<TriRay4>,
+    o: Vec3,
+    d: Vec3,
+    t_min: f32,
+    p: &Placed,
+    best: &mut Best,
+) {
     let mut tm = best.t;
-    mesh.bvh.traverse::<_, AVX>(
-        &boxes,
+    mesh.bvh.traverse_from::<_, AVX>(
+        start,
+        boxes,
         t_min,
         &mut tm,
         #[inline(always)]
         |first, count, tm| {
-            let tr = lazy_tri_ray(&mut tri, o, d);
+            let tr = lazy_tri_ray(tri, o, d);
             for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
                 offer_packet(tr, pk, t_min, p, best);
             }
@@ -2640,6 +2689,104 @@ mod tests {
             }
             assert!(s.intersect(&rays[3], 0.0, f32::INFINITY).is_none());
         }
+    }
+
+    /// One bumpy mesh of 20,000 triangles as the only instance (the packet walk of a deep
+    /// mesh tree without the top level), with shared edges and vertices that rays of a grid
+    /// pass exactly through.
+    fn one_mesh() -> Scene {
+        let mut mesh = Mesh::default();
+        let n = 100u32;
+        for y in 0..=n {
+            for x in 0..=n {
+                let (fx, fy) = (x as f32 / 10.0 - 5.0, y as f32 / 10.0 - 5.0);
+                mesh.positions
+                    .push(Vec3::new(fx, fy, (fx * 1.3).sin() * (fy * 0.7).cos()));
+            }
+        }
+        let at = |x: u32, y: u32| y * (n + 1) + x;
+        for y in 0..n {
+            for x in 0..n {
+                mesh.triangles
+                    .push([at(x, y), at(x + 1, y), at(x + 1, y + 1)]);
+                mesh.triangles
+                    .push([at(x, y), at(x + 1, y + 1), at(x, y + 1)]);
+            }
+        }
+        let desc = SceneDesc {
+            materials: vec![Material::default()],
+            meshes: vec![mesh],
+            instances: vec![Instance {
+                shape: Shape::Mesh(crate::scene::MeshId(0)),
+                world_from_object: Affine3A::from_rotation_z(0.3),
+                material: MaterialId(0),
+                lights: LightSetId(0),
+                sidedness: Sidedness::TwoSided,
+            }],
+            ..SceneDesc::default()
+        };
+        Scene::build(desc).expect("scene builds")
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn forms_packet(rays: &[Ray]) -> bool {
+        let o: [Vec3; LANES] = std::array::from_fn(|l| rays[l].origin);
+        let d: [Vec3; LANES] = std::array::from_fn(|l| rays[l].dir);
+        crate::bvh_packet::BoxRay8::new(&o, &d, 0xff).is_some()
+    }
+
+    #[test]
+    fn batch_packets_equal_single_rays() {
+        assert!(
+            !cfg!(target_arch = "x86_64") || crate::simd::wide_simd(),
+            "the packet walk needs AVX, which this x86_64 CPU lacks: nothing would be tested"
+        );
+        let mut rng = Rng(77);
+        let (mut packets, mut hit) = (0usize, 0usize);
+        for (k, s) in [one_mesh(), field(3), ties()].iter().enumerate() {
+            for e in 0..6 {
+                // Camera rays of a 64×64 block, row by row (eight neighbours a packet), from
+                // eyes around the scene; every third eye's rays run exactly along the grid.
+                let eye = Vec3::new(rng.f(-3.0, 3.0), rng.f(-3.0, 3.0), rng.f(6.0, 14.0));
+                let look = -eye + rng.v(-1.0, 1.0);
+                let (right, up) = (Vec3::X * 0.02, Vec3::Y * 0.02);
+                let rays: Vec<Ray> = (0..64 * 64)
+                    .map(|i| {
+                        let (x, y) = ((i % 64) as f32 - 32.0, (i / 64) as f32 - 32.0);
+                        let d = look + right * x + up * y;
+                        Ray::new(
+                            eye,
+                            if e % 3 == 0 {
+                                d
+                            } else {
+                                d + rng.v(-1e-3, 1e-3)
+                            },
+                        )
+                    })
+                    .collect();
+                #[cfg(target_arch = "x86_64")]
+                for chunk in rays.chunks(LANES) {
+                    // SAFETY: AVX checked above.
+                    packets += unsafe { forms_packet(chunk) } as usize;
+                }
+                for (t_min, t_max) in [(0.0, f32::INFINITY), (5.0, 11.0)] {
+                    let mut hits = vec![None; rays.len()];
+                    s.intersect_many(&rays, t_min, t_max, &mut hits);
+                    for (i, r) in rays.iter().enumerate() {
+                        let want = s.intersect(r, t_min, t_max);
+                        hit += want.is_some() as usize;
+                        // Exactly the single ray's answer: t, instance, prim, u, v.
+                        assert_eq!(hits[i], want, "scene {k} eye {e} ray {i}");
+                    }
+                }
+            }
+        }
+        // Most batches were packets, and rays hit: the packet walk was what answered.
+        assert!(
+            packets > 8000 && hit > 40_000,
+            "{packets} packets, {hit} hits"
+        );
     }
 
     #[test]

@@ -40,9 +40,11 @@ pub(crate) type Node4 = WideNode<1>;
 
 /// Leaf references have the top bit set, the first item in bits 3..31 and the item count
 /// minus one in bits 0..3; inner references are node indices.
-const LEAF: u32 = 1 << 31;
+pub(crate) const LEAF: u32 = 1 << 31;
 /// An unused slot (its box is empty, so it is never followed).
-const NONE: u32 = u32::MAX;
+pub(crate) const NONE: u32 = u32::MAX;
+/// The root's reference: node 0.
+pub(crate) const ROOT: u32 = 0;
 /// Items per leaf the encoding allows.
 pub(crate) const MAX_ITEMS: usize = 8;
 
@@ -164,7 +166,7 @@ impl<const Q: usize> WideBvh<Q> {
     /// With `AVX` the 8-wide test uses 256-bit registers: only call it that way from a
     /// function compiled with `#[target_feature(enable = "avx")]` after checking the CPU.
     #[inline(always)]
-    fn test_children<const AVX: bool>(
+    pub(crate) fn test_children<const AVX: bool>(
         node: &WideNode<Q>,
         ray: &BoxRay4,
         t_min: f32,
@@ -215,8 +217,19 @@ impl<const Q: usize> WideBvh<Q> {
     ///
     /// With `AVX`, as for [`WideBvh::test_children`].
     #[inline(always)]
-    pub fn traverse<F, const AVX: bool>(
+    pub fn traverse<F, const AVX: bool>(&self, ray: &BoxRay4, t_min: f32, t_max: &mut f32, leaf: F)
+    where
+        F: FnMut(usize, usize, &mut f32) -> bool,
+    {
+        self.traverse_from::<F, AVX>(ROOT, ray, t_min, t_max, leaf);
+    }
+
+    /// [`WideBvh::traverse`] of the subtree under child reference `start` (a node or a leaf),
+    /// as the walk from the root continues below it: where a packet walk leaves a ray alone.
+    #[inline(always)]
+    pub fn traverse_from<F, const AVX: bool>(
         &self,
+        start: u32,
         ray: &BoxRay4,
         t_min: f32,
         t_max: &mut f32,
@@ -229,7 +242,7 @@ impl<const Q: usize> WideBvh<Q> {
             return;
         }
         let mut stack = Stack::<STACK_WIDE>::new();
-        let mut cur = 0u32;
+        let mut cur = start;
         loop {
             if cur & LEAF != 0 {
                 let (first, count) = leaf_items(cur);
@@ -300,8 +313,18 @@ impl<const Q: usize> WideBvh<Q> {
     ///
     /// With `AVX`, as for [`WideBvh::test_children`].
     #[inline(always)]
-    pub fn traverse_any<F, const AVX: bool>(
+    pub fn traverse_any<F, const AVX: bool>(&self, ray: &BoxRay4, t_min: f32, t_max: f32, leaf: F)
+    where
+        F: FnMut(usize, usize) -> bool,
+    {
+        self.traverse_any_from::<F, AVX>(ROOT, ray, t_min, t_max, leaf);
+    }
+
+    /// [`WideBvh::traverse_any`] of the subtree under child reference `start`.
+    #[inline(always)]
+    pub fn traverse_any_from<F, const AVX: bool>(
         &self,
+        start: u32,
         ray: &BoxRay4,
         t_min: f32,
         t_max: f32,
@@ -314,7 +337,7 @@ impl<const Q: usize> WideBvh<Q> {
             return;
         }
         let mut stack = Stack::<STACK_WIDE>::new();
-        let mut cur = 0u32;
+        let mut cur = start;
         loop {
             if cur & LEAF != 0 {
                 let (first, count) = leaf_items(cur);
@@ -362,7 +385,7 @@ fn prefetch<const Q: usize>(nodes: &[WideNode<Q>], c: u32) {
 /// The items of the leaf that child reference `c` (with [`LEAF`] set) points to: the first
 /// item and how many (1 to 8).
 #[inline(always)]
-fn leaf_items(c: u32) -> (u32, u32) {
+pub(crate) fn leaf_items(c: u32) -> (u32, u32) {
     ((c & !LEAF) >> 3, (c & 7) + 1)
 }
 
@@ -582,16 +605,16 @@ impl<const Q: usize> WideBvh<Q> {
 /// A ray prepared for the 4-wide slab test, broadcast to four lanes.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct BoxRay4 {
-    org: [f32; 3],
-    inv: [f32; 3],
-    inv_far: [f32; 3],
+    pub(crate) org: [f32; 3],
+    pub(crate) inv: [f32; 3],
+    pub(crate) inv_far: [f32; 3],
     org4: [F4; 3],
     inv4: [F4; 3],
     /// `inv4 · (1 + 2γ(3))`: far distances computed with it are the conservative ones of
     /// Ize 2013 without a multiply per node.
     inv_far4: [F4; 3],
     /// Per axis, the rows of `Node4::b` holding the near and the far planes.
-    slab: [(usize, usize); 3],
+    pub(crate) slab: [(usize, usize); 3],
 }
 
 impl BoxRay4 {
@@ -621,7 +644,7 @@ impl BoxRay4 {
 
 /// Stack bound: at most 7 entries are pushed per level, and a wide tree is no deeper than
 /// the binary one it was collapsed from.
-const STACK_WIDE: usize = 7 * crate::bvh::STACK;
+pub(crate) const STACK_WIDE: usize = 7 * crate::bvh::STACK;
 
 fn area(n: &Node) -> f32 {
     Aabb::new(Vec3::from(n.lo), Vec3::from(n.hi)).surface_area()

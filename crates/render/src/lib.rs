@@ -4,6 +4,8 @@
 mod accel;
 mod bvh;
 mod bvh4;
+#[cfg(target_arch = "x86_64")]
+mod bvh_packet;
 mod camera;
 mod film;
 mod integrator;

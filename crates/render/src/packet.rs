@@ -187,22 +187,11 @@ mod avx {
     use super::{Query, LANES};
     use crate::accel::{Beam, Best, Fast, Filter, Kind, MeshAccel, Placed, Scene};
     use crate::bvh4::BeamLeaf;
+    use crate::bvh_packet::each;
     use crate::ray::Ray;
     use crate::shapes::Analytic;
     use crate::simd::avx::{F8, M8};
     use crate::triangle::{self, Tri4, TriRay};
-
-    /// The lanes set in `bits`, lowest first.
-    #[inline(always)]
-    fn each(mut bits: u32) -> impl Iterator<Item = usize> {
-        std::iter::from_fn(move || {
-            (bits != 0).then(|| {
-                let l = bits.trailing_zeros() as usize;
-                bits &= bits - 1;
-                l
-            })
-        })
-    }
 
     /// The walk of `Scene::walk_beam` for the lanes `lanes` of a packet at once.
     #[inline(always)]
@@ -342,7 +331,7 @@ mod avx {
         let sum = ox.abs().add(oy.abs()).add(oz.abs());
         let bound = a.mul(F8::splat(radius * (1.0 + 1e-4)).add(F8::splat(1e-5).mul(sum)));
         let reject = g2.gt(bound.mul(bound)).bits();
-        for l in super::avx::each(want & !reject) {
+        for l in each(want & !reject) {
             let ray = &rays[l];
             let o = ray.origin - centre;
             let sphere = Analytic::Sphere { radius };

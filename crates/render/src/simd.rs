@@ -356,6 +356,30 @@ pub(crate) mod avx {
         pub fn select(self, o: F8, m: M8) -> F8 {
             F8(unsafe { _mm256_blendv_ps(self.0, o.0, m.0) })
         }
+        /// The smallest lane (no NaN lanes expected: vminps order decides then).
+        #[inline(always)]
+        pub fn hmin(self) -> f32 {
+            unsafe {
+                let m = _mm_min_ps(
+                    _mm256_castps256_ps128(self.0),
+                    _mm256_extractf128_ps::<1>(self.0),
+                );
+                let m = _mm_min_ps(m, _mm_movehl_ps(m, m));
+                _mm_cvtss_f32(_mm_min_ss(m, _mm_shuffle_ps::<1>(m, m)))
+            }
+        }
+        /// The largest lane, as [`F8::hmin`].
+        #[inline(always)]
+        pub fn hmax(self) -> f32 {
+            unsafe {
+                let m = _mm_max_ps(
+                    _mm256_castps256_ps128(self.0),
+                    _mm256_extractf128_ps::<1>(self.0),
+                );
+                let m = _mm_max_ps(m, _mm_movehl_ps(m, m));
+                _mm_cvtss_f32(_mm_max_ss(m, _mm_shuffle_ps::<1>(m, m)))
+            }
+        }
     }
 
     /// A per-lane mask of eight lanes, produced by comparisons.
@@ -363,6 +387,20 @@ pub(crate) mod avx {
     pub(crate) struct M8(__m256);
 
     impl M8 {
+        /// The mask with lane i set where bit i of `bits` is (the lane bits as float bit
+        /// patterns, compared with 0: nonzero denormals compare unequal, as no
+        /// denormals-are-zero mode is set).
+        #[inline(always)]
+        pub fn from_bits(bits: u32) -> M8 {
+            unsafe {
+                let lane = _mm256_castsi256_ps(_mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128));
+                let b = _mm256_castsi256_ps(_mm256_set1_epi32(bits as i32));
+                M8(_mm256_cmp_ps::<_CMP_NEQ_UQ>(
+                    _mm256_and_ps(b, lane),
+                    _mm256_setzero_ps(),
+                ))
+            }
+        }
         /// Lane i set ⇔ bit i set.
         #[inline(always)]
         pub fn bits(self) -> u32 {
