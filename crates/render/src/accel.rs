@@ -2388,26 +2388,28 @@ mod tests {
         );
     }
 
+    /// An n × n grid of quads, two triangles each, its vertex (x, y) at `at(x, y)`.
+    fn grid(n: u32, at: impl Fn(f32, f32) -> Vec3) -> Mesh {
+        let mut mesh = Mesh::default();
+        for y in 0..=n {
+            for x in 0..=n {
+                mesh.positions.push(at(x as f32, y as f32));
+            }
+        }
+        let v = |x: u32, y: u32| y * (n + 1) + x;
+        for y in 0..n {
+            for x in 0..n {
+                mesh.triangles.push([v(x, y), v(x + 1, y), v(x + 1, y + 1)]);
+                mesh.triangles.push([v(x, y), v(x + 1, y + 1), v(x, y + 1)]);
+            }
+        }
+        mesh
+    }
+
     /// Exact ties everywhere: a grid of shared-edge triangles placed twice at the same
     /// transform (equal t, instances decide), once rotated, and spheres and boxes doubled.
     fn ties() -> Scene {
-        let mut mesh = Mesh::default();
-        let n = 8u32;
-        for y in 0..=n {
-            for x in 0..=n {
-                mesh.positions
-                    .push(Vec3::new(x as f32 * 0.5 - 2.0, y as f32 * 0.5 - 2.0, 0.0));
-            }
-        }
-        let at = |x: u32, y: u32| y * (n + 1) + x;
-        for y in 0..n {
-            for x in 0..n {
-                mesh.triangles
-                    .push([at(x, y), at(x + 1, y), at(x + 1, y + 1)]);
-                mesh.triangles
-                    .push([at(x, y), at(x + 1, y + 1), at(x, y + 1)]);
-            }
-        }
+        let mesh = grid(8, |x, y| Vec3::new(x * 0.5 - 2.0, y * 0.5 - 2.0, 0.0));
         let inst = |shape, m, sidedness| Instance {
             shape,
             world_from_object: m,
@@ -2695,24 +2697,10 @@ mod tests {
     /// mesh tree without the top level), with shared edges and vertices that rays of a grid
     /// pass exactly through.
     fn one_mesh() -> Scene {
-        let mut mesh = Mesh::default();
-        let n = 100u32;
-        for y in 0..=n {
-            for x in 0..=n {
-                let (fx, fy) = (x as f32 / 10.0 - 5.0, y as f32 / 10.0 - 5.0);
-                mesh.positions
-                    .push(Vec3::new(fx, fy, (fx * 1.3).sin() * (fy * 0.7).cos()));
-            }
-        }
-        let at = |x: u32, y: u32| y * (n + 1) + x;
-        for y in 0..n {
-            for x in 0..n {
-                mesh.triangles
-                    .push([at(x, y), at(x + 1, y), at(x + 1, y + 1)]);
-                mesh.triangles
-                    .push([at(x, y), at(x + 1, y + 1), at(x, y + 1)]);
-            }
-        }
+        let mesh = grid(100, |x, y| {
+            let (x, y) = (x / 10.0 - 5.0, y / 10.0 - 5.0);
+            Vec3::new(x, y, (x * 1.3).sin() * (y * 0.7).cos())
+        });
         let desc = SceneDesc {
             materials: vec![Material::default()],
             meshes: vec![mesh],

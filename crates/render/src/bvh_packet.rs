@@ -50,57 +50,61 @@ impl BoxRay8 {
     /// The lanes `lanes` (at least one) of the rays `origin[l] + t·dir[l]` as a packet, or
     /// `None` when they differ in a direction sign or one has a direction component 0
     /// (infinite reciprocal). Each lane's constants are those `BoxRay4::new` computes for its
-    /// ray (the same IEEE division and product); lanes outside `lanes` are never looked at.
+    /// ray (the same IEEE division and product); lanes outside `lanes` may hold anything
+    /// (NaN included): they are left out of the bounds and the checks.
     #[inline(always)]
     pub fn new(origin: &[Vec3; LANES], dir: &[Vec3; LANES], lanes: u32) -> Option<BoxRay8> {
-        let first = lanes.trailing_zeros() as usize;
-        if first >= LANES {
+        if lanes == 0 {
             return None;
         }
-        // Lanes outside `lanes` repeat the first one, so the bounds are the lanes' own.
-        let pick = |l: usize| if lanes & (1 << l) != 0 { l } else { first };
-        let comp = |v: &[Vec3; LANES], a: usize| -> F8 {
-            F8::from_array(&std::array::from_fn(|l| v[pick(l)][a]))
-        };
-        let mut b = BoxRay8 {
-            org: [F8::splat(0.0); 3],
-            inv: [F8::splat(0.0); 3],
-            inv_far: [F8::splat(0.0); 3],
-            near_org: [0.0; 3],
-            far_org: [0.0; 3],
-            inv_lo: [0.0; 3],
-            inv_hi: [0.0; 3],
-            inv_far_lo: [0.0; 3],
-            inv_far_hi: [0.0; 3],
-            slab: [(0, 1), (2, 3), (4, 5)],
-        };
+        let m = M8::from_bits(lanes);
+        // Plain loops, not `array::from_fn`: its closures are not inlined into the AVX caller.
+        let zero = F8::splat(0.0);
+        let (mut org, mut inv, mut inv_far) = ([zero; 3], [zero; 3], [zero; 3]);
+        let mut slab = [(0, 1), (2, 3), (4, 5)];
+        let (mut near_org, mut far_org) = ([0.0f32; 3], [0.0f32; 3]);
+        let (mut inv_lo, mut inv_hi, mut inv_far_lo, mut inv_far_hi) =
+            ([0.0f32; 3], [0.0f32; 3], [0.0f32; 3], [0.0f32; 3]);
+        // Bounds over the packet's lanes only: the others are +∞ for a minimum, −∞ for a
+        // maximum.
+        let lo = |v: F8| F8::splat(f32::INFINITY).select(v, m).hmin();
+        let hi = |v: F8| F8::splat(f32::NEG_INFINITY).select(v, m).hmax();
         for a in 0..3 {
-            let o = comp(origin, a);
-            let inv = F8::splat(1.0).div(comp(dir, a));
-            let inv_far = inv.mul(F8::splat(crate::bvh::FAR_SCALE));
-            let negative = inv.sign_mask().bits();
-            let finite = inv.abs().lt(F8::splat(f32::INFINITY)).bits();
-            if (negative != 0 && negative != 0xff) || finite != 0xff {
+            let (mut o, mut d) = ([0.0f32; LANES], [0.0f32; LANES]);
+            for l in 0..LANES {
+                o[l] = origin[l][a];
+                d[l] = dir[l][a];
+            }
+            org[a] = F8::from_array(&o);
+            inv[a] = F8::splat(1.0).div(F8::from_array(&d));
+            let negative = inv[a].sign_mask().bits() & lanes;
+            let finite = inv[a].abs().lt(F8::splat(f32::INFINITY)).bits() & lanes;
+            if (negative != 0 && negative != lanes) || finite != lanes {
                 return None;
             }
-            let positive = negative == 0;
-            b.slab[a] = if positive {
-                (2 * a, 2 * a + 1)
+            inv_far[a] = inv[a].mul(F8::splat(crate::bvh::FAR_SCALE));
+            let (o_lo, o_hi) = (lo(org[a]), hi(org[a]));
+            if negative == 0 {
+                (near_org[a], far_org[a]) = (o_hi, o_lo);
             } else {
-                (2 * a + 1, 2 * a)
-            };
-            b.org[a] = o;
-            b.inv[a] = inv;
-            b.inv_far[a] = inv_far;
-            let (o_lo, o_hi) = (o.hmin(), o.hmax());
-            b.near_org[a] = if positive { o_hi } else { o_lo };
-            b.far_org[a] = if positive { o_lo } else { o_hi };
-            b.inv_lo[a] = inv.hmin();
-            b.inv_hi[a] = inv.hmax();
-            b.inv_far_lo[a] = inv_far.hmin();
-            b.inv_far_hi[a] = inv_far.hmax();
+                slab[a] = (2 * a + 1, 2 * a);
+                (near_org[a], far_org[a]) = (o_lo, o_hi);
+            }
+            (inv_lo[a], inv_hi[a]) = (lo(inv[a]), hi(inv[a]));
+            (inv_far_lo[a], inv_far_hi[a]) = (lo(inv_far[a]), hi(inv_far[a]));
         }
-        Some(b)
+        Some(BoxRay8 {
+            org,
+            inv,
+            inv_far,
+            near_org,
+            far_org,
+            inv_lo,
+            inv_hi,
+            inv_far_lo,
+            inv_far_hi,
+            slab,
+        })
     }
 }
 
