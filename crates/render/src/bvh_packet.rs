@@ -69,17 +69,30 @@ impl BoxRay8 {
         // maximum.
         let lo = |v: F8| F8::splat(f32::INFINITY).select(v, m).hmin();
         let hi = |v: F8| F8::splat(f32::NEG_INFINITY).select(v, m).hmax();
-        for a in 0..3 {
-            let (mut o, mut d) = ([0.0f32; LANES], [0.0f32; LANES]);
+        // The signs first (1/d has d's sign, −0 giving −∞): incoherent rays, the usual
+        // reason for no packet, are turned away before any division.
+        let mut d8 = [zero; 3];
+        for (a, d8) in d8.iter_mut().enumerate() {
+            let mut d = [0.0f32; LANES];
             for l in 0..LANES {
-                o[l] = origin[l][a];
                 d[l] = dir[l][a];
             }
+            *d8 = F8::from_array(&d);
+            let negative = d8.sign_mask().bits() & lanes;
+            if negative != 0 && negative != lanes {
+                return None;
+            }
+        }
+        for a in 0..3 {
+            let mut o = [0.0f32; LANES];
+            for l in 0..LANES {
+                o[l] = origin[l][a];
+            }
             org[a] = F8::from_array(&o);
-            inv[a] = F8::splat(1.0).div(F8::from_array(&d));
+            inv[a] = F8::splat(1.0).div(d8[a]);
             let negative = inv[a].sign_mask().bits() & lanes;
             let finite = inv[a].abs().lt(F8::splat(f32::INFINITY)).bits() & lanes;
-            if (negative != 0 && negative != lanes) || finite != lanes {
+            if finite != lanes {
                 return None;
             }
             inv_far[a] = inv[a].mul(F8::splat(crate::bvh::FAR_SCALE));
