@@ -30,6 +30,11 @@ mod hybrid;
 mod packet;
 pub(crate) use packet::{Query, LANES};
 
+/// A batch's run of eight rays is walked as a packet when at least this many of them pass the
+/// scene-box test (fewer walk alone: with two, chesschairs' camera batches ran 7 % slower).
+#[cfg(target_arch = "x86_64")]
+const PACKET_MIN: u32 = 4;
+
 /// Why [`Scene::build`] refused a scene description.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum SceneError {
@@ -1188,7 +1193,7 @@ impl Scene {
                     // Without branches: which rays pass is data, not a pattern to predict.
                     lanes |= ((valid(r) & self.may_reach(r, t_min, t_max)) as u32) << l;
                 }
-                if lanes.count_ones() < 4 {
+                if lanes.count_ones() < PACKET_MIN {
                     for (l, (r, h)) in rs.iter().zip(hs.iter_mut()).enumerate() {
                         *h = (lanes & (1 << l) != 0)
                             .then(|| self.intersect_with::<AVX, true>(r, t_min, t_max, Filter::ALL))
