@@ -735,10 +735,8 @@ fn run() -> Res<()> {
     for (batch, out) in rays.chunks(BATCH).zip(many.chunks_mut(BATCH)) {
         scene.intersect_many(batch, inf.0, inf.1, out);
     }
-    let differ = |a: &Option<Hit>, b: &Option<Hit>| {
-        a.map(|h| (h.t.to_bits(), h.prim)) != b.map(|h| (h.t.to_bits(), h.prim))
-    };
-    let bad = hits.iter().zip(&many).filter(|(a, b)| differ(a, b)).count();
+    // The whole hit: t bit for bit, instance, primitive and surface coordinates.
+    let bad = hits.iter().zip(&many).filter(|(a, b)| a != b).count();
     if bad > 0 {
         return Err(format!("intersect_many differs from intersect on {bad} camera rays").into());
     }

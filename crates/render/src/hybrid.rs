@@ -5,11 +5,11 @@
 //! Every lane computes what its single ray computes, operation for operation: the instance
 //! transform (`Affine3A` on the lane's ray), the slab constants (`BoxRay4::new`), the node tests
 //! (`bvh_packet` tests each lane exactly as `WideBvh::test_children` would), and the triangle
-//! test (`triangle::intersect4`), offering hits to the lane's own [`Best`], whose `(t, instance, prim)` order settles exact
-//! ties whatever the visiting order. A lane enters a child only where its own node test
-//! admits it at its current closest hit, as its single walk does. Analytic instances and rays
-//! the packet test declines (mixed direction signs, a zero direction component) are traced
-//! one by one.
+//! test (`triangle::intersect4`), offering hits to the lane's own [`Best`], whose
+//! `(t, instance, prim)` order settles exact ties whatever the visiting order. A lane enters a
+//! child only where its own node test admits it at its current closest hit, as its single walk
+//! does. Analytic instances and rays the packet test declines (mixed direction signs, a zero
+//! direction component) are traced one by one.
 
 use glam::Vec3;
 
