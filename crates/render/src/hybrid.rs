@@ -14,7 +14,9 @@
 use glam::Vec3;
 
 use super::MeshAccel;
-use super::{lazy_tri_ray, mesh_closest_from, offer_packet, Best, Filter, Kind, Placed, Scene};
+use super::{
+    lazy_tri_ray, mesh_closest, mesh_closest_from, offer_packet, Best, Filter, Kind, Placed, Scene,
+};
 use crate::bvh4::BoxRay4;
 use crate::bvh_packet::{each, BoxRay8, LANES};
 use crate::ray::Ray;
@@ -74,7 +76,9 @@ impl Scene {
         );
     }
 
-    /// One ray's walk of the top level below `start`, as `intersect_with` walks it.
+    /// One ray's walk of the top level below `start`, as `intersect_with` walks it. A copy of
+    /// that walk on purpose: one function shared by both (`ROOT` for `intersect_with`) made
+    /// the batch function's code 2–3 % slower on camera batches (callgrind and paired timing).
     #[inline(always)]
     fn top_from(&self, start: u32, ray: &Ray, t_min: f32, best: &mut Best) {
         let mut tm = best.t;
@@ -122,19 +126,7 @@ impl Scene {
             std::array::from_fn(|l| p.object_from_world.transform_vector3(rays[l].dir));
         let Some(packet) = BoxRay8::new(&o, &d, lanes) else {
             for l in each(lanes) {
-                let (start, boxes) = (crate::bvh4::ROOT, BoxRay4::new(o[l], d[l]));
-                let mut tri = None;
-                mesh_closest_from::<true>(
-                    mesh,
-                    start,
-                    &boxes,
-                    &mut tri,
-                    o[l],
-                    d[l],
-                    t_min,
-                    p,
-                    &mut best[l],
-                );
+                mesh_closest::<true>(mesh, o[l], d[l], t_min, p, &mut best[l]);
             }
             return;
         };
