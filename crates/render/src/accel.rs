@@ -15,7 +15,7 @@ use glam::{Affine3A, Mat3A, Vec2, Vec3, Vec3A};
 use rayon::prelude::*;
 
 use crate::bvh::{Aabb, BuildParams, Bvh};
-use crate::bvh4::{BeamLeaf, BeamRay, BoxRay4, Bvh8, WideNode, ROOT};
+use crate::bvh4::{leaf_child, leaf_items, BeamLeaf, BeamRay, BoxRay4, Bvh8, WideNode, NONE, ROOT};
 use crate::ray::{gamma, inverse_mapping_error, transformed_error, Hit, Interaction, Ray};
 use crate::scene::{Cone, Cylinder, Mesh, SceneDesc, Shape, Sidedness};
 use crate::shapes::Analytic;
@@ -1228,6 +1228,12 @@ impl Scene {
     /// a half of single any-hit rays' speed. The frames' shadow bundles (a block's rays
     /// toward one light) still use packets: on spheres.iv's analytic shapes they measured
     /// slightly ahead.
+    ///
+    /// What neighbouring shadow rays do share is their blocker (the shadow cache of Haines and
+    /// Greenberg 1986): the previous ray's blocker, its instance and for a mesh the leaf
+    /// holding the blocking triangle, is tried first, and only when it does not block is the
+    /// ray walked. The answer is the walk's: the cached leaf counts only when the walk would
+    /// reach it ([`WideBvh::admits`]) and the tests the walk would make there find a hit.
     #[inline(always)]
     fn occluded_many_with<const AVX: bool>(
         &self,
@@ -1236,9 +1242,162 @@ impl Scene {
         t_max: f32,
         blocked: &mut [bool],
     ) {
+        let mut cache = ShadowCache::default();
         for (r, b) in rays.iter().zip(blocked.iter_mut()) {
-            *b = valid(r) && self.occluded_with::<AVX>(r, t_min, t_max, Filter::ALL);
+            *b = self.occluded_cached::<AVX>(r, t_min, t_max, Filter::ALL, &mut cache);
         }
+    }
+
+    /// [`Scene::occluded_from`] trying the blocker `cache` holds first (see
+    /// [`Scene::occluded_many`]), and leaving in it this ray's blocker, if any: for runs of
+    /// neighbouring shadow rays toward one light. The answer is the walk's.
+    #[inline(always)]
+    pub(crate) fn occluded_cached<const AVX: bool>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        filter: Filter,
+        cache: &mut ShadowCache,
+    ) -> bool {
+        if !valid(ray) {
+            return false;
+        }
+        if let Some(k) = &cache.0 {
+            if self.blocks::<AVX>(k, ray, t_min, t_max, filter) {
+                #[cfg(test)]
+                tests::CACHE_HITS.with(|c| c.set(c.get() + 1));
+                return true;
+            }
+        }
+        cache.0 = self.occluded_tracked::<AVX>(ray, t_min, t_max, filter);
+        cache.0.is_some()
+    }
+
+    /// [`Scene::occluded_by`] with `TRACK`, out of line (as [`Scene::blocks`]).
+    #[inline(always)]
+    fn occluded_tracked<const AVX: bool>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        filter: Filter,
+    ) -> Option<Blocker> {
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: `AVX` is only set where the CPU was checked for AVX.
+            return unsafe { self.occluded_tracked_avx(ray, t_min, t_max, filter) };
+        }
+        self.occluded_by::<false, true>(ray, t_min, t_max, filter)
+    }
+
+    /// [`Scene::occluded_tracked`] compiled with AVX.
+    ///
+    /// # Safety
+    /// The CPU must support AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    #[inline(never)]
+    unsafe fn occluded_tracked_avx(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        filter: Filter,
+    ) -> Option<Blocker> {
+        self.occluded_by::<true, true>(ray, t_min, t_max, filter)
+    }
+
+    /// Whether `blocker` (found by [`Scene::occluded_by`] for an earlier ray) blocks `ray`
+    /// the way the walk of `ray` would find it: its top-level and mesh leaf boxes admit the
+    /// ray, and the instance's own test (the analytic shape, or the mesh packet) hits.
+    ///
+    /// Out of line, so that the walk's loop keeps its registers (inlined, it cost the walks
+    /// of a run up to 14 % more instructions even when the cache was never tried).
+    #[inline(always)]
+    fn blocks<const AVX: bool>(
+        &self,
+        blocker: &Blocker,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        filter: Filter,
+    ) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if AVX {
+            // SAFETY: `AVX` is only set where the CPU was checked for AVX.
+            return unsafe { self.blocks_avx(blocker, ray, t_min, t_max, filter) };
+        }
+        self.blocks_out::<false>(blocker, ray, t_min, t_max, filter)
+    }
+
+    /// [`Scene::blocks`] compiled with AVX.
+    ///
+    /// # Safety
+    /// The CPU must support AVX.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    #[inline(never)]
+    unsafe fn blocks_avx(
+        &self,
+        blocker: &Blocker,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        filter: Filter,
+    ) -> bool {
+        self.blocks_out::<true>(blocker, ray, t_min, t_max, filter)
+    }
+
+    #[inline(always)]
+    fn blocks_out<const AVX: bool>(
+        &self,
+        blocker: &Blocker,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        filter: Filter,
+    ) -> bool {
+        let Some(p) = self.placed.get(blocker.placed as usize) else {
+            return false;
+        };
+        if filter.rejects(p) {
+            return false;
+        }
+        if blocker.top != NONE
+            && !self.top.admits::<AVX>(
+                blocker.top,
+                &BoxRay4::new(ray.origin, ray.dir),
+                t_min,
+                t_max,
+            )
+        {
+            return false;
+        }
+        if blocker.items == NONE {
+            return self
+                .occluded_placed::<AVX, false>(p, ray, t_min, t_max, filter)
+                .is_some();
+        }
+        let (Kind::Mesh(m), None) = (p.kind, intersect_fast(p, ray, t_min, t_max)) else {
+            return false;
+        };
+        let mesh = &self.meshes[m as usize];
+        let o = p.object_from_world.transform_point3(ray.origin);
+        let d = p.object_from_world.transform_vector3(ray.dir);
+        let (first, count) = leaf_items(blocker.items);
+        let Some(pks) = mesh.packets.get(first as usize..(first + count) as usize) else {
+            return false;
+        };
+        if !mesh
+            .bvh
+            .admits::<AVX>(blocker.leaf, &BoxRay4::new(o, d), t_min, t_max)
+        {
+            return false;
+        }
+        let tr = TriRay4::new(o, d);
+        pks.iter()
+            .any(|pk| packet_blocks(&tr, pk, t_min, t_max, p.cull_back))
     }
 
     /// [`Scene::intersect_many`] compiled with AVX.
@@ -1343,27 +1502,67 @@ impl Scene {
         t_max: f32,
         filter: Filter,
     ) -> bool {
+        self.occluded_by::<AVX, false>(ray, t_min, t_max, filter)
+            .is_some()
+    }
+
+    /// The any-hit walk: `Some` when something blocks `ray`. With `TRACK` the answer says
+    /// what did and where its leaves hang (for [`Scene::blocks`]); without, its fields are
+    /// [`NONE`] and the walk carries no parent references.
+    #[inline(always)]
+    fn occluded_by<const AVX: bool, const TRACK: bool>(
+        &self,
+        ray: &Ray,
+        t_min: f32,
+        t_max: f32,
+        filter: Filter,
+    ) -> Option<Blocker> {
         if let [only] = self.placed.as_slice() {
-            return self.occluded_placed::<AVX>(only, ray, t_min, t_max, filter);
+            return self
+                .occluded_placed::<AVX, TRACK>(only, ray, t_min, t_max, filter)
+                .map(|(leaf, items)| Blocker {
+                    top: NONE,
+                    placed: 0,
+                    leaf,
+                    items,
+                });
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
-        let mut hit = false;
-        self.top.traverse_any::<_, AVX>(
+        let mut found = None;
+        self.top.traverse_any_from::<_, AVX, TRACK>(
+            ROOT,
             &rb,
             t_min,
             t_max,
             #[inline(always)]
-            |first, count| {
-                for p in self.placed.get(first..first + count).unwrap_or_default() {
-                    if self.occluded_placed::<AVX>(p, ray, t_min, t_max, filter) {
-                        hit = true;
+            |first, count, top| {
+                for (i, p) in self
+                    .placed
+                    .get(first..first + count)
+                    .unwrap_or_default()
+                    .iter()
+                    .enumerate()
+                {
+                    if let Some((leaf, items)) =
+                        self.occluded_placed::<AVX, TRACK>(p, ray, t_min, t_max, filter)
+                    {
+                        found = Some(Blocker {
+                            top: if TRACK {
+                                self.top.leaf_ref(top, first, count)
+                            } else {
+                                NONE
+                            },
+                            placed: (first + i) as u32,
+                            leaf,
+                            items,
+                        });
                         return true;
                     }
                 }
                 false
             },
         );
-        hit
+        found
     }
 
     /// The same answer as [`Scene::intersect`] without the BVHs: every primitive of every
@@ -1430,30 +1629,39 @@ impl Scene {
         }
     }
 
+    /// Whether anything of instance `p` blocks `ray`: `Some((leaf, items))` when it does,
+    /// for a mesh with `TRACK` the blocking leaf's parent and child references (see
+    /// [`Blocker`]), else [`NONE`] for both.
     #[inline(always)]
-    fn occluded_placed<const AVX: bool>(
+    fn occluded_placed<const AVX: bool, const TRACK: bool>(
         &self,
         p: &Placed,
         ray: &Ray,
         t_min: f32,
         t_max: f32,
         filter: Filter,
-    ) -> bool {
+    ) -> Option<(u32, u32)> {
+        const ANALYTIC: Option<(u32, u32)> = Some((NONE, NONE));
         if filter.rejects(p) {
-            return false;
+            return None;
         }
         if let Some(found) = intersect_fast(p, ray, t_min, t_max) {
-            return matches!(found, Some((t, _)) if t < t_max);
+            return ANALYTIC.filter(|_| matches!(found, Some((t, _)) if t < t_max));
         }
         let o = p.object_from_world.transform_point3(ray.origin);
         let d = p.object_from_world.transform_vector3(ray.dir);
         match p.kind {
-            Kind::Analytic(a) => {
+            Kind::Analytic(a) => ANALYTIC.filter(|_| {
                 matches!(a.intersect(o, d, t_min, t_max, p.cull_back), Some((t, _)) if t < t_max)
-            }
-            Kind::Mesh(m) => {
-                mesh_any::<AVX>(&self.meshes[m as usize], o, d, t_min, t_max, p.cull_back)
-            }
+            }),
+            Kind::Mesh(m) => mesh_any::<AVX, TRACK>(
+                &self.meshes[m as usize],
+                o,
+                d,
+                t_min,
+                t_max,
+                p.cull_back,
+            ),
         }
     }
 
@@ -1897,41 +2105,77 @@ fn lazy_tri_ray(slot: &mut Option<TriRay4>, o: Vec3, d: Vec3) -> &TriRay4 {
     }
 }
 
-/// Any hit with `t_min < t < t_max` in one mesh instance.
+/// Any hit with `t_min < t < t_max` in one mesh instance: `Some((leaf, items))` when there is
+/// one, with `TRACK` the blocking leaf's parent and child references (see [`Blocker`]), else
+/// [`NONE`] for both.
 #[inline(always)]
-fn mesh_any<const AVX: bool>(
+fn mesh_any<const AVX: bool, const TRACK: bool>(
     mesh: &MeshAccel,
     o: Vec3,
     d: Vec3,
     t_min: f32,
     t_max: f32,
     cull_back: bool,
-) -> bool {
+) -> Option<(u32, u32)> {
     let boxes = BoxRay4::new(o, d);
     let mut tri: Option<TriRay4> = None;
-    let mut hit = false;
-    mesh.bvh.traverse_any::<_, AVX>(
+    let mut found = None;
+    mesh.bvh.traverse_any_from::<_, AVX, TRACK>(
+        ROOT,
         &boxes,
         t_min,
         t_max,
         #[inline(always)]
-        |first, count| {
+        |first, count, node| {
             let tr = lazy_tri_ray(&mut tri, o, d);
             for pk in mesh.packets.get(first..first + count).unwrap_or_default() {
-                let h = triangle::intersect4(tr, pk, t_min, t_max, cull_back);
-                // t ≤ t_max from the test; the any-hit range is open at t_max.
-                let below = (0..4)
-                    .filter(|&l| h.t[l] < t_max)
-                    .fold(0, |m, l| m | 1 << l);
-                if h.mask & below != 0 {
-                    hit = true;
+                if packet_blocks(tr, pk, t_min, t_max, cull_back) {
+                    found = Some(if TRACK {
+                        (
+                            mesh.bvh.leaf_ref(node, first, count),
+                            leaf_child(first, count),
+                        )
+                    } else {
+                        (NONE, NONE)
+                    });
                     return true;
                 }
             }
             false
         },
     );
-    hit
+    found
+}
+
+/// Whether a triangle of packet `pk` is hit with `t_min < t < t_max`.
+#[inline(always)]
+fn packet_blocks(tr: &TriRay4, pk: &Tri4, t_min: f32, t_max: f32, cull_back: bool) -> bool {
+    let h = triangle::intersect4(tr, pk, t_min, t_max, cull_back);
+    // t ≤ t_max from the test; the any-hit range is open at t_max.
+    let below = (0..4)
+        .filter(|&l| h.t[l] < t_max)
+        .fold(0, |m, l| m | 1 << l);
+    h.mask & below != 0
+}
+
+/// The blocker of the last shadow ray of a run that was blocked, for
+/// [`Scene::occluded_cached`]; empty at first.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct ShadowCache(Option<Blocker>);
+
+/// What blocked a shadow ray, for trying it first on the next ([`Scene::occluded_many`]).
+#[derive(Clone, Copy, Debug)]
+struct Blocker {
+    /// The parent reference (node index · 8 + slot) of the top-level leaf holding the
+    /// instance; [`NONE`] for a scene of one instance, which has no top-level walk.
+    top: u32,
+    /// The instance: its index in `Scene::placed`.
+    placed: u32,
+    /// For a mesh, the parent reference of the leaf holding the blocking triangle in the
+    /// mesh's tree; [`NONE`] for an analytic shape.
+    leaf: u32,
+    /// For a mesh, that leaf's child reference (its packets); [`NONE`] for an analytic shape.
+    items: u32,
 }
 
 /// Tests a packet and offers its hits (lower triangle index first on exact ties, which
@@ -1961,6 +2205,11 @@ mod tests {
     use super::*;
     use crate::scene::{Instance, LightSetId, Material, MaterialId};
     use glam::{Mat3, Quat};
+
+    thread_local! {
+        /// Shadow rays [`Scene::occluded_cached`] answered from its cache, on this thread.
+        pub(super) static CACHE_HITS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+    }
 
     struct Rng(u64);
 
@@ -2779,6 +3028,161 @@ mod tests {
         assert!(
             packets > 8000 && hit > 40_000,
             "{packets} packets, {hit} hits"
+        );
+    }
+
+    /// Every leaf child of `bvh`: its parent reference (node index · 8 + slot).
+    fn leaf_refs(bvh: &Bvh8) -> Vec<u32> {
+        let mut out = Vec::new();
+        for (i, n) in bvh.nodes.iter().enumerate() {
+            for (slot, &c) in n.child.as_flattened().iter().enumerate() {
+                if c != NONE && c & crate::bvh4::LEAF != 0 {
+                    out.push((i as u32) << 3 | slot as u32);
+                }
+            }
+        }
+        out
+    }
+
+    /// Whether `admits` says of every leaf of `bvh` exactly whether the full any-hit walk of
+    /// `(o, d)` over `[t_min, t_max]` reaches it; the number of leaves it reaches.
+    fn admits_matches_walk<const AVX: bool>(
+        bvh: &Bvh8,
+        leaves: &[u32],
+        o: Vec3,
+        d: Vec3,
+        t_min: f32,
+        t_max: f32,
+    ) -> usize {
+        let ray = BoxRay4::new(o, d);
+        let mut seen = std::collections::HashSet::new();
+        bvh.traverse_any_from::<_, AVX, true>(ROOT, &ray, t_min, t_max, |first, count, node| {
+            assert!(
+                seen.insert(bvh.leaf_ref(node, first, count)),
+                "a leaf seen twice"
+            );
+            false
+        });
+        assert!(
+            !seen.contains(&NONE),
+            "a visited leaf not found under its node"
+        );
+        for &l in leaves {
+            let admitted = bvh.admits::<AVX>(l, &ray, t_min, t_max);
+            assert_eq!(
+                admitted,
+                seen.contains(&l),
+                "leaf {l:#x}, ray {o} {d} [{t_min}, {t_max}]"
+            );
+        }
+        seen.len()
+    }
+
+    #[test]
+    fn a_leaf_box_test_decides_whether_the_walk_reaches_the_leaf() {
+        // `WideBvh::admits` tests only a leaf's own box: the walk must reach exactly the
+        // leaves it admits (boxes nest, the slab test is monotone in the planes), on a mesh
+        // tree and on a top-level tree, for rays from inside and outside, axis-aligned ones
+        // (infinite reciprocals) included, with both node tests.
+        let mut rng = Rng(5);
+        let (mesh_scene, top_scene) = (one_mesh(), field(3));
+        let trees = [&mesh_scene.meshes[0].bvh, &top_scene.top];
+        let mut reached = 0;
+        for bvh in trees {
+            let leaves = leaf_refs(bvh);
+            assert!(leaves.len() > 20, "{} leaves", leaves.len());
+            let (lo, hi) = (bvh.bounds.min, bvh.bounds.max);
+            for k in 0..3000 {
+                let o = lo + (hi - lo) * rng.v(-0.2, 1.2);
+                // Mostly toward a point of the tree's box, so that rays meet leaves.
+                let mut d = lo + (hi - lo) * rng.v(0.0, 1.0) - o;
+                match k % 5 {
+                    0 => d = Vec3::new(d.x, 0.0, 0.0),
+                    1 => d = Vec3::new(0.0, d.y, d.z),
+                    // Origins exactly on a corner plane of the tree's box.
+                    2 => d = Vec3::new(0.0, d.y, 0.0) + Vec3::Z * (o.x - lo.x).signum(),
+                    _ => {}
+                }
+                let (t_min, t_max) = match k % 3 {
+                    0 => (0.0, f32::INFINITY),
+                    1 => (1e-4, 1.0),
+                    _ => (rng.f(0.0, 2.0), rng.f(2.0, 40.0)),
+                };
+                reached += admits_matches_walk::<false>(bvh, &leaves, o, d, t_min, t_max);
+                #[cfg(target_arch = "x86_64")]
+                if crate::simd::wide_simd() {
+                    admits_matches_walk::<true>(bvh, &leaves, o, d, t_min, t_max);
+                }
+            }
+        }
+        assert!(reached > 5000, "only {reached} leaves reached");
+    }
+
+    /// [`Scene::occluded_cached`] over `[0, 1]`, with the AVX walk when `wide` and the CPU
+    /// has AVX.
+    fn cached_query(s: &Scene, wide: bool, r: &Ray, f: Filter, cache: &mut ShadowCache) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if wide && crate::simd::wide_simd() {
+            return s.occluded_cached::<true>(r, 0.0, 1.0, f, cache);
+        }
+        let _ = wide;
+        s.occluded_cached::<false>(r, 0.0, 1.0, f, cache)
+    }
+
+    #[test]
+    fn cached_blockers_give_the_walks_answers() {
+        // Shadow rays from the hits of camera rays, in row order, toward lights around the
+        // scene: `occluded_many` (which tries the last blocker first) and the frames' cached
+        // query with a filter must answer each exactly as the ray's own walk does, and the
+        // cache must have answered many of them.
+        let mut rng = Rng(31);
+        let (mut blocked, mut shadow) = (0, 0);
+        CACHE_HITS.with(|c| c.set(0));
+        for (k, mut s) in [one_mesh(), field(3), ties()].into_iter().enumerate() {
+            for wide in [true, false] {
+                s.set_wide_simd(wide);
+                for e in 0..4 {
+                    let eye = Vec3::new(rng.f(-3.0, 3.0), rng.f(-3.0, 3.0), rng.f(6.0, 14.0));
+                    let look = -eye + rng.v(-1.0, 1.0);
+                    let light = rng.v(-10.0, 10.0) + Vec3::Z * 4.0;
+                    let mut rays = Vec::new();
+                    let mut filters = Vec::new();
+                    for i in 0..48 * 48 {
+                        let (x, y) = ((i % 48) as f32 - 24.0, (i / 48) as f32 - 24.0);
+                        let r = Ray::new(eye, look + Vec3::new(x, y, 0.0) * 0.03);
+                        if let Some(h) = s.intersect(&r, 0.0, f32::INFINITY) {
+                            let p = r.at(h.t);
+                            rays.push(Ray::new(p, light - p));
+                            filters.push(if i % 2 == 0 {
+                                Filter::ALL
+                            } else {
+                                Filter { skip: h.instance }
+                            });
+                        }
+                    }
+                    let mut many = vec![false; rays.len()];
+                    s.occluded_many(&rays, 1e-4, 1.0, &mut many);
+                    let mut cache = ShadowCache::default();
+                    for (i, r) in rays.iter().enumerate() {
+                        let want = s.occluded(r, 1e-4, 1.0);
+                        assert_eq!(many[i], want, "scene {k} eye {e} ray {i}");
+                        blocked += want as usize;
+                        let f = filters[i];
+                        let cached = cached_query(&s, wide, r, f, &mut cache);
+                        assert_eq!(
+                            cached,
+                            s.occluded_from(r, 0.0, 1.0, f),
+                            "scene {k} eye {e} ray {i}, filtered"
+                        );
+                    }
+                    shadow += rays.len();
+                }
+            }
+        }
+        let hits = CACHE_HITS.with(|c| c.get());
+        assert!(
+            blocked > shadow / 10 && hits > blocked / 4,
+            "{shadow} shadow rays, {blocked} blocked, {hits} from the cache"
         );
     }
 

@@ -306,23 +306,18 @@ impl<const Q: usize> WideBvh<Q> {
         }
     }
 
-    /// Visits the leaves `ray` meets with `t_min ≤ t ≤ t_max` in no particular order (any-hit
-    /// queries: shadow rays), until `leaf(first, count)` returns true. Without a closest hit
-    /// to approach there is nothing to gain from visiting near boxes first, so the children
-    /// a node test admits are pushed as they come: no sort, and no distance on the stack.
+    /// Visits the leaves under child reference `start` (a node or a leaf; [`ROOT`] for the
+    /// whole tree) that `ray` meets with `t_min ≤ t ≤ t_max`, in no particular order (any-hit
+    /// queries: shadow rays), until `leaf(first, count, node)` returns true. Without a
+    /// closest hit to approach there is nothing to gain from visiting near boxes first, so
+    /// the children a node test admits are pushed as they come: no sort, and no distance on
+    /// the stack. With `TRACK`, `node` is the index of the node holding the leaf (carried in
+    /// the stack entries' unused distance word; [`WideBvh::leaf_ref`] makes it a parent
+    /// reference), else [`NONE`].
     ///
     /// With `AVX`, as for [`WideBvh::test_children`].
     #[inline(always)]
-    pub fn traverse_any<F, const AVX: bool>(&self, ray: &BoxRay4, t_min: f32, t_max: f32, leaf: F)
-    where
-        F: FnMut(usize, usize) -> bool,
-    {
-        self.traverse_any_from::<F, AVX>(ROOT, ray, t_min, t_max, leaf);
-    }
-
-    /// [`WideBvh::traverse_any`] of the subtree under child reference `start`.
-    #[inline(always)]
-    pub fn traverse_any_from<F, const AVX: bool>(
+    pub fn traverse_any_from<F, const AVX: bool, const TRACK: bool>(
         &self,
         start: u32,
         ray: &BoxRay4,
@@ -330,7 +325,7 @@ impl<const Q: usize> WideBvh<Q> {
         t_max: f32,
         mut leaf: F,
     ) where
-        F: FnMut(usize, usize) -> bool,
+        F: FnMut(usize, usize, u32) -> bool,
     {
         let nodes = self.nodes.as_slice();
         if nodes.is_empty() {
@@ -338,29 +333,73 @@ impl<const Q: usize> WideBvh<Q> {
         }
         let mut stack = Stack::<STACK_WIDE>::new();
         let mut cur = start;
+        let mut parent = NONE;
         loop {
             if cur & LEAF != 0 {
                 let (first, count) = leaf_items(cur);
-                if leaf(first as usize, count as usize) {
+                if leaf(first as usize, count as usize, parent) {
                     return;
                 }
             } else if let Some(node) = nodes.get(cur as usize) {
                 let (mut mask, _) = Self::test_children::<AVX>(node, ray, t_min, t_max);
                 if mask != 0 {
                     let children = node.child.as_flattened();
+                    let up = if TRACK { f32::from_bits(cur) } else { 0.0 };
+                    if TRACK {
+                        parent = cur;
+                    }
                     cur = children[mask.trailing_zeros() as usize];
                     mask &= mask - 1;
                     while mask != 0 {
                         let c = children[mask.trailing_zeros() as usize];
                         prefetch(nodes, c);
-                        stack.push((c, 0.0));
+                        stack.push((c, up));
                         mask &= mask - 1;
                     }
                     continue;
                 }
             }
-            let Some((n, _)) = stack.pop() else { return };
+            let Some((n, up)) = stack.pop() else { return };
             cur = n;
+            if TRACK {
+                parent = up.to_bits();
+            }
+        }
+    }
+
+    /// The parent reference (node index · 8 + slot) of the leaf of items `first..first +
+    /// count` under node `node`, or [`NONE`] if that node holds no such leaf.
+    pub fn leaf_ref(&self, node: u32, first: usize, count: usize) -> u32 {
+        let want = leaf_child(first, count);
+        self.nodes
+            .get(node as usize)
+            .and_then(|n| n.child.as_flattened().iter().position(|&c| c == want))
+            .map_or(NONE, |slot| node << 3 | slot as u32)
+    }
+
+    /// Whether [`WideBvh::traverse_any_from`] of `ray` from the root over `[t_min, t_max]`
+    /// reaches the child box that parent reference `parent` (node index · 8 + slot) names.
+    ///
+    /// One node test suffices: every box above a child contains it (parents are the unions
+    /// of their children's boxes), and the slab test is monotone in the planes (rounded
+    /// subtraction and multiplication are monotone, and `max_keep`/`min_keep` only skip the
+    /// NaN of an origin on a plane with a zero direction component, where the child's own
+    /// slab is then either the same NaN or an unreachable ±∞), so a ray whose test admits a
+    /// box is admitted by all the boxes above it. A walk visits a leaf exactly when every
+    /// box on its path admits the ray, in whatever order it goes.
+    #[inline(always)]
+    pub fn admits<const AVX: bool>(
+        &self,
+        parent: u32,
+        ray: &BoxRay4,
+        t_min: f32,
+        t_max: f32,
+    ) -> bool {
+        match self.nodes.get((parent >> 3) as usize) {
+            Some(node) => {
+                Self::test_children::<AVX>(node, ray, t_min, t_max).0 >> (parent & 7) & 1 != 0
+            }
+            None => false,
         }
     }
 }
@@ -380,6 +419,13 @@ fn prefetch<const Q: usize>(nodes: &[WideNode<Q>], c: u32) {
             }
         }
     }
+}
+
+/// The child reference of the leaf of items `first..first + count` (1 to 8): the inverse of
+/// [`leaf_items`].
+#[inline(always)]
+pub(crate) fn leaf_child(first: usize, count: usize) -> u32 {
+    LEAF | (first as u32) << 3 | ((count as u32).wrapping_sub(1) & 7)
 }
 
 /// The items of the leaf that child reference `c` (with [`LEAF`] set) points to: the first

@@ -26,7 +26,7 @@
 
 use glam::Vec3;
 
-use crate::accel::{Beam, Filter, Query, Scene, LANES};
+use crate::accel::{Beam, Filter, Query, Scene, ShadowCache, LANES};
 use crate::camera::RayGenerator;
 use crate::film::{RenderError, RenderSettings};
 use crate::integrator::{next_t_min, outside_viewport, BEAM_MIN_RAYS};
@@ -685,11 +685,16 @@ impl<'a> Tracer<'a> {
                 // (`-s raytrace`, 400², one thread) the bundles cost 32 % more instructions
                 // than single walks. Scenes of analytic shapes only keep the bundles (they
                 // saved 1 % on spheres.iv; with transparency, 36 % on glass.iv).
+                // The group's rays are neighbours toward one light: each tries the last
+                // blocker first (`Scene::occluded_cached`, the walk's answer).
+                let mut cache = ShadowCache::default();
                 for &k in group {
                     if let Some(l) = lights.get_mut(k as u32 as usize) {
                         if let Some((ray, t_max, filter)) = l.shadow {
                             counts.shadow += 1;
-                            let blocked = self.scene.occluded_from(&ray, 0.0, t_max, filter);
+                            let blocked = self
+                                .scene
+                                .occluded_cached::<AVX>(&ray, 0.0, t_max, filter, &mut cache);
                             l.transmittance = if blocked { 0.0 } else { 1.0 };
                         }
                     }
