@@ -1270,87 +1270,17 @@ impl Scene {
                 return true;
             }
         }
-        cache.0 = self.occluded_tracked::<AVX>(ray, t_min, t_max, filter);
+        cache.0 = self.occluded_by::<AVX, true>(ray, t_min, t_max, filter);
         cache.0.is_some()
-    }
-
-    /// [`Scene::occluded_by`] with `TRACK`, out of line (as [`Scene::blocks`]).
-    #[inline(always)]
-    fn occluded_tracked<const AVX: bool>(
-        &self,
-        ray: &Ray,
-        t_min: f32,
-        t_max: f32,
-        filter: Filter,
-    ) -> Option<Blocker> {
-        #[cfg(target_arch = "x86_64")]
-        if AVX {
-            // SAFETY: `AVX` is only set where the CPU was checked for AVX.
-            return unsafe { self.occluded_tracked_avx(ray, t_min, t_max, filter) };
-        }
-        self.occluded_by::<false, true>(ray, t_min, t_max, filter)
-    }
-
-    /// [`Scene::occluded_tracked`] compiled with AVX.
-    ///
-    /// # Safety
-    /// The CPU must support AVX.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx")]
-    #[inline(never)]
-    unsafe fn occluded_tracked_avx(
-        &self,
-        ray: &Ray,
-        t_min: f32,
-        t_max: f32,
-        filter: Filter,
-    ) -> Option<Blocker> {
-        self.occluded_by::<true, true>(ray, t_min, t_max, filter)
     }
 
     /// Whether `blocker` (found by [`Scene::occluded_by`] for an earlier ray) blocks `ray`
     /// the way the walk of `ray` would find it: its top-level and mesh leaf boxes admit the
-    /// ray, and the instance's own test (the analytic shape, or the mesh packet) hits.
-    ///
-    /// Out of line, so that the walk's loop keeps its registers (inlined, it cost the walks
-    /// of a run up to 14 % more instructions even when the cache was never tried).
+    /// ray, and the instance's own test (the analytic shape, or the mesh leaf's packets)
+    /// hits. Inlined, as the walk is: the out-of-line AVX versions of both tried first made
+    /// shadow batches 3–10 % dearer in instructions.
     #[inline(always)]
     fn blocks<const AVX: bool>(
-        &self,
-        blocker: &Blocker,
-        ray: &Ray,
-        t_min: f32,
-        t_max: f32,
-        filter: Filter,
-    ) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if AVX {
-            // SAFETY: `AVX` is only set where the CPU was checked for AVX.
-            return unsafe { self.blocks_avx(blocker, ray, t_min, t_max, filter) };
-        }
-        self.blocks_out::<false>(blocker, ray, t_min, t_max, filter)
-    }
-
-    /// [`Scene::blocks`] compiled with AVX.
-    ///
-    /// # Safety
-    /// The CPU must support AVX.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx")]
-    #[inline(never)]
-    unsafe fn blocks_avx(
-        &self,
-        blocker: &Blocker,
-        ray: &Ray,
-        t_min: f32,
-        t_max: f32,
-        filter: Filter,
-    ) -> bool {
-        self.blocks_out::<true>(blocker, ray, t_min, t_max, filter)
-    }
-
-    #[inline(always)]
-    fn blocks_out<const AVX: bool>(
         &self,
         blocker: &Blocker,
         ray: &Ray,
