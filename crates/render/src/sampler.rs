@@ -132,15 +132,13 @@ impl Sampler {
         match self.kind {
             SamplerKind::Regular => {
                 let inv = 1.0 / self.k as f32;
-                for s in 0..n {
-                    let (i, j) = (s % self.k, s / self.k);
+                for (i, j) in strata(self.k).take(n as usize) {
                     out.push(Vec2::new((i as f32 + 0.5) * inv, (j as f32 + 0.5) * inv));
                 }
             }
             SamplerKind::Jittered if self.k > 0 => {
                 let inv = 1.0 / self.k as f32;
-                for s in 0..n {
-                    let (i, j) = (s % self.k, s / self.k);
+                for (s, (i, j)) in (0..n).zip(strata(self.k)) {
                     let u = self.uniform(x, y, s, DIM_X);
                     let v = self.uniform(x, y, s, DIM_Y);
                     out.push(Vec2::new(
@@ -186,6 +184,20 @@ impl Sampler {
     fn uniform(&self, x: u32, y: u32, sample: u32, dim: u32) -> f32 {
         uniform(self.seed, x, y, sample, dim)
     }
+}
+
+/// The column and row `(s mod k, s div k)` of samples s = 0, 1, … on a grid `k` wide,
+/// counted without a division a sample (two a sample were 3 % of a 16-spp frame).
+fn strata(k: u32) -> impl Iterator<Item = (u32, u32)> {
+    let k = k.max(1);
+    (0u32..).scan((0u32, 0u32), move |at, _| {
+        let here = *at;
+        at.0 += 1;
+        if at.0 == k {
+            *at = (0, at.1 + 1);
+        }
+        Some(here)
+    })
 }
 
 /// Position `u ∈ [0,1)` inside stratum `i` of `n`, kept strictly below the stratum's upper
