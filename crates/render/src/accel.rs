@@ -1151,9 +1151,9 @@ impl Scene {
     }
 
     /// [`Scene::intersect`] for each ray of a batch: `hits[i]` is the closest hit of `rays[i]`
-    /// with `t_min < t < t_max`, exactly the answer of tracing it alone (each ray walks the
-    /// trees itself, which beat 8-ray packets: see `intersect_many_with`), in one call
-    /// compiled for the CPU's widest node test.
+    /// with `t_min < t < t_max`, exactly the answer of tracing it alone (whole hits: t to the
+    /// bit, instance, triangle, u, v), in one call compiled for the CPU's widest node test.
+    /// With AVX, runs of eight rays walk the trees as packets (see `intersect_many_with`).
     ///
     /// # Panics
     /// When `hits` is shorter than `rays`.
@@ -1171,12 +1171,11 @@ impl Scene {
         self.intersect_many_with::<false>(rays, t_min, t_max, hits);
     }
 
-    /// [`Scene::intersect_many`]'s work, compiled with AVX or not: one walk a ray. A batch
-    /// has no bundle prepared for it, and on the samples' camera rays gathered bundles of
-    /// 16 with 8-ray packets ran at 0.36–0.6× of single rays once the single-ray walk lost
-    /// its setup costs (`trace_dump --only packet` against `--only camera`, 256²; about 1×
-    /// at 512²): a packet lane tests every gathered leaf up to its hit, a single ray only
-    /// those its own walk reaches.
+    /// [`Scene::intersect_many`]'s work, compiled with AVX or not. With AVX each run of eight
+    /// rays of which at least `PACKET_MIN` can reach the scene's box walks both levels as one
+    /// packet (`hybrid.rs`, ARCHITECTURE.md "Batches walk the trees eight rays at a time");
+    /// fewer, and every ray without AVX, walk alone. (Gathered bundles, the frames' beams,
+    /// lost to single walks here: a bundle's lane tests every gathered leaf up to its hit.)
     #[inline(always)]
     fn intersect_many_with<const AVX: bool>(
         &self,
@@ -1222,12 +1221,11 @@ impl Scene {
     }
 
     /// [`Scene::occluded_many`]'s work, compiled with AVX or not: one any-hit walk a ray.
-    /// Rays from different points toward one light share no bundle here, and an any-hit
-    /// walk ends early, so packets cost more than they saved: on the samples' shadow rays
-    /// (`trace_dump --only shadow` against `--only shadow1`) 8-ray packets ran at a third to
-    /// a half of single any-hit rays' speed. The frames' shadow bundles (a block's rays
-    /// toward one light) still use packets: on spheres.iv's analytic shapes they measured
-    /// slightly ahead.
+    /// Rays from different points toward one light make loose packets, and an any-hit walk
+    /// ends early, so packets cost more than they saved: the packet walk of
+    /// `intersect_many`, tried here, took 50–66 % more instructions on the samples' shadow
+    /// rays. The frames' shadow bundles of analytic scenes (a block's rays toward one light)
+    /// still use packets: on spheres.iv they measured ahead in time.
     ///
     /// What neighbouring shadow rays do share is their blocker (the shadow cache of Haines and
     /// Greenberg 1986): the previous ray's blocker, its instance and for a mesh the leaf
