@@ -92,7 +92,7 @@ pub struct ShadowRecord {
 /// What a ray of the tree hit.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HitRecord {
-    /// Index into [`SceneDesc::instances`].
+    /// Index into [`SceneDesc::instances`](crate::scene::SceneDesc::instances).
     pub instance: u32,
     pub t: f32,
     pub p: Vec3,
