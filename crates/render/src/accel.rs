@@ -1292,7 +1292,8 @@ impl Scene {
         if filter.rejects(p) {
             return false;
         }
-        if blocker.top != NONE
+        // A scene of one instance has no top-level walk.
+        if self.placed.len() > 1
             && !self.top.admits::<AVX>(
                 blocker.top,
                 &BoxRay4::new(ray.origin, ray.dir),
@@ -1302,13 +1303,11 @@ impl Scene {
         {
             return false;
         }
-        if blocker.items == NONE {
+        let Kind::Mesh(m) = p.kind else {
+            // An analytic shape: its own test, as the walk makes it.
             return self
                 .occluded_placed::<AVX, false>(p, ray, t_min, t_max, filter)
                 .is_some();
-        }
-        let (Kind::Mesh(m), None) = (p.kind, intersect_fast(p, ray, t_min, t_max)) else {
-            return false;
         };
         let mesh = &self.meshes[m as usize];
         let o = p.object_from_world.transform_point3(ray.origin);
@@ -1457,8 +1456,7 @@ impl Scene {
         }
         let rb = BoxRay4::new(ray.origin, ray.dir);
         let mut found = None;
-        self.top.traverse_any_from::<_, AVX, TRACK>(
-            ROOT,
+        self.top.traverse_any::<_, AVX, TRACK>(
             &rb,
             t_min,
             t_max,
@@ -2048,8 +2046,7 @@ fn mesh_any<const AVX: bool, const TRACK: bool>(
     let boxes = BoxRay4::new(o, d);
     let mut tri: Option<TriRay4> = None;
     let mut found = None;
-    mesh.bvh.traverse_any_from::<_, AVX, TRACK>(
-        ROOT,
+    mesh.bvh.traverse_any::<_, AVX, TRACK>(
         &boxes,
         t_min,
         t_max,
@@ -2095,7 +2092,7 @@ pub(crate) struct ShadowCache(Option<Blocker>);
 #[derive(Clone, Copy, Debug)]
 struct Blocker {
     /// The parent reference (node index · 8 + slot) of the top-level leaf holding the
-    /// instance; [`NONE`] for a scene of one instance, which has no top-level walk.
+    /// instance (unused in a scene of one instance, which has no top-level walk).
     top: u32,
     /// The instance: its index in `Scene::placed`.
     placed: u32,
@@ -2984,7 +2981,7 @@ mod tests {
     ) -> usize {
         let ray = BoxRay4::new(o, d);
         let mut seen = std::collections::HashSet::new();
-        bvh.traverse_any_from::<_, AVX, true>(ROOT, &ray, t_min, t_max, |first, count, node| {
+        bvh.traverse_any::<_, AVX, true>(&ray, t_min, t_max, |first, count, node| {
             assert!(
                 seen.insert(bvh.leaf_ref(node, first, count)),
                 "a leaf seen twice"

@@ -306,8 +306,7 @@ impl<const Q: usize> WideBvh<Q> {
         }
     }
 
-    /// Visits the leaves under child reference `start` (a node or a leaf; [`ROOT`] for the
-    /// whole tree) that `ray` meets with `t_min ≤ t ≤ t_max`, in no particular order (any-hit
+    /// Visits the leaves `ray` meets with `t_min ≤ t ≤ t_max`, in no particular order (any-hit
     /// queries: shadow rays), until `leaf(first, count, node)` returns true. Without a
     /// closest hit to approach there is nothing to gain from visiting near boxes first, so
     /// the children a node test admits are pushed as they come: no sort, and no distance on
@@ -317,9 +316,8 @@ impl<const Q: usize> WideBvh<Q> {
     ///
     /// With `AVX`, as for [`WideBvh::test_children`].
     #[inline(always)]
-    pub fn traverse_any_from<F, const AVX: bool, const TRACK: bool>(
+    pub fn traverse_any<F, const AVX: bool, const TRACK: bool>(
         &self,
-        start: u32,
         ray: &BoxRay4,
         t_min: f32,
         t_max: f32,
@@ -332,7 +330,7 @@ impl<const Q: usize> WideBvh<Q> {
             return;
         }
         let mut stack = Stack::<STACK_WIDE>::new();
-        let mut cur = start;
+        let mut cur = ROOT;
         let mut parent = NONE;
         loop {
             if cur & LEAF != 0 {
@@ -377,7 +375,7 @@ impl<const Q: usize> WideBvh<Q> {
             .map_or(NONE, |slot| node << 3 | slot as u32)
     }
 
-    /// Whether [`WideBvh::traverse_any_from`] of `ray` from the root over `[t_min, t_max]`
+    /// Whether [`WideBvh::traverse_any`] of `ray` over `[t_min, t_max]`
     /// reaches the child box that parent reference `parent` (node index · 8 + slot) names.
     ///
     /// One node test suffices: every box above a child contains it (parents are the unions
