@@ -397,6 +397,9 @@ mod tests {
         // Neighbouring dimensions are unrelated.
         assert_ne!(hash(0, 0, 0, 0, 0), hash(0, 0, 0, 0, 1));
         assert_ne!(hash(0, 0, 0, 0, 0), 0);
+        // Every frame's sample positions come from these numbers: a value pinned (worked out
+        // apart from this code) keeps the definition from drifting.
+        assert_eq!(hash(7, 3, 9, 15, 1), 0xe762_a9b1_adbc_ad54);
     }
 
     #[test]
