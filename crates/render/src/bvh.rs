@@ -122,6 +122,14 @@ pub(crate) struct Node {
 }
 
 impl Node {
+    /// A placeholder, overwritten before the build returns.
+    const ZERO: Node = Node {
+        lo: [0.0; 3],
+        index: 0,
+        hi: [0.0; 3],
+        count: 0,
+    };
+
     fn from_box(b: &Aabb, index: u32, count: u32) -> Node {
         Node {
             lo: b.min.to_array(),
@@ -172,15 +180,14 @@ impl BuildParams {
 
 /// A flattened binary BVH over `order.len()` primitives. `order[i]` is the caller's index of
 /// the i-th primitive in leaf order; callers store their primitives in that order. The root
-/// is node 0; only nodes reachable from it are meaningful (the builder reserves the most
-/// slots a subtree could need, and leaves of several primitives leave some unused).
+/// is node 0, and every node is reachable from it (see `grow` for the layout).
 #[derive(Clone, Debug, Default)]
 pub(crate) struct Bvh {
     pub nodes: Vec<Node>,
     pub order: Vec<u32>,
     /// Nodes on the longest root-to-leaf path (1 for a lone leaf).
     pub depth: u32,
-    /// Nodes reachable from the root.
+    /// Nodes reachable from the root: all of them.
     pub live: usize,
 }
 
@@ -401,29 +408,13 @@ impl Bvh {
             .map(|i| PrimRef::new(&bound(i), i as u32))
             .collect();
         let root = Bounds::of_par(&refs);
-        // A subtree over m primitives owns 2m − 2 slots for its descendants (the most a
-        // binary tree with m leaves has), so parallel tasks write disjoint slices; leaves of
-        // several primitives leave slots unused, never read.
-        let mut nodes = zeroed_nodes(2 * n - 1);
-        let (first, region) = nodes.split_at_mut(1);
-        let mut bins = Bins::new();
-        let (depth, live) = subtree(
-            &params,
-            &mut refs,
-            &mut first[0],
-            region,
-            1,
-            0,
-            root,
-            1,
-            &mut bins,
-        );
+        let (nodes, depth) = grow(&params, &mut refs, root, 1);
         let order = refs.iter().map(|r| r.id).collect();
         Bvh {
+            live: nodes.len(),
             nodes,
             order,
             depth,
-            live: live + 1,
         }
     }
 
@@ -436,55 +427,47 @@ impl Bvh {
     }
 }
 
-/// `len` all-zero nodes. Zero bits are a valid `Node` (boxes at the origin, inner nodes
-/// pointing at 0), and the slots a tree leaves unused are never read; asking the allocator for
-/// zeroed memory spares a pass writing 64 bytes a primitive (fresh pages come zeroed from the
-/// kernel, and each is touched first by the thread building there).
-fn zeroed_nodes(len: usize) -> Vec<Node> {
-    let Ok(layout) = std::alloc::Layout::array::<Node>(len) else {
-        panic!("BVH of {len} nodes exceeds the address space");
-    };
-    if layout.size() == 0 {
-        return Vec::new();
-    }
-    // SAFETY: the layout has non-zero size; the memory is zeroed, which is a valid `Node`
-    // (plain f32 and u32 fields), allocated by the global allocator with exactly the layout
-    // of `len` nodes, so `Vec::from_raw_parts` with length and capacity `len` owns it.
-    unsafe {
-        let p = std::alloc::alloc_zeroed(layout).cast::<Node>();
-        if p.is_null() {
-            std::alloc::handle_alloc_error(layout);
-        }
-        Vec::from_raw_parts(p, len, len)
-    }
+/// The tree over `refs` (their boxes `root`), its root at `depth`: the nodes, root first,
+/// and the depth of the deepest leaf.
+///
+/// The nodes are laid out depth first, each inner node's two children next to each other
+/// before the subtrees under them, with no unused slots. A task built in parallel writes its
+/// subtree into a list of its own, appended when it is done (its references moved). The
+/// nodes once lived in one array of 2n − 1 slots (the most n leaves need) so that tasks could
+/// write disjoint slices of it; about three quarters of it stayed unused, and clearing it
+/// (`calloc`, one thread, page faults included) was about a third of the 1M-triangle mesh's
+/// build on two cores, the other one waiting.
+fn grow(p: &BuildParams, refs: &mut [PrimRef], root: Bounds, depth: u32) -> (Vec<Node>, u32) {
+    // About two nodes a leaf of a few primitives: a list this long seldom grows.
+    let mut nodes = Vec::with_capacity(refs.len().max(1));
+    nodes.push(Node::ZERO);
+    let (me, depth) = subtree(p, refs, &mut nodes, 0, root, depth, &mut Bins::new());
+    nodes[0] = me;
+    (nodes, depth)
 }
 
-/// Builds the subtree over `refs` (primitives `offset..` of the final order) whose root is
-/// `me`, at `depth`; its descendants go into `region`, which is the node array from slot
-/// `base` on, children next to each other. `bounds` are the references' boxes. Returns the
-/// depth of the deepest leaf and the number of descendants written. `bins` is scratch space,
-/// handed down the recursion: initialising a fresh 7 KB bin array at every node (most nodes
-/// have a handful of primitives) was a tenth of the build.
-#[allow(clippy::too_many_arguments)]
+/// Builds the subtree over `refs` (primitives `offset..` of the final order), at `depth`:
+/// returns its root node and the depth of its deepest leaf, and appends the root's
+/// descendants to `out` (an inner node's `index` is where its children are in `out`).
+/// `bounds` are the references' boxes. `bins` is scratch space, handed down the recursion:
+/// initialising a fresh 7 KB bin array at every node (most nodes have a handful of
+/// primitives) was a tenth of the build.
 fn subtree(
     p: &BuildParams,
     refs: &mut [PrimRef],
-    me: &mut Node,
-    region: &mut [Node],
-    base: usize,
+    out: &mut Vec<Node>,
     offset: usize,
     bounds: Bounds,
     depth: u32,
     bins: &mut Bins,
-) -> (u32, usize) {
+) -> (Node, u32) {
     let n = refs.len();
     let leaf = Node::from_box(&bounds.b.aabb(), offset as u32, n as u32);
     // A split costs at least a node visit (the children's area-weighted tests are never
     // negative), so when one visit costs as much as testing all n as a leaf, the SAH sweep
     // would pick the leaf: skip binning it (with 4-wide leaves, every node of up to four).
     if n <= 1 || (n <= p.max_leaf && p.traversal_cost >= p.intersect_cost * p.blocks(n)) {
-        *me = leaf;
-        return (depth, 0);
+        return (leaf, depth);
     }
     let ext = bounds.c.max - bounds.c.min;
     let forced = depth > SAH_DEPTH || ext.max_element() <= 0.0;
@@ -495,40 +478,47 @@ fn subtree(
     };
     let (split, lb, rb) = match sah {
         Some(s) => s,
-        None if n <= p.max_leaf => {
-            *me = leaf;
-            return (depth, 0);
-        }
+        None if n <= p.max_leaf => return (leaf, depth),
         None => median_split(refs, ext),
     };
-    *me = Node::from_box(&bounds.b.aabb(), base as u32, 0);
+    let pair = out.len();
+    out.extend([Node::ZERO; 2]);
     let (l, r) = refs.split_at_mut(split);
-    let (pair, rest) = region.split_at_mut(2);
-    let (lreg, rreg) = rest.split_at_mut(2 * split - 2);
-    let [ln, rn] = pair else {
-        unreachable!("split_at_mut(2) gives two nodes");
-    };
-    let mut left = |bins: &mut Bins| subtree(p, l, ln, lreg, base + 2, offset, lb, depth + 1, bins);
-    let mut right = |bins: &mut Bins| {
-        subtree(
-            p,
-            r,
-            rn,
-            rreg,
-            base + 2 * split,
-            offset + split,
-            rb,
-            depth + 1,
-            bins,
-        )
-    };
-    let ((dl, nl), (dr, nr)) = if n >= PARALLEL_MIN {
-        // The other task may run on another thread: it gets its own scratch.
-        rayon::join(|| left(bins), || right(&mut Bins::new()))
+    let ((ln, dl), (rn, dr)) = if n >= PARALLEL_MIN {
+        // The right subtree may be built on another thread: into a list and scratch of its
+        // own, appended below with its inner references moved by where it lands.
+        let mut right = Vec::with_capacity(r.len());
+        let (a, (rn, dr)) = rayon::join(
+            || subtree(p, l, out, offset, lb, depth + 1, bins),
+            || {
+                subtree(
+                    p,
+                    r,
+                    &mut right,
+                    offset + split,
+                    rb,
+                    depth + 1,
+                    &mut Bins::new(),
+                )
+            },
+        );
+        let base = out.len() as u32;
+        let moved = |mut n: Node| {
+            if n.count == 0 {
+                n.index += base;
+            }
+            n
+        };
+        out.extend(right.into_iter().map(moved));
+        (a, (moved(rn), dr))
     } else {
-        (left(bins), right(bins))
+        let a = subtree(p, l, out, offset, lb, depth + 1, bins);
+        (a, subtree(p, r, out, offset + split, rb, depth + 1, bins))
     };
-    (dl.max(dr), 2 + nl + nr)
+    if let Some([a, b]) = out.get_mut(pair..pair + 2) {
+        (*a, *b) = (ln, rn);
+    }
+    (Node::from_box(&bounds.b.aabb(), pair as u32, 0), dl.max(dr))
 }
 
 /// Splits at the middle of the list, ordered by centroid along the widest axis.
@@ -956,25 +946,13 @@ mod tests {
             .enumerate()
             .map(|(i, b)| PrimRef::new(b, i as u32))
             .collect();
-        let mut nodes = zeroed_nodes(2 * refs.len() - 1);
-        let (first, region) = nodes.split_at_mut(1);
         let root = Bounds::of(&refs);
-        let (depth, live) = subtree(
-            &params,
-            &mut refs,
-            &mut first[0],
-            region,
-            1,
-            0,
-            root,
-            SAH_DEPTH + 1,
-            &mut Bins::new(),
-        );
+        let (nodes, depth) = grow(&params, &mut refs, root, SAH_DEPTH + 1);
         let median = Bvh {
+            live: nodes.len(),
             nodes,
             order: refs.iter().map(|r| r.id).collect(),
             depth: depth - SAH_DEPTH,
-            live: live + 1,
         };
         let median_cost = check(
             &median,
