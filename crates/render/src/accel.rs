@@ -522,20 +522,32 @@ fn build_mesh(mesh: &Mesh) -> MeshAccel {
         |i| Aabb::from_points(tris[i].0),
         BuildParams::TRIANGLES,
     );
-    let mut packets = Vec::with_capacity(tris.len() / 3 + 1);
     // Each leaf (≤ max_leaf = 8 triangles) becomes packets of four, the last one padded,
-    // gathered through the build's order (no reordered copy of the triangles).
-    let bvh = Bvh8::from_binary(&bin, |first, count| {
-        let start = packets.len();
-        for chunk in bin.order[first..first + count].chunks(4) {
+    // gathered through the build's order (no reordered copy of the triangles). The collapse
+    // only numbers the packets, as runs of the build order; they are filled afterwards in
+    // parallel: the gather reads the triangles in an order unrelated to their own, and done
+    // inside the collapse it was most of that step (on teapot.iv's 65 280 triangles about
+    // 3 ms of a 17 ms build on two cores, on one thread while the other waited).
+    let (bvh, runs) = Bvh8::from_binary_runs(&bin, |first, count, runs: &mut Vec<(u32, u32)>| {
+        for at in (first..first + count).step_by(4) {
+            runs.push((at as u32, (first + count - at).min(4) as u32));
+        }
+    });
+    let packets: Vec<Tri4> = runs
+        .par_iter()
+        .with_min_len(1 << 10)
+        .map(|&(at, n)| {
             let mut four = [([Vec3::ZERO; 3], 0u32); 4];
-            for (slot, &i) in four.iter_mut().zip(chunk) {
+            let order = bin
+                .order
+                .get(at as usize..(at + n) as usize)
+                .unwrap_or_default();
+            for (slot, &i) in four.iter_mut().zip(order) {
                 *slot = tris[i as usize];
             }
-            packets.push(Tri4::new(&four[..chunk.len()]));
-        }
-        (start, packets.len() - start)
-    });
+            Tri4::new(&four[..order.len()])
+        })
+        .collect();
     MeshAccel {
         bvh,
         packets,

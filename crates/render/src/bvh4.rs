@@ -5,6 +5,8 @@
 
 use glam::Vec3;
 
+use rayon::prelude::*;
+
 use crate::bvh::{Aabb, Bvh, Node, Stack};
 use crate::simd::F4;
 
@@ -47,6 +49,9 @@ pub(crate) const NONE: u32 = u32::MAX;
 pub(crate) const ROOT: u32 = 0;
 /// Items per leaf the encoding allows.
 pub(crate) const MAX_ITEMS: usize = 8;
+/// Binary trees with fewer nodes than this are collapsed on one thread: below it waking a
+/// second one and moving the parts cost about what they save.
+const PARALLEL_COLLAPSE_MIN: usize = 1 << 14;
 
 /// A BVH with `4·Q` children per node: nodes, root at 0.
 #[derive(Clone, Debug, Default)]
@@ -82,74 +87,167 @@ impl<const Q: usize> WideBvh<Q> {
         out
     }
 
+    /// [`WideBvh::from_binary`] for a mesh's tree, whose leaves become runs of items that a
+    /// leaf pushes onto a list (`make_leaf(first_prim, prims, items)`); returns the tree and
+    /// the list. Large trees are collapsed on all cores: the root's children are collapsed
+    /// as separate trees in parallel, then placed one after another as the serial collapse
+    /// would have placed them, their references moved, so that the result is the same tree
+    /// node for node (`parallel_collapse_is_the_serial_one`).
+    pub fn from_binary_runs<R: Send>(
+        bin: &Bvh,
+        make_leaf: impl Fn(usize, usize, &mut Vec<R>) + Sync,
+    ) -> (Self, Vec<R>) {
+        let mut items = Vec::new();
+        let mut out = WideBvh {
+            nodes: Vec::new(),
+            bounds: bin.bounds(),
+        };
+        if bin.nodes.is_empty() {
+            return (out, items);
+        }
+        let mut leaf = |first: usize, count: usize| {
+            let start = items.len();
+            make_leaf(first, count, &mut items);
+            (start, items.len() - start)
+        };
+        if bin.live < PARALLEL_COLLAPSE_MIN {
+            out.nodes.reserve(bin.live / 3 + 1);
+            out.collapse(bin, &mut leaf, 0);
+            return (out, items);
+        }
+        let (kids, len) = Self::open(bin, 0);
+        // Each inner child's subtree as its own tree and item list; leaf children's items.
+        let parts: Vec<(Vec<WideNode<Q>>, Vec<R>)> = kids[..len]
+            .par_iter()
+            .map(|&k| {
+                let mut sub = WideBvh {
+                    nodes: Vec::new(),
+                    bounds: Aabb::default(),
+                };
+                let mut items = Vec::new();
+                let n = &bin.nodes[k];
+                if n.count > 0 {
+                    make_leaf(n.index as usize, n.count as usize, &mut items);
+                } else {
+                    let mut leaf = |first: usize, count: usize| {
+                        let start = items.len();
+                        make_leaf(first, count, &mut items);
+                        (start, items.len() - start)
+                    };
+                    sub.collapse(bin, &mut leaf, k);
+                }
+                (sub.nodes, items)
+            })
+            .collect();
+        out.nodes
+            .reserve(1 + parts.iter().map(|p| p.0.len()).sum::<usize>());
+        out.nodes.push(WideNode::EMPTY);
+        for (lane, (&k, (nodes, part_items))) in kids[..len].iter().zip(parts).enumerate() {
+            let (node_base, item_base) = (out.nodes.len() as u32, items.len() as u32);
+            let n = &bin.nodes[k];
+            let r = if n.count > 0 {
+                leaf_child(item_base as usize, part_items.len().clamp(1, MAX_ITEMS))
+            } else {
+                node_base
+            };
+            out.set_child(0, lane, n, r);
+            // The serial collapse numbers this child's nodes and items after those of the
+            // children before it: move its references by as much.
+            out.nodes.extend(nodes.into_iter().map(|mut w| {
+                for c in w.child.as_flattened_mut() {
+                    if *c == NONE {
+                    } else if *c & LEAF != 0 {
+                        *c += item_base << 3;
+                    } else {
+                        *c += node_base;
+                    }
+                }
+                w
+            }));
+            items.extend(part_items);
+        }
+        (out, items)
+    }
+
+    /// The children of binary node `at` as a wide node takes them: its two children, then
+    /// repeatedly the largest inner one opened until there are `4·Q`. Returns them and how
+    /// many; a leaf `at` is its own only child.
+    fn open(bin: &Bvh, at: usize) -> ([usize; 8], usize) {
+        // A fixed array rather than a Vec: one allocation per wide node was a visible share
+        // of the collapse (Q ≤ 2, so 4·Q ≤ 8).
+        let mut kids = [0usize; 8];
+        let root = &bin.nodes[at];
+        if root.count > 0 {
+            kids[0] = at;
+            return (kids, 1);
+        }
+        let mut len = 2;
+        // Each child's surface area, computed once (the pick below compares them at every
+        // opening), and whether it is an inner node that can be opened.
+        let mut areas = [0.0f32; 8];
+        let mut inner = [false; 8];
+        let c = root.index as usize;
+        kids[..2].copy_from_slice(&[c, c + 1]);
+        let look = |k: usize| {
+            let n = &bin.nodes[k];
+            if n.count == 0 {
+                (area(n), true)
+            } else {
+                (0.0, false)
+            }
+        };
+        (areas[0], inner[0]) = look(c);
+        (areas[1], inner[1]) = look(c + 1);
+        while len < (4 * Q).min(8) {
+            // Open the inner child with the largest surface area (the last of equal ones,
+            // as `Iterator::max_by` picks).
+            let mut pick = None;
+            for i in 0..len {
+                if inner[i] && pick.is_none_or(|p: usize| areas[i].total_cmp(&areas[p]).is_ge()) {
+                    pick = Some(i);
+                }
+            }
+            let Some(i) = pick else { break };
+            let c = bin.nodes[kids[i]].index as usize;
+            kids[i] = c;
+            kids[len] = c + 1;
+            (areas[i], inner[i]) = look(c);
+            (areas[len], inner[len]) = look(c + 1);
+            len += 1;
+        }
+        (kids, len)
+    }
+
+    /// Writes child `lane` of wide node `slot`: binary node `n`'s box and reference `r`.
+    fn set_child(&mut self, slot: usize, lane: usize, n: &Node, r: u32) {
+        let node = &mut self.nodes[slot];
+        let (q, l) = (lane / 4, lane % 4);
+        for axis in 0..3 {
+            node.b[2 * axis][q][l] = n.lo[axis];
+            node.b[2 * axis + 1][q][l] = n.hi[axis];
+        }
+        node.child[q][l] = r;
+    }
+
     fn collapse(
         &mut self,
         bin: &Bvh,
         make_leaf: &mut impl FnMut(usize, usize) -> (usize, usize),
         at: usize,
     ) -> u32 {
-        // A fixed array rather than a Vec: one allocation per wide node was a visible share
-        // of the collapse (Q ≤ 2, so 4·Q ≤ 8).
-        let mut kids = [0usize; 8];
-        let root = &bin.nodes[at];
-        let mut len = if root.count > 0 { 1 } else { 2 };
-        if root.count > 0 {
-            kids[0] = at;
-        } else {
-            // Each child's surface area, computed once (the pick below compares them at
-            // every opening), and whether it is an inner node that can be opened.
-            let mut areas = [0.0f32; 8];
-            let mut inner = [false; 8];
-            let c = root.index as usize;
-            kids[..2].copy_from_slice(&[c, c + 1]);
-            let look = |k: usize| {
-                let n = &bin.nodes[k];
-                if n.count == 0 {
-                    (area(n), true)
-                } else {
-                    (0.0, false)
-                }
-            };
-            (areas[0], inner[0]) = look(c);
-            (areas[1], inner[1]) = look(c + 1);
-            while len < (4 * Q).min(8) {
-                // Open the inner child with the largest surface area (the last of equal
-                // ones, as `Iterator::max_by` picks).
-                let mut pick = None;
-                for i in 0..len {
-                    if inner[i] && pick.is_none_or(|p: usize| areas[i].total_cmp(&areas[p]).is_ge())
-                    {
-                        pick = Some(i);
-                    }
-                }
-                let Some(i) = pick else { break };
-                let c = bin.nodes[kids[i]].index as usize;
-                kids[i] = c;
-                kids[len] = c + 1;
-                (areas[i], inner[i]) = look(c);
-                (areas[len], inner[len]) = look(c + 1);
-                len += 1;
-            }
-        }
-        let kids = &kids[..len];
+        let (kids, len) = Self::open(bin, at);
         let slot = self.nodes.len();
         self.nodes.push(WideNode::EMPTY);
-        for (lane, &k) in kids.iter().enumerate() {
+        for (lane, &k) in kids[..len].iter().enumerate() {
             let n = bin.nodes[k];
             let r = if n.count > 0 {
                 let (first, items) = make_leaf(n.index as usize, n.count as usize);
                 debug_assert!((1..=MAX_ITEMS).contains(&items));
-                LEAF | ((first as u32) << 3) | (items.clamp(1, MAX_ITEMS) as u32 - 1)
+                leaf_child(first, items.clamp(1, MAX_ITEMS))
             } else {
                 self.collapse(bin, make_leaf, k)
             };
-            let node = &mut self.nodes[slot];
-            let (q, l) = (lane / 4, lane % 4);
-            for axis in 0..3 {
-                node.b[2 * axis][q][l] = n.lo[axis];
-                node.b[2 * axis + 1][q][l] = n.hi[axis];
-            }
-            node.child[q][l] = r;
+            self.set_child(slot, lane, &n, r);
         }
         slot as u32
     }
@@ -802,5 +900,51 @@ mod tests {
             b4.nodes.len(),
             bin.nodes.len()
         );
+    }
+
+    #[test]
+    fn parallel_collapse_is_the_serial_one() {
+        // Scattered boxes of varied sizes, enough for the parallel path, and a small set
+        // that takes the serial one; leaves become runs of up to three items, as meshes'
+        // become runs of four triangles.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for n in [300usize, 60_000] {
+            let boxes: Vec<Aabb> = (0..n)
+                .map(|_| {
+                    let p = Vec3::new(next(), next(), next()) * 100.0;
+                    Aabb::new(p, p + Vec3::new(next(), next(), next()) * 3.0)
+                })
+                .collect();
+            let bin = Bvh::build(&boxes, BuildParams::TRIANGLES);
+            assert_eq!(bin.live >= PARALLEL_COLLAPSE_MIN, n > 1000, "{}", bin.live);
+            let runs_of = |first: usize, count: usize, out: &mut Vec<(usize, usize)>| {
+                for at in (first..first + count).step_by(3) {
+                    out.push((at, (first + count - at).min(3)));
+                }
+            };
+            let mut serial_runs = Vec::new();
+            let serial = Bvh8::from_binary(&bin, |first, count| {
+                let start = serial_runs.len();
+                runs_of(first, count, &mut serial_runs);
+                (start, serial_runs.len() - start)
+            });
+            let (parallel, runs) = Bvh8::from_binary_runs(&bin, runs_of);
+            assert_eq!(runs, serial_runs);
+            assert_eq!(parallel.nodes.len(), serial.nodes.len());
+            for (a, b) in parallel.nodes.iter().zip(&serial.nodes) {
+                assert_eq!(a.child, b.child);
+                assert_eq!(
+                    a.b.map(|r| r.map(|q| q.map(f32::to_bits))),
+                    b.b.map(|r| r.map(|q| q.map(f32::to_bits)))
+                );
+            }
+            assert_eq!(parallel.bounds, serial.bounds);
+        }
     }
 }
