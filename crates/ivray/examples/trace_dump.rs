@@ -685,6 +685,12 @@ fn run() -> Res<()> {
     if let (Some(a0), Some(a1)) = (anon0, anon1) {
         // Anonymous memory only: file-backed pages (the binary's own code) come and go.
         println!("build_kept_rss_bytes {}", a1 as i64 - a0 as i64);
+        // And after handing freed heap back: what the allocator kept of the builder's
+        // scratch (its worker threads' arenas included) is not in the structure.
+        reset_peak();
+        if let Some(a2) = status_kib("RssAnon:") {
+            println!("build_kept_trimmed_rss_bytes {}", a2 as i64 - a0 as i64);
+        }
     }
     let mut builds = Vec::new();
     let mut build_cpus = Vec::new();
