@@ -494,7 +494,7 @@ fn build_mesh(mesh: &Mesh) -> MeshAccel {
         .triangles
         .par_iter()
         .enumerate()
-        .with_min_len(1 << 14)
+        .with_min_len(1 << 12)
         .map(|(i, idx)| {
             let usable = |[a, b, c]: [Vec3; 3]| {
                 if !(a.is_finite() && b.is_finite() && c.is_finite()) {

@@ -238,13 +238,14 @@ pub(crate) const STACK: usize = SAH_DEPTH as usize + 40;
 const PARALLEL_MIN: usize = 4096;
 /// Nodes with more primitives than this are binned (and their primitive references made and
 /// bounded) in parallel chunks of `CHUNK`: near the root there are fewer subtrees than
-/// cores, and the root alone is a whole pass over the primitives (for meshes of a few ten
-/// thousand triangles too, such as the samples' teapot).
-const PARALLEL_BIN_MIN: usize = 1 << 14;
+/// cores, and the root alone is a whole pass over the primitives. Down to a few thousand:
+/// with 16 384 (and chunks of 8192) the samples' meshes of 11–20 thousand triangles built
+/// their top levels on one thread, a quarter to a half of their two-core builds.
+const PARALLEL_BIN_MIN: usize = 1 << 12;
 /// Nodes with at least this many references are binned into two sets of bins.
 const TWO_SETS_MIN: usize = 128;
-/// Chunk of a parallel pass over primitive references (256 KiB of references).
-const CHUNK: usize = 1 << 13;
+/// Chunk of a parallel pass over primitive references (64 KiB of references).
+const CHUNK: usize = 1 << 11;
 
 /// Box with SIMD-friendly corners, for the builder's inner loops.
 #[derive(Clone, Copy, Debug)]
