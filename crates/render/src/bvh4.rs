@@ -914,13 +914,19 @@ mod tests {
             seed ^= seed << 17;
             (seed >> 40) as f32 / (1u64 << 24) as f32
         };
-        for n in [300usize, 60_000] {
-            let boxes: Vec<Aabb> = (0..n)
+        // The last set adds two boxes far from the rest, which the root's wide node takes
+        // as a leaf of its own: a leaf among the parts the parallel collapse places.
+        for (n, outliers) in [(300usize, 0usize), (60_000, 0), (60_000, 2)] {
+            let mut boxes: Vec<Aabb> = (0..n)
                 .map(|_| {
                     let p = Vec3::new(next(), next(), next()) * 100.0;
                     Aabb::new(p, p + Vec3::new(next(), next(), next()) * 3.0)
                 })
                 .collect();
+            for k in 0..outliers {
+                let p = Vec3::splat(1e5 + k as f32);
+                boxes.push(Aabb::new(p, p + Vec3::ONE));
+            }
             let bin = Bvh::build(&boxes, BuildParams::TRIANGLES);
             assert_eq!(bin.live >= PARALLEL_COLLAPSE_MIN, n > 1000, "{}", bin.live);
             let runs_of = |first: usize, count: usize, out: &mut Vec<(usize, usize)>| {
@@ -945,6 +951,13 @@ mod tests {
                 );
             }
             assert_eq!(parallel.bounds, serial.bounds);
+            let root_leaves = parallel.nodes[0].child.as_flattened().iter();
+            let root_leaves = root_leaves.filter(|&&c| c != NONE && c & LEAF != 0).count();
+            assert_eq!(
+                root_leaves > 0,
+                outliers > 0,
+                "{root_leaves} leaves at the root"
+            );
         }
     }
 }
