@@ -155,11 +155,10 @@ impl<const Q: usize> WideBvh<Q> {
             // children before it: move its references by as much.
             out.nodes.extend(nodes.into_iter().map(|mut w| {
                 for c in w.child.as_flattened_mut() {
-                    if *c == NONE {
-                    } else if *c & LEAF != 0 {
-                        *c += item_base << 3;
-                    } else {
-                        *c += node_base;
+                    match *c {
+                        NONE => {}
+                        leaf if leaf & LEAF != 0 => *c += item_base << 3,
+                        _ => *c += node_base,
                     }
                 }
                 w
