@@ -894,6 +894,8 @@ mod tests {
             "a primitive is missing or repeated"
         );
         assert_eq!(live, bvh.live);
+        // Compact: every slot is a node of the tree.
+        assert_eq!(live, bvh.nodes.len());
         assert_eq!(depth, bvh.depth);
         assert!(bvh.depth < STACK as u32);
         cost
