@@ -187,8 +187,6 @@ pub(crate) struct Bvh {
     pub order: Vec<u32>,
     /// Nodes on the longest root-to-leaf path (1 for a lone leaf).
     pub depth: u32,
-    /// Nodes reachable from the root: all of them.
-    pub live: usize,
 }
 
 /// A traversal stack of `(node, entry distance)` pairs that is not cleared when created
@@ -412,7 +410,6 @@ impl Bvh {
         let (nodes, depth) = grow(&params, &mut refs, root, 1);
         let order = refs.iter().map(|r| r.id).collect();
         Bvh {
-            live: nodes.len(),
             nodes,
             order,
             depth,
@@ -849,7 +846,7 @@ mod tests {
 
     /// Walks the tree from the root and checks it: every primitive in exactly one leaf,
     /// every child box inside its parent's, leaf boxes around their primitives, leaves no
-    /// larger than allowed, `depth` and `live` as counted. Returns the SAH cost (node visits
+    /// larger than allowed, `depth` as counted, every node reachable. Returns the SAH cost (node visits
     /// plus leaf blocks, weighted by area relative to the root).
     fn check(bvh: &Bvh, boxes: &[Aabb], params: BuildParams) -> f32 {
         let inside = |inner: &Aabb, outer: &Node| {
@@ -893,7 +890,6 @@ mod tests {
             seen.iter().all(|&s| s == 1),
             "a primitive is missing or repeated"
         );
-        assert_eq!(live, bvh.live);
         // Compact: every slot is a node of the tree.
         assert_eq!(live, bvh.nodes.len());
         assert_eq!(depth, bvh.depth);
@@ -912,7 +908,7 @@ mod tests {
         let bvh = Bvh::build(&boxes, BuildParams::TRIANGLES);
         check(&bvh, &boxes, BuildParams::TRIANGLES);
         let one = Bvh::build(&boxes[..1], BuildParams::TRIANGLES);
-        assert_eq!((one.depth, one.live, one.nodes[0].count), (1, 1, 1));
+        assert_eq!((one.depth, one.nodes.len(), one.nodes[0].count), (1, 1, 1));
         assert!(Bvh::build(&[], BuildParams::TRIANGLES).nodes.is_empty());
     }
 
@@ -952,7 +948,6 @@ mod tests {
         let root = Bounds::of(&refs);
         let (nodes, depth) = grow(&params, &mut refs, root, SAH_DEPTH + 1);
         let median = Bvh {
-            live: nodes.len(),
             nodes,
             order: refs.iter().map(|r| r.id).collect(),
             depth: depth - SAH_DEPTH,

@@ -82,7 +82,7 @@ impl<const Q: usize> WideBvh<Q> {
         if bin.nodes.is_empty() {
             return out;
         }
-        out.nodes.reserve(bin.live / 3 + 1);
+        out.nodes.reserve(bin.nodes.len() / 3 + 1);
         out.collapse(bin, &mut make_leaf, 0);
         out
     }
@@ -105,13 +105,9 @@ impl<const Q: usize> WideBvh<Q> {
         if bin.nodes.is_empty() {
             return (out, items);
         }
-        let mut leaf = |first: usize, count: usize| {
-            let start = items.len();
-            make_leaf(first, count, &mut items);
-            (start, items.len() - start)
-        };
-        if bin.live < PARALLEL_COLLAPSE_MIN {
-            out.nodes.reserve(bin.live / 3 + 1);
+        if bin.nodes.len() < PARALLEL_COLLAPSE_MIN {
+            let mut leaf = |first, count| Self::push_leaf(&make_leaf, &mut items, first, count);
+            out.nodes.reserve(bin.nodes.len() / 3 + 1);
             out.collapse(bin, &mut leaf, 0);
             return (out, items);
         }
@@ -129,11 +125,8 @@ impl<const Q: usize> WideBvh<Q> {
                 if n.count > 0 {
                     make_leaf(n.index as usize, n.count as usize, &mut items);
                 } else {
-                    let mut leaf = |first: usize, count: usize| {
-                        let start = items.len();
-                        make_leaf(first, count, &mut items);
-                        (start, items.len() - start)
-                    };
+                    let mut leaf =
+                        |first, count| Self::push_leaf(&make_leaf, &mut items, first, count);
                     sub.collapse(bin, &mut leaf, k);
                 }
                 (sub.nodes, items)
@@ -166,6 +159,19 @@ impl<const Q: usize> WideBvh<Q> {
             items.extend(part_items);
         }
         (out, items)
+    }
+
+    /// Pushes a leaf's items through `make_leaf` and says where they are, as the collapse's
+    /// `make_leaf` does: `(first_item, items)`.
+    fn push_leaf<R>(
+        make_leaf: &impl Fn(usize, usize, &mut Vec<R>),
+        items: &mut Vec<R>,
+        first: usize,
+        count: usize,
+    ) -> (usize, usize) {
+        let start = items.len();
+        make_leaf(first, count, items);
+        (start, items.len() - start)
     }
 
     /// The children of binary node `at` as a wide node takes them: its two children, then
@@ -927,7 +933,12 @@ mod tests {
                 boxes.push(Aabb::new(p, p + Vec3::ONE));
             }
             let bin = Bvh::build(&boxes, BuildParams::TRIANGLES);
-            assert_eq!(bin.live >= PARALLEL_COLLAPSE_MIN, n > 1000, "{}", bin.live);
+            assert_eq!(
+                bin.nodes.len() >= PARALLEL_COLLAPSE_MIN,
+                n > 1000,
+                "{}",
+                bin.nodes.len()
+            );
             let runs_of = |first: usize, count: usize, out: &mut Vec<(usize, usize)>| {
                 for at in (first..first + count).step_by(3) {
                     out.push((at, (first + count - at).min(3)));
