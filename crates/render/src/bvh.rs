@@ -109,9 +109,10 @@ impl Aabb {
     }
 }
 
-/// One BVH node, 32 bytes. Inner nodes (`count == 0`) have two children stored next to each
-/// other at `index` and `index + 1`, so one cache line holds both boxes tested at a visit.
-/// Leaves hold `count` primitives starting at `index` in the primitive order of the BVH.
+/// One BVH node, 32 bytes. Inner nodes have two children stored next to each other at
+/// `index` and `index + 1`, so one cache line holds both boxes tested at a visit; their
+/// `count` is 0, or [`MERGE`] with the subtree's primitive count. Leaves hold `count`
+/// primitives starting at `index` in the primitive order of the BVH.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(32))]
 pub(crate) struct Node {
@@ -121,7 +122,25 @@ pub(crate) struct Node {
     pub count: u32,
 }
 
+/// `count` flag of a mergeable inner node: the SAH would rather have made its subtree one
+/// leaf, and split it only so that a wide node with a free slot can take both halves (see
+/// `subtree`). The low bits hold the subtree's primitive count, at most `max_leaf`.
+pub(crate) const MERGE: u32 = 1 << 31;
+
 impl Node {
+    /// Whether this is a leaf (else an inner node, mergeable or not).
+    #[inline]
+    pub fn is_leaf(&self) -> bool {
+        self.count != 0 && self.count & MERGE == 0
+    }
+
+    /// Whether this is a mergeable inner node: its subtree may be taken as one leaf of
+    /// `count & !MERGE` primitives, which lie one after another from its leftmost leaf's.
+    #[inline]
+    pub fn is_mergeable(&self) -> bool {
+        self.count & MERGE != 0
+    }
+
     /// A placeholder, overwritten before the build returns.
     const ZERO: Node = Node {
         lo: [0.0; 3],
@@ -474,10 +493,13 @@ fn subtree(
     } else {
         sah_split(p, refs, &bounds, bins)
     };
-    let (split, lb, rb) = match sah {
+    let (split, lb, rb, mergeable) = match sah {
         Some(s) => s,
         None if n <= p.max_leaf => return (leaf, depth),
-        None => median_split(refs, ext),
+        None => {
+            let (split, lb, rb) = median_split(refs, ext);
+            (split, lb, rb, false)
+        }
     };
     let pair = out.len();
     out.extend([Node::ZERO; 2]);
@@ -502,7 +524,7 @@ fn subtree(
         );
         let base = out.len() as u32;
         let moved = |mut n: Node| {
-            if n.count == 0 {
+            if !n.is_leaf() {
                 n.index += base;
             }
             n
@@ -516,7 +538,11 @@ fn subtree(
     if let Some([a, b]) = out.get_mut(pair..pair + 2) {
         (*a, *b) = (ln, rn);
     }
-    (Node::from_box(&bounds.b.aabb(), pair as u32, 0), dl.max(dr))
+    let count = if mergeable { MERGE | n as u32 } else { 0 };
+    (
+        Node::from_box(&bounds.b.aabb(), pair as u32, count),
+        dl.max(dr),
+    )
 }
 
 /// Splits at the middle of the list, ordered by centroid along the widest axis.
@@ -689,14 +715,21 @@ impl BinMap {
 /// Binned SAH over all three axes: centroids fall into up to `BINS` equal bins per axis
 /// (about one a primitive for small nodes, where the sweep would otherwise cost more than the
 /// binning), every plane between bins is costed, and the cheapest is compared with a leaf.
-/// Returns the split position after partitioning `refs`, with both sides' bounds, or `None`
-/// when a leaf is cheaper or no plane separates the primitives.
+/// Returns the split position after partitioning `refs`, with both sides' bounds, and
+/// whether a leaf would have been cheaper; `None` when no plane separates the primitives, or
+/// when a leaf is cheaper and holds no more than one block (splitting it saves no test).
+///
+/// A cheaper leaf of more than one block is still split, and its node marked mergeable
+/// ([`MERGE`]): the costs compare a leaf with a binary node, but in the wide tree both halves
+/// may land in slots of the parent's node that would otherwise stay empty, and then the split
+/// costs no node visit and saves block tests. The collapse takes such a node whole, as the
+/// leaf the SAH chose, where no slot is free (`WideBvh::open`).
 fn sah_split(
     p: &BuildParams,
     refs: &mut [PrimRef],
     bounds: &Bounds,
     bins: &mut Bins,
-) -> Option<(usize, Bounds, Bounds)> {
+) -> Option<(usize, Bounds, Bounds, bool)> {
     let n = refs.len();
     let cb = &bounds.c;
     let ext = cb.max - cb.min;
@@ -785,7 +818,8 @@ fn sah_split(
     let leaf_cost = p.intersect_cost * p.blocks(n);
     let split_cost = p.traversal_cost + p.intersect_cost * best.0 / area;
     let leaf_ok = n <= p.max_leaf;
-    if !best.0.is_finite() || (leaf_ok && (split_cost.is_nan() || split_cost >= leaf_cost)) {
+    let leaf_cheaper = leaf_ok && (split_cost.is_nan() || split_cost >= leaf_cost);
+    if !best.0.is_finite() || (leaf_cheaper && n <= p.block) {
         return None;
     }
     let (_, axis, k) = best;
@@ -793,7 +827,7 @@ fn sah_split(
     // would give.
     let shift = 8 * axis as u32;
     let (split, l, r) = partition(refs, |r| ((r.bins >> shift) & 0xff) < k as u32);
-    (split > 0 && split < n).then_some((split, l, r))
+    (split > 0 && split < n).then_some((split, l, r, leaf_cheaper))
 }
 
 /// Partitions in place, left side first (Hoare's scheme: each reference is read once and at
@@ -857,13 +891,28 @@ mod tests {
         let mut seen = vec![0u32; boxes.len()];
         let root_area = node_box(&bvh.nodes[0]).surface_area();
         let (mut live, mut depth, mut cost) = (0usize, 0u32, 0.0f32);
+        let mut merged = Vec::new();
         let mut todo = vec![(0usize, 1u32)];
         while let Some((at, d)) = todo.pop() {
             let n = bvh.nodes[at];
             live += 1;
             depth = depth.max(d);
             let rel = node_box(&n).surface_area() / root_area;
-            if n.count > 0 {
+            if n.is_mergeable() {
+                // A leaf the SAH chose: no more primitives than a leaf may hold, and all
+                // of the subtree's, one after another from its leftmost leaf's.
+                let mut first = at;
+                while !bvh.nodes[first].is_leaf() {
+                    first = bvh.nodes[first].index as usize;
+                }
+                let (lo, count) = (bvh.nodes[first].index, n.count & !MERGE);
+                assert!(
+                    count as usize <= params.max_leaf,
+                    "mergeable {at} of {count}"
+                );
+                merged.push((at, lo, count));
+            }
+            if n.is_leaf() {
                 assert!(n.count as usize <= params.max_leaf.max(1) || d > SAH_DEPTH);
                 cost += rel * params.blocks(n.count as usize);
                 for i in n.index..n.index + n.count {
@@ -890,6 +939,23 @@ mod tests {
             seen.iter().all(|&s| s == 1),
             "a primitive is missing or repeated"
         );
+        // A mergeable node's leaves hold exactly the range its leaf would.
+        for (at, lo, count) in merged {
+            let (mut total, mut todo) = (0, vec![at]);
+            while let Some(k) = todo.pop() {
+                let n = bvh.nodes[k];
+                if n.is_leaf() {
+                    assert!(
+                        n.index >= lo && n.index + n.count <= lo + count,
+                        "{k} of {at}"
+                    );
+                    total += n.count;
+                } else {
+                    todo.extend([n.index as usize, n.index as usize + 1]);
+                }
+            }
+            assert_eq!(total, count, "mergeable {at}");
+        }
         // Compact: every slot is a node of the tree.
         assert_eq!(live, bvh.nodes.len());
         assert_eq!(depth, bvh.depth);

@@ -121,9 +121,8 @@ impl<const Q: usize> WideBvh<Q> {
                     bounds: Aabb::default(),
                 };
                 let mut items = Vec::new();
-                let n = &bin.nodes[k];
-                if n.count > 0 {
-                    make_leaf(n.index as usize, n.count as usize, &mut items);
+                if let Some((first, count)) = Self::leaf_range(bin, k) {
+                    make_leaf(first, count, &mut items);
                 } else {
                     let mut leaf =
                         |first, count| Self::push_leaf(&make_leaf, &mut items, first, count);
@@ -138,7 +137,7 @@ impl<const Q: usize> WideBvh<Q> {
         for (lane, (&k, (nodes, part_items))) in kids[..len].iter().zip(parts).enumerate() {
             let (node_base, item_base) = (out.nodes.len() as u32, items.len() as u32);
             let n = &bin.nodes[k];
-            let r = if n.count > 0 {
+            let r = if Self::leaf_range(bin, k).is_some() {
                 leaf_child(item_base as usize, part_items.len().clamp(1, MAX_ITEMS))
             } else {
                 node_base
@@ -175,40 +174,52 @@ impl<const Q: usize> WideBvh<Q> {
     }
 
     /// The children of binary node `at` as a wide node takes them: its two children, then
-    /// repeatedly the largest inner one opened until there are `4·Q`. Returns them and how
-    /// many; a leaf `at` is its own only child.
+    /// repeatedly the largest inner one opened until there are `4·Q`, mergeable ones (the
+    /// SAH's leaves split in two, see `bvh::MERGE`) only once no other is left: they fill the
+    /// slots the others leave, and a free slot makes their split cost no node visit. Returns
+    /// them and how many; a leaf `at` is its own only child.
+    ///
+    /// Opening the largest child first, mergeable or not, was tried: on the 1M-triangle mesh
+    /// it saved 3 % more triangle packet tests, but visited 0.4 % more nodes and took 1 % more
+    /// memory, for the same instructions.
     fn open(bin: &Bvh, at: usize) -> ([usize; 8], usize) {
         // A fixed array rather than a Vec: one allocation per wide node was a visible share
         // of the collapse (Q ≤ 2, so 4·Q ≤ 8).
         let mut kids = [0usize; 8];
         let root = &bin.nodes[at];
-        if root.count > 0 {
+        if root.is_leaf() {
             kids[0] = at;
             return (kids, 1);
         }
         let mut len = 2;
         // Each child's surface area, computed once (the pick below compares them at every
-        // opening), and whether it is an inner node that can be opened.
+        // opening), and whether it can be opened: 2 an inner node, 1 a mergeable one, 0 not.
         let mut areas = [0.0f32; 8];
-        let mut inner = [false; 8];
+        let mut inner = [0u8; 8];
         let c = root.index as usize;
         kids[..2].copy_from_slice(&[c, c + 1]);
         let look = |k: usize| {
             let n = &bin.nodes[k];
-            if n.count == 0 {
-                (area(n), true)
-            } else {
-                (0.0, false)
+            match (n.is_leaf(), n.is_mergeable()) {
+                (true, _) => (0.0, 0),
+                (false, true) => (area(n), 1),
+                (false, false) => (area(n), 2),
             }
         };
         (areas[0], inner[0]) = look(c);
         (areas[1], inner[1]) = look(c + 1);
         while len < (4 * Q).min(8) {
             // Open the inner child with the largest surface area (the last of equal ones,
-            // as `Iterator::max_by` picks).
+            // as `Iterator::max_by` picks), a mergeable one when no other is left.
             let mut pick = None;
             for i in 0..len {
-                if inner[i] && pick.is_none_or(|p: usize| areas[i].total_cmp(&areas[p]).is_ge()) {
+                let ahead = |p: usize| {
+                    inner[i]
+                        .cmp(&inner[p])
+                        .then(areas[i].total_cmp(&areas[p]))
+                        .is_ge()
+                };
+                if inner[i] > 0 && pick.is_none_or(ahead) {
                     pick = Some(i);
                 }
             }
@@ -221,6 +232,25 @@ impl<const Q: usize> WideBvh<Q> {
             len += 1;
         }
         (kids, len)
+    }
+
+    /// The primitives binary node `k` becomes a leaf of when the collapse does not open it:
+    /// a leaf's own, or a mergeable node's subtree (one after another from its leftmost
+    /// leaf's first); `None` for an inner node, which becomes a wide node.
+    fn leaf_range(bin: &Bvh, k: usize) -> Option<(usize, usize)> {
+        let n = &bin.nodes[k];
+        if n.is_leaf() {
+            return Some((n.index as usize, n.count as usize));
+        }
+        if !n.is_mergeable() {
+            return None;
+        }
+        let mut at = k;
+        while let Some(m) = bin.nodes.get(at).filter(|m| !m.is_leaf()) {
+            at = m.index as usize;
+        }
+        let first = bin.nodes.get(at).map_or(0, |m| m.index as usize);
+        Some((first, (n.count & !crate::bvh::MERGE) as usize))
     }
 
     /// Writes child `lane` of wide node `slot`: binary node `n`'s box and reference `r`.
@@ -245,8 +275,8 @@ impl<const Q: usize> WideBvh<Q> {
         self.nodes.push(WideNode::EMPTY);
         for (lane, &k) in kids[..len].iter().enumerate() {
             let n = bin.nodes[k];
-            let r = if n.count > 0 {
-                let (first, items) = make_leaf(n.index as usize, n.count as usize);
+            let r = if let Some((first, count)) = Self::leaf_range(bin, k) {
+                let (first, items) = make_leaf(first, count);
                 debug_assert!((1..=MAX_ITEMS).contains(&items));
                 leaf_child(first, items.clamp(1, MAX_ITEMS))
             } else {
@@ -905,6 +935,69 @@ mod tests {
             b4.nodes.len(),
             bin.nodes.len()
         );
+    }
+
+    #[test]
+    fn mergeable_nodes_fill_free_slots_and_stay_leaves_elsewhere() {
+        // Six nearly coincident boxes: one leaf of two packets costs less than a split, so
+        // the binary root is a mergeable node, and the wide root, with slots to spare, takes
+        // both halves as leaves of one packet each.
+        let six: Vec<Aabb> = (0..6)
+            .map(|k| Aabb::new(Vec3::splat(k as f32 * 0.01), Vec3::splat(10.0)))
+            .collect();
+        let bin = Bvh::build(&six, BuildParams::TRIANGLES);
+        assert!(bin.nodes[0].is_mergeable());
+        assert_eq!(Bvh8::leaf_range(&bin, 0), Some((0, 6)));
+        let (kids, len) = Bvh8::open(&bin, 0);
+        assert_eq!(len, 2);
+        let halves: Vec<_> = kids[..2].iter().map(|&k| bin.nodes[k]).collect();
+        assert!(
+            halves.iter().all(|n| n.is_leaf() && n.count <= 4),
+            "{halves:?}"
+        );
+
+        // Clusters of nearly coincident boxes, scattered: the walk over every wide node
+        // finds mergeable nodes both opened (where slots were free) and kept whole (where
+        // none was), a wide node with a free slot never keeps an openable child, and every
+        // leaf holds at most a leaf's primitives.
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let mut boxes = Vec::new();
+        for _ in 0..400 {
+            let c = Vec3::new(next(), next(), next()) * 100.0;
+            for _ in 0..5 + (next() * 4.0) as usize {
+                let p = c + Vec3::new(next(), next(), next()) * 0.01;
+                boxes.push(Aabb::new(p, p + Vec3::ONE));
+            }
+        }
+        let bin = Bvh::build(&boxes, BuildParams::TRIANGLES);
+        let mut kept = 0;
+        let mut is_kid = vec![false; bin.nodes.len()];
+        let mut todo = vec![0usize];
+        while let Some(at) = todo.pop() {
+            let (kids, len) = Bvh8::open(&bin, at);
+            for &k in &kids[..len] {
+                match Bvh8::leaf_range(&bin, k) {
+                    Some((_, count)) => {
+                        assert!((1..=8).contains(&count), "leaf of {count}");
+                        assert!(len == 8 || bin.nodes[k].is_leaf(), "free slot left at {at}");
+                        kept += bin.nodes[k].is_mergeable() as u32;
+                    }
+                    None => todo.push(k),
+                }
+            }
+            for &k in &kids[..len] {
+                is_kid[k] = true;
+            }
+        }
+        let mergeable = bin.nodes.iter().filter(|n| n.is_mergeable());
+        let opened = mergeable.filter(|n| is_kid[n.index as usize]).count();
+        assert!(kept > 0 && opened > 0, "{kept} kept whole, {opened} opened");
     }
 
     #[test]
