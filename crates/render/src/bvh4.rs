@@ -598,29 +598,33 @@ struct BeamAxis {
 
 impl BeamRay {
     /// The bundle of the rays `origin + t·dir` in `rays`, or `None` when no axis constrains
-    /// it (then every box would pass and a bundle gains nothing). The reciprocals are those
-    /// [`BoxRay4::new`] computes (IEEE division is correctly rounded, lane by lane alike).
+    /// it (then every box would pass and a bundle gains nothing). The reciprocals' ends are
+    /// those of the reciprocals [`BoxRay4::new`] computes: IEEE division is correctly rounded,
+    /// so `1/d` is monotone, and on an axis whose directions share one sign (the only axes
+    /// used) the smallest and largest reciprocals are those of the largest and smallest
+    /// direction components; two divisions an axis instead of one a ray.
     pub fn new(rays: &[crate::ray::Ray]) -> Option<BeamRay> {
         use glam::Vec3A;
         let mut o_lo = Vec3A::INFINITY;
         let mut o_hi = Vec3A::NEG_INFINITY;
-        let mut i_lo = Vec3A::INFINITY;
-        let mut i_hi = Vec3A::NEG_INFINITY;
+        let mut d_lo = Vec3A::INFINITY;
+        let mut d_hi = Vec3A::NEG_INFINITY;
         for r in rays {
-            let o = Vec3A::from(r.origin);
-            let inv = Vec3A::ONE / Vec3A::from(r.dir);
+            let (o, d) = (Vec3A::from(r.origin), Vec3A::from(r.dir));
             o_lo = o_lo.min(o);
             o_hi = o_hi.max(o);
-            i_lo = i_lo.min(inv);
-            i_hi = i_hi.max(inv);
+            d_lo = d_lo.min(d);
+            d_hi = d_hi.max(d);
         }
+        let (i_lo, i_hi) = (Vec3A::ONE / d_hi, Vec3A::ONE / d_lo);
         let mut axes = [BeamAxis::default(); 3];
         let mut len = 0;
         for a in 0..3 {
-            // One sign throughout (−0 has an infinite reciprocal, so zero is excluded) and
-            // finite ends; origins finite (a NaN would have made the ends infinite too).
+            // One sign throughout, zero excluded (either zero has an infinite reciprocal),
+            // and finite reciprocals (a tiny component's overflows); origins finite. A NaN
+            // would have left the ends infinite or NaN, which fail these tests.
             let same_sign =
-                (i_lo[a] > 0.0 || i_hi[a] < 0.0) && i_lo[a].is_finite() && i_hi[a].is_finite();
+                (d_lo[a] > 0.0 || d_hi[a] < 0.0) && i_lo[a].is_finite() && i_hi[a].is_finite();
             if !same_sign || !o_lo[a].is_finite() || !o_hi[a].is_finite() {
                 continue;
             }
@@ -887,6 +891,50 @@ mod tests {
             for dx in [0.0, -0.0] {
                 let (o, d) = (Vec3::new(x, 0.0, 5.0), Vec3::new(dx, 0.0, -1.0));
                 assert!(reached(&b, o, d, 0.0, f32::INFINITY), "x {x} dx {dx}");
+            }
+        }
+    }
+
+    #[test]
+    fn beam_reciprocal_ends_are_those_of_the_rays() {
+        // Directions of one sign per axis (and on one axis both signs, or a zero, which
+        // leave it unused): the bundle's reciprocal ends are exactly the smallest and
+        // largest of the rays' own reciprocals, as `BoxRay4::new` computes them.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for case in 0..200 {
+            let signs = Vec3::new(1.0, -1.0, if case % 2 == 0 { 1.0 } else { -1.0 });
+            let rays: Vec<crate::ray::Ray> = (0..16)
+                .map(|k| {
+                    let mut d = (Vec3::new(next(), next(), next()) * 7.0 + 1e-3) * signs;
+                    if case % 5 == 0 && k == 3 {
+                        d.y = if case % 10 == 0 { 0.0 } else { 2.0 };
+                    }
+                    crate::ray::Ray::new(Vec3::new(next(), next(), next()), d)
+                })
+                .collect();
+            let beam = BeamRay::new(&rays).expect("x and z always constrain");
+            let used: Vec<usize> = beam.axes[..beam.len]
+                .iter()
+                .map(|a| a.near_row / 2)
+                .collect();
+            assert_eq!(used.contains(&1), case % 5 != 0, "case {case}");
+            for ax in &beam.axes[..beam.len] {
+                let a = ax.near_row / 2;
+                let inv = rays.iter().map(|r| BoxRay4::new(r.origin, r.dir).inv[a]);
+                let lo = inv.clone().fold(f32::INFINITY, f32::min);
+                let hi = inv.fold(f32::NEG_INFINITY, f32::max);
+                assert_eq!(ax.inv, [lo, hi], "case {case} axis {a}");
+                assert_eq!(
+                    ax.inv_far,
+                    [lo * crate::bvh::FAR_SCALE, hi * crate::bvh::FAR_SCALE]
+                );
+                assert_eq!((ax.near_row % 2 == 1), hi < 0.0);
             }
         }
     }
