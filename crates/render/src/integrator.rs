@@ -167,7 +167,7 @@ impl FrameJob<'_> {
         }
         let spp = self.sampler.spp() as usize;
         let inv_spp = 1.0 / spp as f32;
-        let side = block_side(spp);
+        let side = block_side(spp, self.tracer.is_some());
         let mut offsets = Vec::with_capacity(spp);
         let mut beam = Beam::default();
         let mut pixels = Vec::with_capacity((side * side) as usize);
@@ -324,9 +324,20 @@ pub(crate) fn outside_viewport(
 }
 
 /// The side of the square blocks of pixels whose samples are traced as one bundle: enough
-/// pixels for about 16 rays (one pixel at 16 spp and more, 2×2 from 4, 4×4 below).
-fn block_side(spp: usize) -> u32 {
+/// pixels for about 16 rays (one pixel at 16 spp and more, 2×2 from 4, 4×4 below), and
+/// under the recursive model (`traced`) 2×2 pixels from 16 spp to 63 (64–252 rays).
+///
+/// Why the recursive model differs: its camera rays walk a bundle's candidates eight to a
+/// packet and its shadow rays are bundled per block, so a block of 64 rays pays one gather
+/// where four of 16 paid four: on spheres.iv at 16 spp (200², one thread) the gathers fell
+/// from 116 to 49 M instructions, the packets rose from 179 to 187 M, and the frame took
+/// 0.87× the time (1024², two threads, paired median of five rounds). The viewer's model
+/// walks each camera ray alone through its bundle's candidates, which more rays make longer:
+/// 2×2 blocks cost teapot, chesschairs and kittyHawk 4–6 % more instructions there.
+fn block_side(spp: usize, traced: bool) -> u32 {
     match spp {
+        64.. => 1,
+        16.. if traced => 2,
         16.. => 1,
         4..=15 => 2,
         _ => 4,

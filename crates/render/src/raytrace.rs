@@ -138,6 +138,10 @@ pub struct PixelTrace {
     pub counts: RayCounts,
 }
 
+/// Shadow rays a bundle holds at most in a scene with transparent surfaces (see
+/// [`Tracer::shadows`]).
+const TRANSPARENT_BUNDLE: usize = 16;
+
 /// One camera-ray hit of a block, waiting for its shadow rays.
 #[derive(Clone, Copy)]
 struct Pending {
@@ -676,6 +680,13 @@ impl<'a> Tracer<'a> {
             let mut end = start + 1;
             while end < order.len() && order[end] >> 32 == key {
                 end += 1;
+            }
+            // Through transparent surfaces each ray walks its bundle's candidates alone,
+            // layer by layer, and more rays gather more of them: such bundles keep to about
+            // one pixel's rays at 16 spp (glass.iv, 200², 16 spp: 2×2-pixel bundles took 32 %
+            // more instructions in its shadow rays than 1-pixel ones).
+            if self.transparent {
+                end = end.min(start + TRANSPARENT_BUNDLE);
             }
             let group = order.get(start..end).unwrap_or_default();
             if self.single_shadows {
