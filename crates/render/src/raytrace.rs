@@ -464,8 +464,43 @@ impl<'a> Tracer<'a> {
     /// reflected and transmitted rays (single-ray queries), the weighted sum, the clamp and
     /// the fog of the segment. Fills in the hit's record and the returned colour when a tree
     /// is recorded (`node` is the ray's entry).
+    ///
+    /// Inlined for the common case, an opaque surface that is no mirror, whose colour is the
+    /// local one (fogged): the call of the whole function, eleven arguments and the spills
+    /// of its recursive body, were 51 of its 87 instructions a camera hit on spheres.iv.
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn surface(
+        &self,
+        ray: &Ray,
+        hit: &Hit,
+        it: &Interaction,
+        local: Vec3,
+        kind: RayKind,
+        depth: u32,
+        weight: Vec3,
+        counts: &mut RayCounts,
+        tree: Tree<'_>,
+        node: Option<usize>,
+        cone: RayCone,
+    ) -> Vec3 {
+        let material = self.ctx.material(it.instance);
+        if saturate1(it.color[3]) == 0.0
+            && saturate(material.reflective) == Vec3::ZERO
+            && tree.is_none()
+        {
+            // Opaque and not a mirror: the local colour is all there is.
+            let secondary = (kind != RayKind::Primary).then(|| hit.t * ray.dir.length());
+            return self.ctx.fog_segment(local, it.p, secondary);
+        }
+        self.surface_rays(
+            ray, hit, it, local, kind, depth, weight, counts, tree, node, cone,
+        )
+    }
+
+    /// [`Tracer::surface`] for a surface that spawns rays or whose tree is recorded.
+    #[allow(clippy::too_many_arguments)]
+    fn surface_rays(
         &self,
         ray: &Ray,
         hit: &Hit,
@@ -483,10 +518,6 @@ impl<'a> Tracer<'a> {
         let tau = saturate1(it.color[3]);
         let kr = saturate(material.reflective);
         let secondary = (kind != RayKind::Primary).then(|| hit.t * ray.dir.length());
-        if tau == 0.0 && kr == Vec3::ZERO && tree.is_none() {
-            // Opaque and not a mirror: the local colour is all there is.
-            return self.ctx.fog_segment(local, it.p, secondary);
-        }
         let eta = if material.ior.is_finite() && material.ior > 0.0 {
             material.ior
         } else {
