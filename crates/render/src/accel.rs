@@ -1655,6 +1655,14 @@ impl Scene {
         self.interaction_with::<true>(ray, hit)
     }
 
+    /// [`Scene::interaction`] inlined into its caller: for the frame's loop over a block's
+    /// camera hits, where the call and the record it returns through memory cost more than
+    /// the analytic shapes' own work.
+    #[inline(always)]
+    pub(crate) fn interaction_inline(&self, ray: &Ray, hit: &Hit) -> Interaction {
+        self.interaction_with::<true>(ray, hit)
+    }
+
     /// [`Scene::interaction`] without the error bound (`p_error` is zero): for shading that
     /// spawns no rays, which should not pay for it.
     // Always inlined: the textured interaction's extra code made the compiler stop inlining

@@ -618,7 +618,7 @@ impl<'a> Tracer<'a> {
                 scratch.pending.push(None);
                 continue;
             };
-            let it = self.scene.interaction(ray, &hit);
+            let it = self.scene.interaction_inline(ray, &hit);
             let first = scratch.lights.len() as u32;
             let set = self
                 .scene
