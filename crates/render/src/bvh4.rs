@@ -895,18 +895,22 @@ mod tests {
         }
     }
 
+    /// Uniform numbers in [0, 1) from a xorshift64 sequence (Marsaglia 2003) started at `seed`.
+    fn uniforms(mut seed: u64) -> impl FnMut() -> f32 {
+        move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        }
+    }
+
     #[test]
     fn beam_reciprocal_ends_are_those_of_the_rays() {
         // Directions of one sign per axis (and on one axis both signs, or a zero, which
         // leave it unused): the bundle's reciprocal ends are exactly the smallest and
         // largest of the rays' own reciprocals, as `BoxRay4::new` computes them.
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut next = uniforms(0x2545_f491_4f6c_dd1du64);
         for case in 0..200 {
             let signs = Vec3::new(1.0, -1.0, if case % 2 == 0 { 1.0 } else { -1.0 });
             let rays: Vec<crate::ray::Ray> = (0..16)
@@ -1008,13 +1012,7 @@ mod tests {
         // finds mergeable nodes both opened (where slots were free) and kept whole (where
         // none was), a wide node with a free slot never keeps an openable child, and every
         // leaf holds at most a leaf's primitives.
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut next = uniforms(0x9e37_79b9_7f4a_7c15u64);
         let mut boxes = Vec::new();
         for _ in 0..400 {
             let c = Vec3::new(next(), next(), next()) * 100.0;
@@ -1053,13 +1051,7 @@ mod tests {
         // Scattered boxes of varied sizes, enough for the parallel path, and a small set
         // that takes the serial one; leaves become runs of up to three items, as meshes'
         // become runs of four triangles.
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut next = uniforms(0x2545_f491_4f6c_dd1du64);
         // The last set adds two boxes far from the rest, which the root's wide node takes
         // as a leaf of its own: a leaf among the parts the parallel collapse places.
         for (n, outliers) in [(300usize, 0usize), (60_000, 0), (60_000, 2)] {
