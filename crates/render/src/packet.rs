@@ -217,6 +217,9 @@ mod avx {
         let filtered = q.filter.iter().any(|f| *f != Filter::ALL);
         // ANY: lanes that found a hit are finished.
         let mut live = lanes;
+        // Each candidate's test reports the lanes whose closest hit it changed: only their
+        // bound and liveness need updating (a pass over every tested lane was a visible
+        // share of the shadow bundles).
         for c in &beam.cands {
             // The lanes whose closest hit is not before the candidate's bound (ordered: as
             // the scalar walk's `c.near > best.t` test, negated).
@@ -229,31 +232,32 @@ mod avx {
                 continue;
             };
             if filtered {
-                for l in each(want) {
-                    if q.filter[l].rejects(p) {
-                        want &= !(1 << l);
-                    }
+                let mut rejected = 0u32;
+                for (l, f) in q.filter.iter().enumerate() {
+                    rejected |= u32::from(f.rejects(p)) << l;
                 }
+                want &= !rejected;
                 if want == 0 {
                     continue;
                 }
             }
-            match (
+            let changed = match (
                 p.kind,
                 beam.mesh_leaves
                     .get(c.leaves.0 as usize..c.leaves.1 as usize),
             ) {
-                (Kind::Mesh(m), Some(leaves)) => {
-                    if let Some(mesh) = s.meshes.get(m as usize) {
-                        mesh_lanes::<ANY>(mesh, p, leaves, &rays, q, want, best);
-                    }
-                }
+                (Kind::Mesh(m), Some(leaves)) => match s.meshes.get(m as usize) {
+                    Some(mesh) => mesh_lanes::<ANY>(mesh, p, leaves, &rays, q, want, best),
+                    None => 0,
+                },
                 _ => match p.fast {
                     Fast::Sphere { centre, radius } => {
-                        sphere_lanes(p, centre, radius, &rays, &world, q, want, best);
+                        sphere_lanes(p, centre, radius, &rays, &world, q, want, best)
                     }
                     _ => {
+                        let mut changed = 0u32;
                         for l in each(want) {
+                            let before = (best[l].t, best[l].instance, best[l].prim);
                             s.intersect_placed::<true>(
                                 p,
                                 &rays[l],
@@ -261,15 +265,18 @@ mod avx {
                                 q.filter[l],
                                 &mut best[l],
                             );
+                            let after = (best[l].t, best[l].instance, best[l].prim);
+                            changed |= u32::from(after != before) << l;
                         }
+                        changed
                     }
                 },
-            }
-            for l in each(want) {
+            };
+            for l in each(changed) {
                 tmax[l] = best[l].t;
-                if ANY && best[l].found {
-                    live &= !(1 << l);
-                }
+            }
+            if ANY {
+                live &= !changed;
             }
             if ANY && live == 0 {
                 return;
@@ -303,7 +310,7 @@ mod avx {
 
     /// A world-space sphere for the lanes `want`: `intersect_fast`'s f32 rejection on eight
     /// lanes (the same operations in the same order), then the double-precision test for the
-    /// lanes it did not reject.
+    /// lanes it did not reject. Returns the lanes whose closest hit it changed.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn sphere_lanes(
@@ -315,7 +322,7 @@ mod avx {
         q: &Query,
         want: u32,
         best: &mut [Best; LANES],
-    ) {
+    ) -> u32 {
         let ox = world.o[0].sub(F8::splat(centre.x));
         let oy = world.o[1].sub(F8::splat(centre.y));
         let oz = world.o[2].sub(F8::splat(centre.z));
@@ -331,6 +338,7 @@ mod avx {
         let sum = ox.abs().add(oy.abs()).add(oz.abs());
         let bound = a.mul(F8::splat(radius * (1.0 + 1e-4)).add(F8::splat(1e-5).mul(sum)));
         let reject = g2.gt(bound.mul(bound)).bits();
+        let mut changed = 0u32;
         for l in each(want & !reject) {
             let ray = &rays[l];
             let o = ray.origin - centre;
@@ -338,9 +346,10 @@ mod avx {
             if let Some((t, prim)) =
                 sphere.intersect(o, ray.dir, q.t_min[l], best[l].t, p.cull_back)
             {
-                best[l].offer(t, p.index, prim, 0.0, 0.0);
+                changed |= u32::from(best[l].offer(t, p.index, prim, 0.0, 0.0)) << l;
             }
         }
+        changed
     }
 
     /// The lanes' rays in one mesh instance's object space, prepared for the watertight test
@@ -401,7 +410,8 @@ mod avx {
 
     /// A mesh instance's gathered leaves for the lanes `want`, nearest first, each leaf's
     /// triangles by eight-lane watertight tests for the lanes whose closest hit so far is not
-    /// before the leaf's bound, exactly the leaves `Scene::walk_beam` tests for each lane.
+    /// before the leaf's bound, exactly the leaves `Scene::walk_beam` tests for each lane;
+    /// returns the lanes whose closest hit they changed.
     ///
     /// Every lane tests the leaves its scalar walk tests, with no box test of its own: with
     /// one a lane could skip a leaf holding a surface tied with its hit (a box's computed
@@ -416,10 +426,11 @@ mod avx {
         q: &Query,
         want: u32,
         best: &mut [Best; LANES],
-    ) {
+    ) -> u32 {
         let mr = MeshRays::new(p, rays, want);
         let t_min = F8::from_array(&q.t_min);
         let mut tmax: [f32; LANES] = std::array::from_fn(|l| best[l].t);
+        let mut changed = 0u32;
         let mut live = want;
         for leaf in leaves {
             let mut lanes = 0u32;
@@ -439,20 +450,13 @@ mod avx {
                     }
                     match mr.uniform {
                         Some(k) => {
-                            tri_lanes::<true>(pk, j, &mr, k, lanes, t_min, q, p, best, &mut tmax)
+                            let (tm, ch) = (&mut tmax, &mut changed);
+                            tri_lanes::<true>(pk, j, &mr, k, lanes, t_min, q, p, best, tm, ch)
                         }
-                        None => tri_lanes::<false>(
-                            pk,
-                            j,
-                            &mr,
-                            [0, 1, 2],
-                            lanes,
-                            t_min,
-                            q,
-                            p,
-                            best,
-                            &mut tmax,
-                        ),
+                        None => {
+                            let (k, tm, ch) = ([0, 1, 2], &mut tmax, &mut changed);
+                            tri_lanes::<false>(pk, j, &mr, k, lanes, t_min, q, p, best, tm, ch)
+                        }
                     }
                 }
                 if ANY {
@@ -463,18 +467,20 @@ mod avx {
                         }
                     }
                     if live == 0 {
-                        return;
+                        return changed;
                     }
                 }
             }
         }
+        changed
     }
 
     /// Triangle `j` of `pk` against the lanes `lanes`: `triangle::intersect4`'s operations
     /// with the rays in the lanes instead of the triangles. With `UNIFORM` every lane's
     /// permutation is `k`; otherwise each lane's vertex components are picked by blends
     /// (selections, exact). Lanes with an edge function exactly 0 are redone by the scalar
-    /// test, which has the double-precision fallback.
+    /// test, which has the double-precision fallback. Lanes whose closest hit it changes are
+    /// added to `changed`.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn tri_lanes<const UNIFORM: bool>(
@@ -488,6 +494,7 @@ mod avx {
         p: &Placed,
         best: &mut [Best; LANES],
         tmax: &mut [f32; LANES],
+        changed: &mut u32,
     ) {
         let comp = |vtx: usize, axis: usize| -> F8 {
             let v = &pk.v[vtx];
@@ -545,6 +552,7 @@ mod avx {
                 for l in each(hit) {
                     if best[l].offer(t[l], p.index, prim, bu[l], bv[l]) {
                         tmax[l] = best[l].t;
+                        *changed |= 1 << l;
                     }
                 }
             }
@@ -556,6 +564,7 @@ mod avx {
             {
                 if best[l].offer(h.t, p.index, prim, h.u, h.v) {
                     tmax[l] = best[l].t;
+                    *changed |= 1 << l;
                 }
             }
         }
