@@ -460,47 +460,34 @@ impl<'a> Tracer<'a> {
         )
     }
 
-    /// The colour a ray returns from its hit, given the hit's shadowed local colour: the
-    /// reflected and transmitted rays (single-ray queries), the weighted sum, the clamp and
-    /// the fog of the segment. Fills in the hit's record and the returned colour when a tree
-    /// is recorded (`node` is the ray's entry).
-    ///
-    /// Inlined for the common case, an opaque surface that is no mirror, whose colour is the
-    /// local one (fogged): the call of the whole function, eleven arguments and the spills
-    /// of its recursive body, were 51 of its 87 instructions a camera hit on spheres.iv.
-    #[allow(clippy::too_many_arguments)]
+    /// The colour of a hit on an opaque surface that is no mirror, whose colour is the
+    /// local one (fogged); `None` for any other ([`Tracer::surface`] then). Inlined where
+    /// the block's camera hits are coloured: the call of `surface`, eleven arguments and the
+    /// spills of its recursive body, were 51 of its 87 instructions a camera hit on
+    /// spheres.iv.
     #[inline(always)]
-    fn surface(
+    fn opaque_colour(
         &self,
         ray: &Ray,
         hit: &Hit,
         it: &Interaction,
         local: Vec3,
         kind: RayKind,
-        depth: u32,
-        weight: Vec3,
-        counts: &mut RayCounts,
-        tree: Tree<'_>,
-        node: Option<usize>,
-        cone: RayCone,
-    ) -> Vec3 {
+    ) -> Option<Vec3> {
         let material = self.ctx.material(it.instance);
-        if saturate1(it.color[3]) == 0.0
-            && saturate(material.reflective) == Vec3::ZERO
-            && tree.is_none()
-        {
-            // Opaque and not a mirror: the local colour is all there is.
-            let secondary = (kind != RayKind::Primary).then(|| hit.t * ray.dir.length());
-            return self.ctx.fog_segment(local, it.p, secondary);
+        if saturate1(it.color[3]) != 0.0 || saturate(material.reflective) != Vec3::ZERO {
+            return None;
         }
-        self.surface_rays(
-            ray, hit, it, local, kind, depth, weight, counts, tree, node, cone,
-        )
+        let secondary = (kind != RayKind::Primary).then(|| hit.t * ray.dir.length());
+        Some(self.ctx.fog_segment(local, it.p, secondary))
     }
 
-    /// [`Tracer::surface`] for a surface that spawns rays or whose tree is recorded.
+    /// The colour a ray returns from its hit, given the hit's shadowed local colour: the
+    /// reflected and transmitted rays (single-ray queries), the weighted sum, the clamp and
+    /// the fog of the segment. Fills in the hit's record and the returned colour when a tree
+    /// is recorded (`node` is the ray's entry).
     #[allow(clippy::too_many_arguments)]
-    fn surface_rays(
+    fn surface(
         &self,
         ray: &Ray,
         hit: &Hit,
@@ -514,6 +501,12 @@ impl<'a> Tracer<'a> {
         node: Option<usize>,
         cone: RayCone,
     ) -> Vec3 {
+        if tree.is_none() {
+            if let Some(c) = self.opaque_colour(ray, hit, it, local, kind) {
+                // Opaque and not a mirror: the local colour is all there is.
+                return c;
+            }
+        }
         let material = self.ctx.material(it.instance);
         let tau = saturate1(it.color[3]);
         let kr = saturate(material.reflective);
@@ -666,19 +659,22 @@ impl<'a> Tracer<'a> {
                 local = self.apply_texture(&mut textured_it, ray, p.hit.t, self.cone, local);
                 it = &textured_it;
             }
-            let color = self.surface(
-                ray,
-                &p.hit,
-                it,
-                local,
-                RayKind::Primary,
-                0,
-                Vec3::ONE,
-                counts,
-                None,
-                None,
-                self.cone,
-            );
+            let opaque = self.opaque_colour(ray, &p.hit, it, local, RayKind::Primary);
+            let color = opaque.unwrap_or_else(|| {
+                self.surface(
+                    ray,
+                    &p.hit,
+                    it,
+                    local,
+                    RayKind::Primary,
+                    0,
+                    Vec3::ONE,
+                    counts,
+                    None,
+                    None,
+                    self.cone,
+                )
+            });
             if let Some(o) = out.get_mut(i) {
                 *o = color;
             }
