@@ -621,8 +621,8 @@ impl BeamRay {
         let mut len = 0;
         for a in 0..3 {
             // One sign throughout, zero excluded (either zero has an infinite reciprocal),
-            // and finite reciprocals (a tiny component's overflows); origins finite. A NaN
-            // would have left the ends infinite or NaN, which fail these tests.
+            // and finite reciprocals (a tiny component's overflows); origins finite. The rays
+            // must be finite (`prepare_beam` checks its rays first): min and max can skip a NaN.
             let same_sign =
                 (d_lo[a] > 0.0 || d_hi[a] < 0.0) && i_lo[a].is_finite() && i_hi[a].is_finite();
             if !same_sign || !o_lo[a].is_finite() || !o_hi[a].is_finite() {

@@ -331,7 +331,7 @@ pub(crate) fn outside_viewport(
 /// packet and its shadow rays are bundled per block, so a block of 64 rays pays one gather
 /// where four of 16 paid four: on spheres.iv at 16 spp (200², one thread) the gathers fell
 /// from 116 to 49 M instructions, the packets rose from 179 to 187 M, and the frame took
-/// 0.87× the time (1024², two threads, paired median of five rounds). The viewer's model
+/// 0.88× the time (1024², two threads, paired median of five rounds). The viewer's model
 /// walks each camera ray alone through its bundle's candidates, which more rays make longer:
 /// 2×2 blocks cost teapot, chesschairs and kittyHawk 4–6 % more instructions there.
 fn block_side(spp: usize, traced: bool) -> u32 {
