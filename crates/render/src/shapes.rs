@@ -239,7 +239,7 @@ const FACES: [(usize, f64); 6] = [
     (1, -1.0),
 ];
 
-fn face_of(axis: usize, positive: bool) -> u32 {
+const fn face_of(axis: usize, positive: bool) -> u32 {
     match (axis, positive) {
         (2, true) => 0,
         (2, false) => 1,
@@ -310,41 +310,60 @@ fn cuboid(
     t_max: f32,
     cull: bool,
 ) -> Option<(f32, u32)> {
-    let mut near = (f64::NEG_INFINITY, 0u32);
-    let mut far = (f64::INFINITY, 0u32);
-    for axis in 0..3 {
-        if d[axis] == 0.0 {
-            // Parallel to this slab: inside it for every t, or never.
-            if o[axis].abs() > half[axis] {
-                return None;
-            }
-            continue;
+    // Each axis's −axis and +axis face.
+    const FACE: [[u32; 2]; 3] = [
+        [face_of(0, false), face_of(0, true)],
+        [face_of(1, false), face_of(1, true)],
+        [face_of(2, false), face_of(2, true)],
+    ];
+    // One slab: where the ray enters and leaves it and through which faces, or `None` when
+    // it runs parallel to the slab outside it. Parallel inside: (−∞, +∞), which no other
+    // slab's bounds lose to.
+    let slab = |axis: usize, o: f64, d: f64, h: f64| {
+        if d == 0.0 {
+            return (o.abs() <= h).then_some((f64::NEG_INFINITY, f64::INFINITY, 0, 0));
         }
-        let ta = (-half[axis] - o[axis]) / d[axis];
-        let tb = (half[axis] - o[axis]) / d[axis];
-        let (tn, tf) = (ta.min(tb), ta.max(tb));
-        // Moving towards +axis the ray enters through the −axis face.
-        let positive = d[axis] > 0.0;
-        if tn > near.0 {
-            near = (tn, face_of(axis, !positive));
+        let ta = (-h - o) / d;
+        let tb = (h - o) / d;
+        // −h − o < h − o (h > 0): moving towards +axis `ta` is the entry, through the −axis
+        // face. (`ta.min(tb)` and `ta.max(tb)` without their NaN handling: the quotients of a
+        // finite ray are not NaN.)
+        let [neg, pos] = FACE[axis];
+        Some(if d > 0.0 {
+            (ta, tb, neg, pos)
+        } else {
+            (tb, ta, pos, neg)
+        })
+    };
+    let (x, y, z) = (
+        slab(0, o.x, d.x, half.x)?,
+        slab(1, o.y, d.y, half.y)?,
+        slab(2, o.z, d.z, half.z)?,
+    );
+    // The latest entry and the earliest exit; on equal t the lower axis keeps its face.
+    let (mut near, mut near_face) = (x.0, x.2);
+    let (mut far, mut far_face) = (x.1, x.3);
+    for s in [y, z] {
+        if s.0 > near {
+            (near, near_face) = (s.0, s.2);
         }
-        if tf < far.0 {
-            far = (tf, face_of(axis, positive));
+        if s.1 < far {
+            (far, far_face) = (s.1, s.3);
         }
     }
-    if near.0 > far.0 {
+    if near > far {
         return None;
     }
     closest(
         &[
             Cand {
-                t: near.0,
-                prim: near.1,
+                t: near,
+                prim: near_face,
                 front: true,
             },
             Cand {
-                t: far.0,
-                prim: far.1,
+                t: far,
+                prim: far_face,
                 front: false,
             },
         ],
@@ -485,6 +504,109 @@ mod tests {
         );
         // CullBack ignores the inside surface.
         assert_eq!(s.intersect(Vec3::ZERO, Vec3::X, 0.0, INF, true), None);
+    }
+
+    /// The slab test as first written: one axis at a time, `min`/`max` of the two plane
+    /// distances, faces from `face_of` ([`cuboid`] is its unrolled, branch-light form).
+    fn cuboid_by_axes(
+        o: DVec3,
+        d: DVec3,
+        half: DVec3,
+        t_min: f32,
+        t_max: f32,
+        cull: bool,
+    ) -> Option<(f32, u32)> {
+        let mut near = (f64::NEG_INFINITY, 0u32);
+        let mut far = (f64::INFINITY, 0u32);
+        for axis in 0..3 {
+            if d[axis] == 0.0 {
+                if o[axis].abs() > half[axis] {
+                    return None;
+                }
+                continue;
+            }
+            let ta = (-half[axis] - o[axis]) / d[axis];
+            let tb = (half[axis] - o[axis]) / d[axis];
+            let positive = d[axis] > 0.0;
+            if ta.min(tb) > near.0 {
+                near = (ta.min(tb), face_of(axis, !positive));
+            }
+            if ta.max(tb) < far.0 {
+                far = (ta.max(tb), face_of(axis, positive));
+            }
+        }
+        if near.0 > far.0 {
+            return None;
+        }
+        let cand = |(t, prim), front| Cand { t, prim, front };
+        closest(&[cand(near, true), cand(far, false)], t_min, t_max, cull)
+    }
+
+    /// Every ray of a grid of origins (inside, outside, on the faces' planes) and directions
+    /// (axis-parallel, diagonal: through edges and corners, where two or three slabs tie):
+    /// the same answers as the per-axis test, faces of ties included.
+    #[test]
+    fn cuboid_breaks_ties_between_slabs_as_the_per_axis_test() {
+        let steps = [-3.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 3.0];
+        let dirs = [-1.0, -0.5, -0.0, 0.0, 0.5, 1.0];
+        let mut ties = 0;
+        for half in [DVec3::ONE, DVec3::new(1.0, 2.0, 0.5)] {
+            for &(ox, oy, oz) in &grid(&steps) {
+                for &(dx, dy, dz) in &grid(&dirs) {
+                    let (o, d) = (DVec3::new(ox, oy, oz), DVec3::new(dx, dy, dz));
+                    for cull in [false, true] {
+                        let got = cuboid(o, d, half, 0.0, f32::INFINITY, cull);
+                        assert_eq!(got, cuboid_by_axes(o, d, half, 0.0, f32::INFINITY, cull));
+                        let enter = |a: usize| (-half[a] * d[a].signum() - o[a]) / d[a];
+                        if got.is_some() && d.cmpne(DVec3::ZERO).all() && enter(0) == enter(1) {
+                            ties += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            ties > 100,
+            "the grid should hold rays through edges: {ties}"
+        );
+    }
+
+    fn grid(v: &[f64]) -> Vec<(f64, f64, f64)> {
+        let mut out = Vec::new();
+        for &x in v {
+            for &y in v {
+                for &z in v {
+                    out.push((x, y, z));
+                }
+            }
+        }
+        out
+    }
+
+    proptest::proptest! {
+        /// Same answers, bit for bit, on rays with axis-parallel directions (zero
+        /// components), origins on the faces' planes, through edges and corners, from inside.
+        #[test]
+        fn cuboid_is_the_per_axis_slab_test(
+            o in proptest::array::uniform3(proptest::prop_oneof![
+                -3.0f32..3.0, proptest::sample::select(vec![-3.0f32, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0])
+            ]),
+            d in proptest::array::uniform3(proptest::prop_oneof![
+                -1.0f32..1.0, proptest::sample::select(vec![-1.0f32, -0.5, -0.0, 0.0, 0.5, 1.0])
+            ]),
+            t_min in proptest::sample::select(vec![0.0f32, 0.5, 2.0]),
+            t_max in proptest::sample::select(vec![1.0f32, 3.0, f32::INFINITY]),
+            cull in proptest::bool::ANY,
+            cube in proptest::bool::ANY,
+        ) {
+            // A cube makes ties between axes (rays through edges and corners) common.
+            let half = if cube { DVec3::ONE } else { DVec3::new(1.0, 2.0, 0.5) };
+            let (o, d) = (Vec3::from(o).as_dvec3(), Vec3::from(d).as_dvec3());
+            proptest::prop_assert_eq!(
+                cuboid(o, d, half, t_min, t_max, cull),
+                cuboid_by_axes(o, d, half, t_min, t_max, cull)
+            );
+        }
     }
 
     #[test]
