@@ -107,6 +107,13 @@ impl Interaction {
     /// (times a safety factor), then rounded away from `p`, so that it lies off the surface on
     /// that side whatever the rounding in `p` (pbrt-v4's `OffsetRayOrigin`). The distance
     /// scales with the magnitudes involved, so the same holds at scene scales 1e-4 and 1e4.
+    ///
+    /// Inlined, as [`Interaction::spawn`] and [`Interaction::spawn_to`] are: out of line, each
+    /// call read the interaction and the direction its caller had just stored through failed
+    /// store forwarding (wider loads than the stores), a stall perf showed on the first
+    /// instruction using them; inlined, spheres.iv and glass.iv frames took 0.85–0.89× the
+    /// time (BENCHMARKS.md, issue 9).
+    #[inline(always)]
     pub fn offset_origin(&self, dir: Vec3) -> Vec3 {
         let n = self.n_geom;
         // Twice the bound, as a margin: the bounds of the tests' own arithmetic (the inverse
@@ -135,12 +142,14 @@ impl Interaction {
 
     /// A ray leaving the surface along `dir` (its origin from [`Interaction::offset_origin`]);
     /// trace it from t = 0.
+    #[inline(always)]
     pub fn spawn(&self, dir: Vec3) -> Ray {
         Ray::new(self.offset_origin(dir), dir)
     }
 
     /// A ray from the surface to the point `target`, reached at t = 1 (shadow rays towards a
     /// point light: test 0 < t < 1 − ε).
+    #[inline(always)]
     pub fn spawn_to(&self, target: Vec3) -> Ray {
         let o = self.offset_origin(target - self.p);
         Ray::new(o, target - o)
