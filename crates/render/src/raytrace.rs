@@ -792,7 +792,12 @@ impl<'a> Tracer<'a> {
                     t_max,
                     counts,
                     false,
+                    // Inlined, so that they are compiled as this function is: a closure
+                    // left out of line gets no target features, and its AVX walk then
+                    // called every vector intrinsic as a function.
+                    #[inline(always)]
                     |a, b| self.scene.occluded_beam::<AVX>(beam, j, a, b, filter),
+                    #[inline(always)]
                     |a, b| self.scene.intersect_beam::<AVX>(beam, j, a, b, filter),
                 );
             }
