@@ -189,7 +189,6 @@ mod avx {
     use crate::bvh4::BeamLeaf;
     use crate::bvh_packet::each;
     use crate::ray::Ray;
-    use crate::shapes::Analytic;
     use crate::simd::avx::{F8, M8};
     use crate::triangle::{self, Tri4, TriRay};
 
@@ -252,7 +251,7 @@ mod avx {
                 },
                 _ => match p.fast {
                     Fast::Sphere { centre, radius } => {
-                        sphere_lanes(p, centre, radius, &rays, &world, q, want, best)
+                        sphere_lanes(p, centre, radius, &world, q, want, best)
                     }
                     _ => {
                         let mut changed = 0u32;
@@ -310,14 +309,14 @@ mod avx {
 
     /// A world-space sphere for the lanes `want`: `intersect_fast`'s f32 rejection on eight
     /// lanes (the same operations in the same order), then the double-precision test for the
-    /// lanes it did not reject. Returns the lanes whose closest hit it changed.
+    /// lanes it did not reject, on four lanes a vector ([`crate::shapes::sphere_lanes`]).
+    /// Returns the lanes whose closest hit it changed.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn sphere_lanes(
         p: &Placed,
         centre: Vec3,
         radius: f32,
-        rays: &[Ray; LANES],
         world: &WorldRays,
         q: &Query,
         want: u32,
@@ -338,16 +337,27 @@ mod avx {
         let sum = ox.abs().add(oy.abs()).add(oz.abs());
         let bound = a.mul(F8::splat(radius * (1.0 + 1e-4)).add(F8::splat(1e-5).mul(sum)));
         let reject = g2.gt(bound.mul(bound)).bits();
+        let test = want & !reject;
+        if test == 0 {
+            return 0;
+        }
+        let mut t_max = [0.0f32; LANES];
+        for (t, b) in t_max.iter_mut().zip(best.iter()) {
+            *t = b.t;
+        }
+        // The double-precision test of `Analytic::Sphere` (part 0), four lanes a vector.
+        let (hit, t) = crate::shapes::sphere_lanes(
+            [ox, oy, oz],
+            world.d,
+            radius,
+            &q.t_min,
+            &t_max,
+            p.cull_back,
+            test,
+        );
         let mut changed = 0u32;
-        for l in each(want & !reject) {
-            let ray = &rays[l];
-            let o = ray.origin - centre;
-            let sphere = Analytic::Sphere { radius };
-            if let Some((t, prim)) =
-                sphere.intersect(o, ray.dir, q.t_min[l], best[l].t, p.cull_back)
-            {
-                changed |= u32::from(best[l].offer(t, p.index, prim, 0.0, 0.0)) << l;
-            }
+        for l in each(hit) {
+            changed |= u32::from(best[l].offer(t[l], p.index, 0, 0.0, 0.0)) << l;
         }
         changed
     }

@@ -302,6 +302,68 @@ fn sphere(o: DVec3, d: DVec3, r: f64, t_min: f32, t_max: f32, cull: bool) -> Opt
     )
 }
 
+/// [`sphere`] for the lanes `lanes` of eight rays at once (origins relative to the centre,
+/// in AVX lanes, as f32), each lane with its own `t_min` and `t_max`: the lanes hit and their
+/// `t`. Lane by lane the same operations in double precision as `sphere`, in the same order,
+/// so each answer is bit for bit the scalar one; four lanes share each vector division and
+/// square root, whose latency one lane at a time was most of a sphere test's time.
+///
+/// Only call this from a function compiled with `#[target_feature(enable = "avx")]` after
+/// checking the CPU ([`crate::simd::wide_simd`]).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(crate) fn sphere_lanes(
+    o: [crate::simd::avx::F8; 3],
+    d: [crate::simd::avx::F8; 3],
+    radius: f32,
+    t_min: &[f32; 8],
+    t_max: &[f32; 8],
+    cull: bool,
+    lanes: u32,
+) -> (u32, [f32; 8]) {
+    use crate::simd::avx::D4;
+    let (r, mut hit, mut t) = (radius as f64, 0u32, [0.0f32; 8]);
+    // Not `array::map`: its closure is not inlined into an AVX caller.
+    let (ox, oy, oz) = (D4::halves(o[0]), D4::halves(o[1]), D4::halves(o[2]));
+    let (dx, dy, dz) = (D4::halves(d[0]), D4::halves(d[1]), D4::halves(d[2]));
+    for h in 0..2 {
+        if lanes >> (4 * h) & 0xf == 0 {
+            continue;
+        }
+        let (ox, oy, oz, dx, dy, dz) = (ox[h], oy[h], oz[h], dx[h], dy[h], dz[h]);
+        let dot = |ax: D4, ay: D4, az: D4, bx: D4, by: D4, bz: D4| {
+            ax.mul(bx).add(ay.mul(by)).add(az.mul(bz))
+        };
+        let rr = D4::splat(r * r);
+        let a = dot(dx, dy, dz, dx, dy, dz);
+        let b = dot(ox, oy, oz, dx, dy, dz);
+        let c = dot(ox, oy, oz, ox, oy, oz).sub(rr);
+        let k = b.div(a);
+        let (fx, fy, fz) = (ox.sub(k.mul(dx)), oy.sub(k.mul(dy)), oz.sub(k.mul(dz)));
+        let disc = a.mul(rr.sub(dot(fx, fy, fz, fx, fy, fz)));
+        // `quadratic`: no root where Δ is NaN or negative.
+        let real = disc.ge(D4::splat(0.0)).bits();
+        let q = b.add(disc.sqrt().copysign(b)).neg();
+        let (t0, t1) = (q.div(a), c.div(q));
+        let (near, far) = (t0.min_num(t1).to_f32(), t0.max_num(t1).to_f32());
+        for i in 0..4 {
+            let l = 4 * h + i;
+            if lanes >> l & 1 == 0 || real >> i & 1 == 0 {
+                continue;
+            }
+            // `closest` of the two: the near root first; the far one (the inside) only
+            // without culling. Rounding keeps near ≤ far, so the near one wins when both do.
+            let within = |t: f32| t > t_min[l] && t <= t_max[l];
+            if within(near[i]) {
+                (hit, t[l]) = (hit | 1 << l, near[i]);
+            } else if !cull && within(far[i]) {
+                (hit, t[l]) = (hit | 1 << l, far[i]);
+            }
+        }
+    }
+    (hit, t)
+}
+
 fn cuboid(
     o: DVec3,
     d: DVec3,
@@ -504,6 +566,106 @@ mod tests {
         );
         // CullBack ignores the inside surface.
         assert_eq!(s.intersect(Vec3::ZERO, Vec3::X, 0.0, INF, true), None);
+    }
+
+    /// Eight lanes of [`sphere_lanes`] against [`sphere`] lane by lane.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn sphere_lanes_of(
+        o: &[Vec3; 8],
+        d: &[Vec3; 8],
+        r: f32,
+        t_min: &[f32; 8],
+        t_max: &[f32; 8],
+        cull: bool,
+        lanes: u32,
+    ) -> (u32, [f32; 8]) {
+        use crate::simd::avx::F8;
+        let axis = |v: &[Vec3; 8], a: usize| F8::from_array(&std::array::from_fn(|l| v[l][a]));
+        let (o8, d8) = (
+            [axis(o, 0), axis(o, 1), axis(o, 2)],
+            [axis(d, 0), axis(d, 1), axis(d, 2)],
+        );
+        sphere_lanes(o8, d8, r, t_min, t_max, cull, lanes)
+    }
+
+    /// Bit for bit the scalar test's answers, on rays from outside, inside and on the
+    /// sphere, grazing it (Δ ≈ 0), missing it, with hits behind, within and beyond the t
+    /// range, culled or not, and lanes left out.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn sphere_lanes_are_the_scalar_sphere_test() {
+        assert!(crate::simd::wide_simd(), "this test needs AVX");
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let (mut hits, mut inside, mut far_hits) = (0, 0, 0);
+        for round in 0..4000 {
+            let r = 0.1 + 3.0 * next();
+            let (mut o, mut d) = ([Vec3::ZERO; 8], [Vec3::ZERO; 8]);
+            let (mut t_min, mut t_max) = ([0.0f32; 8], [0.0f32; 8]);
+            for l in 0..8 {
+                let u = Vec3::new(next(), next(), next()) * 2.0 - Vec3::ONE;
+                o[l] = match round % 5 {
+                    0 => u * 4.0 * r,                       // anywhere
+                    1 => u.normalize_or(Vec3::X) * r * 0.5, // inside
+                    2 => u.normalize_or(Vec3::X) * r,       // on the surface (rounded)
+                    3 => Vec3::new(0.0, 0.0, -3.0 * r),     // towards the rim
+                    _ => Vec3::new(r, 0.0, 0.0),            // exactly on it: a root at t = 0
+                };
+                let aim = Vec3::new(r * (2.0 * next() - 1.0), r * (2.0 * next() - 1.0), 0.0);
+                d[l] = match round % 5 {
+                    3 => (Vec3::new(aim.x.signum() * r, aim.y, 0.0) - o[l]) * (0.5 + next()),
+                    _ => (aim - o[l] + u * 0.1) * (0.5 + 2.0 * next()),
+                };
+                t_min[l] = [0.0, 0.3, 1.0][l % 3];
+                t_max[l] = [f32::INFINITY, 2.0, 0.9][(l / 3) % 3];
+            }
+            let lanes = (round as u32 * 0x9d) & 0xff | 1;
+            for cull in [false, true] {
+                let (hit, t) = unsafe { sphere_lanes_of(&o, &d, r, &t_min, &t_max, cull, lanes) };
+                for l in 0..8 {
+                    let want = (lanes >> l & 1 != 0)
+                        .then(|| {
+                            sphere(
+                                o[l].as_dvec3(),
+                                d[l].as_dvec3(),
+                                r as f64,
+                                t_min[l],
+                                t_max[l],
+                                cull,
+                            )
+                        })
+                        .flatten();
+                    let got = (hit >> l & 1 != 0).then(|| (t[l], 0));
+                    assert_eq!(
+                        got.map(|(t, p)| (t.to_bits(), p)),
+                        want.map(|(t, p)| (t.to_bits(), p))
+                    );
+                    if want.is_some() {
+                        hits += 1;
+                        inside += usize::from(o[l].length() < r);
+                        let near = sphere(
+                            o[l].as_dvec3(),
+                            d[l].as_dvec3(),
+                            r as f64,
+                            f32::MIN,
+                            f32::INFINITY,
+                            false,
+                        );
+                        far_hits += usize::from(near.map(|h| h.0) != want.map(|h| h.0));
+                    }
+                }
+            }
+        }
+        assert!(
+            hits > 5000 && inside > 500 && far_hits > 500,
+            "{hits} {inside} {far_hits}"
+        );
     }
 
     /// The slab test as first written: one axis at a time, `min`/`max` of the two plane

@@ -382,6 +382,107 @@ pub(crate) mod avx {
         }
     }
 
+    /// Four f64 lanes with AVX, for the double-precision shape tests of a packet's rays.
+    /// Each operation is the IEEE operation of the scalar f64 code, lane by lane. Also used
+    /// as its own comparison mask (all bits set in a true lane).
+    #[derive(Clone, Copy, Debug)]
+    pub(crate) struct D4(__m256d);
+
+    impl D4 {
+        #[inline(always)]
+        pub fn splat(x: f64) -> D4 {
+            D4(unsafe { _mm256_set1_pd(x) })
+        }
+        /// Lanes 0–3 and 4–7 of `v`, widened exactly.
+        #[inline(always)]
+        pub fn halves(v: F8) -> [D4; 2] {
+            unsafe {
+                [
+                    D4(_mm256_cvtps_pd(_mm256_castps256_ps128(v.0))),
+                    D4(_mm256_cvtps_pd(_mm256_extractf128_ps::<1>(v.0))),
+                ]
+            }
+        }
+        #[inline(always)]
+        pub fn add(self, o: D4) -> D4 {
+            D4(unsafe { _mm256_add_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn sub(self, o: D4) -> D4 {
+            D4(unsafe { _mm256_sub_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn mul(self, o: D4) -> D4 {
+            D4(unsafe { _mm256_mul_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn div(self, o: D4) -> D4 {
+            D4(unsafe { _mm256_div_pd(self.0, o.0) })
+        }
+        #[inline(always)]
+        pub fn sqrt(self) -> D4 {
+            D4(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+        /// −self (the sign bit flipped, as `f64`'s unary minus).
+        #[inline(always)]
+        pub fn neg(self) -> D4 {
+            D4(unsafe { _mm256_xor_pd(self.0, _mm256_set1_pd(-0.0)) })
+        }
+        /// `self` with the sign of `sign`, as `f64::copysign`.
+        #[inline(always)]
+        pub fn copysign(self, sign: D4) -> D4 {
+            unsafe {
+                let m = _mm256_set1_pd(-0.0);
+                D4(_mm256_or_pd(
+                    _mm256_andnot_pd(m, self.0),
+                    _mm256_and_pd(m, sign.0),
+                ))
+            }
+        }
+        /// `f64::min`: the smaller lane, the other one where a lane is NaN.
+        #[inline(always)]
+        pub fn min_num(self, o: D4) -> D4 {
+            // vminpd(o, self) is `o < self ? o : self`: self where o is NaN.
+            unsafe {
+                let m = _mm256_min_pd(o.0, self.0);
+                D4(_mm256_blendv_pd(
+                    m,
+                    o.0,
+                    _mm256_cmp_pd::<_CMP_UNORD_Q>(self.0, self.0),
+                ))
+            }
+        }
+        /// `f64::max`, as [`D4::min_num`].
+        #[inline(always)]
+        pub fn max_num(self, o: D4) -> D4 {
+            unsafe {
+                let m = _mm256_max_pd(o.0, self.0);
+                D4(_mm256_blendv_pd(
+                    m,
+                    o.0,
+                    _mm256_cmp_pd::<_CMP_UNORD_Q>(self.0, self.0),
+                ))
+            }
+        }
+        /// Lanes with `self ≥ o` (false where either is NaN).
+        #[inline(always)]
+        pub fn ge(self, o: D4) -> D4 {
+            D4(unsafe { _mm256_cmp_pd::<_CMP_GE_OQ>(self.0, o.0) })
+        }
+        /// Lane i of a mask ⇔ bit i.
+        #[inline(always)]
+        pub fn bits(self) -> u32 {
+            (unsafe { _mm256_movemask_pd(self.0) }) as u32
+        }
+        /// The lanes rounded to f32, as `as f32` does.
+        #[inline(always)]
+        pub fn to_f32(self) -> [f32; 4] {
+            let mut out = [0.0f32; 4];
+            unsafe { _mm_storeu_ps(out.as_mut_ptr(), _mm256_cvtpd_ps(self.0)) };
+            out
+        }
+    }
+
     /// A per-lane mask of eight lanes, produced by comparisons.
     #[derive(Clone, Copy, Debug)]
     pub(crate) struct M8(__m256);
