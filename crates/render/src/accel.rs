@@ -1787,8 +1787,9 @@ impl Scene {
                 let Some(idx) = mesh.triangles.get(hit.prim as usize) else {
                     return fallback();
                 };
-                let [Some(a), Some(b), Some(c)] =
-                    idx.map(|k| mesh.positions.get(k as usize).copied())
+                // Not `array::map`: it stayed a call out of the AVX frame loop.
+                let vertex = |k: u32| mesh.positions.get(k as usize).copied();
+                let (Some(a), Some(b), Some(c)) = (vertex(idx[0]), vertex(idx[1]), vertex(idx[2]))
                 else {
                     return fallback();
                 };
@@ -1832,7 +1833,11 @@ impl Scene {
                 let tex = match material.and_then(|mat| mat.texture.as_ref()) {
                     None => TexCoord::default(),
                     Some(map) => {
-                        let world = [a, b, c].map(|q| m.transform_point3(q));
+                        let world = [
+                            m.transform_point3(a),
+                            m.transform_point3(b),
+                            m.transform_point3(c),
+                        ];
                         let normal_m = &self.world_normal_from_object[hit.instance as usize];
                         texture::mesh_coords(map, mesh, hit.prim, w, p_obj, world, normal_m, n_geom)
                     }
