@@ -253,6 +253,9 @@ mod avx {
                     Fast::Sphere { centre, radius } => {
                         sphere_lanes(p, centre, radius, &world, q, want, best)
                     }
+                    Fast::Cuboid { centre, half } => {
+                        cuboid_lanes(p, centre, half, &world, q, want, best)
+                    }
                     _ => {
                         let mut changed = 0u32;
                         for l in each(want) {
@@ -358,6 +361,38 @@ mod avx {
         let mut changed = 0u32;
         for l in each(hit) {
             changed |= u32::from(best[l].offer(t[l], p.index, 0, 0.0, 0.0)) << l;
+        }
+        changed
+    }
+
+    /// A world-space box for the lanes `want` (`intersect_fast`'s world box), four lanes a
+    /// vector ([`crate::shapes::cuboid_lanes`]). Returns the lanes whose closest hit it
+    /// changed.
+    #[inline(always)]
+    fn cuboid_lanes(
+        p: &Placed,
+        centre: Vec3,
+        half: Vec3,
+        world: &WorldRays,
+        q: &Query,
+        want: u32,
+        best: &mut [Best; LANES],
+    ) -> u32 {
+        // `ray.origin − centre` in f32, as `intersect_fast`.
+        let o = [
+            world.o[0].sub(F8::splat(centre.x)),
+            world.o[1].sub(F8::splat(centre.y)),
+            world.o[2].sub(F8::splat(centre.z)),
+        ];
+        let mut t_max = [0.0f32; LANES];
+        for (t, b) in t_max.iter_mut().zip(best.iter()) {
+            *t = b.t;
+        }
+        let (hit, t, face) =
+            crate::shapes::cuboid_lanes(o, world.d, half, &q.t_min, &t_max, p.cull_back, want);
+        let mut changed = 0u32;
+        for l in each(hit) {
+            changed |= u32::from(best[l].offer(t[l], p.index, face[l], 0.0, 0.0)) << l;
         }
         changed
     }

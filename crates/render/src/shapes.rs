@@ -364,6 +364,108 @@ pub(crate) fn sphere_lanes(
     (hit, t)
 }
 
+/// [`cuboid`] for the lanes `lanes` of eight rays at once (origins relative to the centre,
+/// in AVX lanes, as f32), each lane with its own `t_min` and `t_max`: the lanes hit, their
+/// `t` and their faces. The slab distances are `cuboid`'s double-precision quotients, four
+/// lanes a vector division, and each lane then picks its entry, exit and answer as `cuboid`
+/// does, so the answers are bit for bit the scalar ones.
+///
+/// Only call this from a function compiled with `#[target_feature(enable = "avx")]` after
+/// checking the CPU ([`crate::simd::wide_simd`]).
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn cuboid_lanes(
+    o: [crate::simd::avx::F8; 3],
+    d: [crate::simd::avx::F8; 3],
+    half: Vec3,
+    t_min: &[f32; 8],
+    t_max: &[f32; 8],
+    cull: bool,
+    lanes: u32,
+) -> (u32, [f32; 8], [u32; 8]) {
+    use crate::simd::avx::D4;
+    const FACE: [[u32; 2]; 3] = [
+        [face_of(0, false), face_of(0, true)],
+        [face_of(1, false), face_of(1, true)],
+        [face_of(2, false), face_of(2, true)],
+    ];
+    let (mut hit, mut t, mut face) = (0u32, [0.0f32; 8], [0u32; 8]);
+    // Not `array::map`: its closure is not inlined into an AVX caller.
+    let o = [D4::halves(o[0]), D4::halves(o[1]), D4::halves(o[2])];
+    let d = [D4::halves(d[0]), D4::halves(d[1]), D4::halves(d[2])];
+    let h = [half.x as f64, half.y as f64, half.z as f64];
+    for g in 0..2 {
+        if lanes >> (4 * g) & 0xf == 0 {
+            continue;
+        }
+        // Per axis: the entry and exit distances, whether the ray moves towards +axis,
+        // whether it runs parallel (d = 0), and whether it then misses the slab.
+        let (mut tn, mut tf) = ([[0.0f64; 4]; 3], [[0.0f64; 4]; 3]);
+        let (mut pos, mut flat, mut off) = ([0u32; 3], [0u32; 3], 0u32);
+        for a in 0..3 {
+            let (oa, da, ha) = (o[a][g], d[a][g], D4::splat(h[a]));
+            let ta = ha.neg().sub(oa).div(da);
+            let tb = ha.sub(oa).div(da);
+            let p = da.gt(D4::splat(0.0));
+            let z = da.eq(D4::splat(0.0));
+            (pos[a], flat[a]) = (p.bits(), z.bits());
+            off |= z.bits() & oa.abs().gt(ha).bits();
+            // Parallel inside: (−∞, +∞), as `cuboid`'s slab.
+            let inf = D4::splat(f64::INFINITY);
+            tn[a] = tb.select(ta, p).select(inf.neg(), z).to_array();
+            tf[a] = ta.select(tb, p).select(inf, z).to_array();
+        }
+        for i in 0..4 {
+            let l = 4 * g + i;
+            if lanes >> l & 1 == 0 || off >> i & 1 != 0 {
+                continue;
+            }
+            let faces = |a: usize| {
+                let [neg, posf] = FACE[a];
+                if flat[a] >> i & 1 != 0 {
+                    (0, 0)
+                } else if pos[a] >> i & 1 != 0 {
+                    (neg, posf)
+                } else {
+                    (posf, neg)
+                }
+            };
+            let (e0, x0) = faces(0);
+            let (mut near, mut near_face) = (tn[0][i], e0);
+            let (mut far, mut far_face) = (tf[0][i], x0);
+            for a in 1..3 {
+                let (e, x) = faces(a);
+                if tn[a][i] > near {
+                    (near, near_face) = (tn[a][i], e);
+                }
+                if tf[a][i] < far {
+                    (far, far_face) = (tf[a][i], x);
+                }
+            }
+            if near > far {
+                continue;
+            }
+            let cands = [
+                Cand {
+                    t: near,
+                    prim: near_face,
+                    front: true,
+                },
+                Cand {
+                    t: far,
+                    prim: far_face,
+                    front: false,
+                },
+            ];
+            if let Some((th, fh)) = closest(&cands, t_min[l], t_max[l], cull) {
+                (hit, t[l], face[l]) = (hit | 1 << l, th, fh);
+            }
+        }
+    }
+    (hit, t, face)
+}
+
 fn cuboid(
     o: DVec3,
     d: DVec3,
@@ -666,6 +768,81 @@ mod tests {
             hits > 5000 && inside > 500 && far_hits > 500,
             "{hits} {inside} {far_hits}"
         );
+    }
+
+    /// [`cuboid_lanes`] against [`cuboid`] lane by lane, faces included, on the grid of
+    /// the tie test (rays through edges and corners, axis-parallel rays, origins on the
+    /// faces' planes) in packets of eight, with varied t ranges and lanes left out.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn cuboid_lanes_are_the_scalar_box_test() {
+        #[target_feature(enable = "avx")]
+        unsafe fn lanes_of(
+            o: &[Vec3; 8],
+            d: &[Vec3; 8],
+            half: Vec3,
+            t: (&[f32; 8], &[f32; 8]),
+            cull: bool,
+            lanes: u32,
+        ) -> (u32, [f32; 8], [u32; 8]) {
+            use crate::simd::avx::F8;
+            let axis = |v: &[Vec3; 8], a: usize| F8::from_array(&std::array::from_fn(|l| v[l][a]));
+            let o8 = [axis(o, 0), axis(o, 1), axis(o, 2)];
+            let d8 = [axis(d, 0), axis(d, 1), axis(d, 2)];
+            cuboid_lanes(o8, d8, half, t.0, t.1, cull, lanes)
+        }
+        assert!(crate::simd::wide_simd(), "this test needs AVX");
+        let steps = [-3.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 3.0];
+        let dirs = [-1.0, -0.5, -0.0, 0.0, 0.5, 1.0];
+        let rays: Vec<(Vec3, Vec3)> = grid(&steps)
+            .iter()
+            .flat_map(|&(ox, oy, oz)| {
+                grid(&dirs).into_iter().map(move |(dx, dy, dz)| {
+                    let v = |x: f64, y: f64, z: f64| Vec3::new(x as f32, y as f32, z as f32);
+                    (v(ox, oy, oz), v(dx, dy, dz))
+                })
+            })
+            .collect();
+        let (mut hits, mut n) = (0, 0);
+        for half in [Vec3::ONE, Vec3::new(1.0, 2.0, 0.5)] {
+            for (k, chunk) in rays.chunks(8).enumerate() {
+                let mut o = [Vec3::ZERO; 8];
+                let mut d = [Vec3::Z; 8];
+                for (l, &(ro, rd)) in chunk.iter().enumerate() {
+                    (o[l], d[l]) = (ro, rd);
+                }
+                let t_min: [f32; 8] = std::array::from_fn(|l| [0.0, 0.5, 2.0][(k + l) % 3]);
+                let t_max: [f32; 8] = std::array::from_fn(|l| [f32::INFINITY, 3.0, 1.0][l % 3]);
+                let lanes = (0xffu32 >> (8 - chunk.len())) & !(1 << (k % 9));
+                for cull in [false, true] {
+                    let (hit, t, face) =
+                        unsafe { lanes_of(&o, &d, half, (&t_min, &t_max), cull, lanes) };
+                    for l in 0..chunk.len() {
+                        let want = (lanes >> l & 1 != 0)
+                            .then(|| {
+                                cuboid(
+                                    o[l].as_dvec3(),
+                                    d[l].as_dvec3(),
+                                    half.as_dvec3(),
+                                    t_min[l],
+                                    t_max[l],
+                                    cull,
+                                )
+                            })
+                            .flatten();
+                        let got = (hit >> l & 1 != 0).then(|| (t[l], face[l]));
+                        assert_eq!(
+                            got, want,
+                            "ray {:?} {:?} half {half:?} cull {cull}",
+                            o[l], d[l]
+                        );
+                        hits += usize::from(want.is_some());
+                        n += 1;
+                    }
+                }
+            }
+        }
+        assert!(hits > n / 20, "{hits} of {n}");
     }
 
     /// The slab test as first written: one axis at a time, `min`/`max` of the two plane

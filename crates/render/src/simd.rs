@@ -469,10 +469,36 @@ pub(crate) mod avx {
         pub fn ge(self, o: D4) -> D4 {
             D4(unsafe { _mm256_cmp_pd::<_CMP_GE_OQ>(self.0, o.0) })
         }
+        /// Lanes with `self > o` (false where either is NaN).
+        #[inline(always)]
+        pub fn gt(self, o: D4) -> D4 {
+            D4(unsafe { _mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0) })
+        }
+        /// Lanes with `self == o` (false where either is NaN).
+        #[inline(always)]
+        pub fn eq(self, o: D4) -> D4 {
+            D4(unsafe { _mm256_cmp_pd::<_CMP_EQ_OQ>(self.0, o.0) })
+        }
+        /// |self| per lane (the sign bit cleared, as `f64::abs`).
+        #[inline(always)]
+        pub fn abs(self) -> D4 {
+            D4(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
+        }
+        /// `o` where mask `m` is set, else `self`: a bit-exact selection.
+        #[inline(always)]
+        pub fn select(self, o: D4, m: D4) -> D4 {
+            D4(unsafe { _mm256_blendv_pd(self.0, o.0, m.0) })
+        }
         /// Lane i of a mask ⇔ bit i.
         #[inline(always)]
         pub fn bits(self) -> u32 {
             (unsafe { _mm256_movemask_pd(self.0) }) as u32
+        }
+        #[inline(always)]
+        pub fn to_array(self) -> [f64; 4] {
+            let mut out = [0.0f64; 4];
+            unsafe { _mm256_storeu_pd(out.as_mut_ptr(), self.0) };
+            out
         }
         /// The lanes rounded to f32, as `as f32` does.
         #[inline(always)]
