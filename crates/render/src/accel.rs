@@ -1672,6 +1672,15 @@ impl Scene {
         self.interaction_with::<false>(ray, hit)
     }
 
+    /// An object-space normal of instance `instance` in world space, unit length (zero for
+    /// a zero normal). Its own inlined function, not a closure of `interaction_with`: the
+    /// closures there are called from several places, and one left out of line got no target
+    /// features in the AVX frame loop and took its arguments through memory.
+    #[inline(always)]
+    fn world_normal(&self, instance: u32, n: Vec3) -> Vec3 {
+        (self.world_normal_from_object[instance as usize] * n).normalize_or_zero()
+    }
+
     #[inline(always)]
     fn interaction_with<const ERR: bool>(&self, ray: &Ray, hit: &Hit) -> Interaction {
         let fallback = || {
@@ -1701,10 +1710,7 @@ impl Scene {
             return fallback();
         };
         // Looked up only by the paths that need it (not world-space spheres and boxes).
-        let to_world_n = |n: Vec3| {
-            let normal_m = self.world_normal_from_object[hit.instance as usize];
-            (normal_m * n).normalize_or_zero()
-        };
+        let to_world_n = |n: Vec3| self.world_normal(hit.instance, n);
         let material = self.desc.materials.get(inst.material.0 as usize);
         let base = material.map_or([0.8, 0.8, 0.8, 0.0], |m| {
             [m.diffuse.x, m.diffuse.y, m.diffuse.z, m.transparency]
@@ -1799,29 +1805,36 @@ impl Scene {
                 let n_shading = mesh
                     .corner_normals
                     .get(hit.prim as usize)
-                    .and_then(|ci| {
-                        let [Some(na), Some(nb), Some(nc)] =
-                            ci.map(|k| mesh.normals.get(k as usize).copied())
-                        else {
-                            return None;
-                        };
-                        let n = to_world_n(w[0] * na + w[1] * nb + w[2] * nc);
-                        (n != Vec3::ZERO && n.is_finite()).then_some(n)
-                    })
+                    .and_then(
+                        #[inline(always)]
+                        |ci| {
+                            let normal = |k: u32| mesh.normals.get(k as usize).copied();
+                            let (Some(na), Some(nb), Some(nc)) =
+                                (normal(ci[0]), normal(ci[1]), normal(ci[2]))
+                            else {
+                                return None;
+                            };
+                            let n = to_world_n(w[0] * na + w[1] * nb + w[2] * nc);
+                            (n != Vec3::ZERO && n.is_finite()).then_some(n)
+                        },
+                    )
                     .unwrap_or(n_geom);
                 let color = mesh
                     .corner_colors
                     .get(hit.prim as usize)
-                    .and_then(|ci| {
-                        let [Some(ca), Some(cb), Some(cc)] =
-                            ci.map(|k| mesh.colors.get(k as usize).copied())
-                        else {
-                            return None;
-                        };
-                        Some(std::array::from_fn(|j| {
-                            w[0] * ca[j] + w[1] * cb[j] + w[2] * cc[j]
-                        }))
-                    })
+                    .and_then(
+                        #[inline(always)]
+                        |ci| {
+                            let colour = |k: u32| mesh.colors.get(k as usize).copied();
+                            let (Some(ca), Some(cb), Some(cc)) =
+                                (colour(ci[0]), colour(ci[1]), colour(ci[2]))
+                            else {
+                                return None;
+                            };
+                            let mix = |j: usize| w[0] * ca[j] + w[1] * cb[j] + w[2] * cc[j];
+                            Some([mix(0), mix(1), mix(2), mix(3)])
+                        },
+                    )
                     .unwrap_or(base);
                 // Barycentric interpolation: γ(7)·Σ|wᵢ·vᵢ| (pbrt-v4 §6.8.5). And the
                 // watertight test's error in t for a ray leaving p, as a distance: its
