@@ -1734,8 +1734,8 @@ impl Scene {
                     }
                     Fast::Cuboid { centre, half } => {
                         // Positive axis scales keep the faces' axes and signs.
-                        let (p_rel, n) = Analytic::Cuboid { half }
-                            .surface_point(ray.at(hit.t) - centre, hit.prim);
+                        let (p_rel, n) =
+                            Analytic::cuboid_surface_point(half, ray.at(hit.t) - centre, hit.prim);
                         let e = if ERR {
                             gamma(3) * (centre.abs() + p_rel.abs())
                         } else {

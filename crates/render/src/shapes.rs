@@ -88,6 +88,15 @@ impl Analytic {
         }
     }
 
+    /// [`Analytic::surface_point`] of a box of half-extents `half`, inlined into its caller
+    /// (the interaction of a world-space box, once a hit): out of line, the call read the
+    /// shape and the point its caller had just stored through failed store forwarding.
+    #[inline(always)]
+    pub fn cuboid_surface_point(half: Vec3, p: Vec3, prim: u32) -> (Vec3, Vec3) {
+        let (q, n, _) = cuboid_surface(p.as_dvec3(), half.as_dvec3(), prim);
+        (q.as_vec3(), n.as_vec3())
+    }
+
     /// The object-space box.
     pub fn bounds(&self) -> Aabb {
         let h = match *self {
@@ -250,6 +259,7 @@ const fn face_of(axis: usize, positive: bool) -> u32 {
     }
 }
 
+#[inline(always)]
 fn cuboid_surface(p: DVec3, half: DVec3, prim: u32) -> (DVec3, DVec3, [f64; 2]) {
     let (axis, sign) = FACES[(prim as usize).min(5)];
     let mut q = p.clamp(-half, half);
