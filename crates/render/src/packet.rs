@@ -189,6 +189,7 @@ mod avx {
     use crate::bvh4::BeamLeaf;
     use crate::bvh_packet::each;
     use crate::ray::Ray;
+    use crate::shapes::LaneRays;
     use crate::simd::avx::{F8, M8};
     use crate::triangle::{self, Tri4, TriRay};
 
@@ -349,15 +350,14 @@ mod avx {
             *t = b.t;
         }
         // The double-precision test of `Analytic::Sphere` (part 0), four lanes a vector.
-        let (hit, t) = crate::shapes::sphere_lanes(
-            [ox, oy, oz],
-            world.d,
-            radius,
-            &q.t_min,
-            &t_max,
-            p.cull_back,
-            test,
-        );
+        let rays = LaneRays {
+            o: [ox, oy, oz],
+            d: world.d,
+            t_min: &q.t_min,
+            t_max: &t_max,
+            lanes: test,
+        };
+        let (hit, t) = crate::shapes::sphere_lanes(&rays, radius, p.cull_back);
         let mut changed = 0u32;
         for l in each(hit) {
             changed |= u32::from(best[l].offer(t[l], p.index, 0, 0.0, 0.0)) << l;
@@ -388,8 +388,14 @@ mod avx {
         for (t, b) in t_max.iter_mut().zip(best.iter()) {
             *t = b.t;
         }
-        let (hit, t, face) =
-            crate::shapes::cuboid_lanes(o, world.d, half, &q.t_min, &t_max, p.cull_back, want);
+        let rays = LaneRays {
+            o,
+            d: world.d,
+            t_min: &q.t_min,
+            t_max: &t_max,
+            lanes: want,
+        };
+        let (hit, t, face) = crate::shapes::cuboid_lanes(&rays, half, p.cull_back);
         let mut changed = 0u32;
         for l in each(hit) {
             changed |= u32::from(best[l].offer(t[l], p.index, face[l], 0.0, 0.0)) << l;

@@ -312,9 +312,20 @@ fn sphere(o: DVec3, d: DVec3, r: f64, t_min: f32, t_max: f32, cull: bool) -> Opt
     )
 }
 
-/// [`sphere`] for the lanes `lanes` of eight rays at once (origins relative to the centre,
-/// in AVX lanes, as f32), each lane with its own `t_min` and `t_max`: the lanes hit and their
-/// `t`. Lane by lane the same operations in double precision as `sphere`, in the same order,
+/// Eight rays in AVX lanes for the lane tests of one shape ([`sphere_lanes`],
+/// [`cuboid_lanes`]): origins relative to the shape's centre and directions, in f32 as the
+/// scalar tests get them, each lane's `(t_min, t_max]`, and the lanes to test.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+pub(crate) struct LaneRays<'a> {
+    pub o: [crate::simd::avx::F8; 3],
+    pub d: [crate::simd::avx::F8; 3],
+    pub t_min: &'a [f32; 8],
+    pub t_max: &'a [f32; 8],
+    pub lanes: u32,
+}
+
+/// [`sphere`] for the lanes of `rays` at once: the lanes hit and their `t`. Lane by lane the same operations in double precision as `sphere`, in the same order,
 /// so each answer is bit for bit the scalar one; four lanes share each vector division and
 /// square root, whose latency one lane at a time was most of a sphere test's time.
 ///
@@ -322,16 +333,15 @@ fn sphere(o: DVec3, d: DVec3, r: f64, t_min: f32, t_max: f32, cull: bool) -> Opt
 /// checking the CPU ([`crate::simd::wide_simd`]).
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-pub(crate) fn sphere_lanes(
-    o: [crate::simd::avx::F8; 3],
-    d: [crate::simd::avx::F8; 3],
-    radius: f32,
-    t_min: &[f32; 8],
-    t_max: &[f32; 8],
-    cull: bool,
-    lanes: u32,
-) -> (u32, [f32; 8]) {
+pub(crate) fn sphere_lanes(rays: &LaneRays, radius: f32, cull: bool) -> (u32, [f32; 8]) {
     use crate::simd::avx::D4;
+    let LaneRays {
+        o,
+        d,
+        t_min,
+        t_max,
+        lanes,
+    } = *rays;
     let (r, mut hit, mut t) = (radius as f64, 0u32, [0.0f32; 8]);
     // Not `array::map`: its closure is not inlined into an AVX caller.
     let (ox, oy, oz) = (D4::halves(o[0]), D4::halves(o[1]), D4::halves(o[2]));
@@ -374,27 +384,23 @@ pub(crate) fn sphere_lanes(
     (hit, t)
 }
 
-/// [`cuboid`] for the lanes `lanes` of eight rays at once (origins relative to the centre,
-/// in AVX lanes, as f32), each lane with its own `t_min` and `t_max`: the lanes hit, their
-/// `t` and their faces. The slab distances are `cuboid`'s double-precision quotients, four
+/// [`cuboid`] for the lanes of `rays` at once: the lanes hit, their `t` and their faces. The slab distances are `cuboid`'s double-precision quotients, four
 /// lanes a vector division, and each lane then picks its entry, exit and answer as `cuboid`
 /// does, so the answers are bit for bit the scalar ones.
 ///
 /// Only call this from a function compiled with `#[target_feature(enable = "avx")]` after
 /// checking the CPU ([`crate::simd::wide_simd`]).
 #[cfg(target_arch = "x86_64")]
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(crate) fn cuboid_lanes(
-    o: [crate::simd::avx::F8; 3],
-    d: [crate::simd::avx::F8; 3],
-    half: Vec3,
-    t_min: &[f32; 8],
-    t_max: &[f32; 8],
-    cull: bool,
-    lanes: u32,
-) -> (u32, [f32; 8], [u32; 8]) {
+pub(crate) fn cuboid_lanes(rays: &LaneRays, half: Vec3, cull: bool) -> (u32, [f32; 8], [u32; 8]) {
     use crate::simd::avx::D4;
+    let LaneRays {
+        o,
+        d,
+        t_min,
+        t_max,
+        lanes,
+    } = *rays;
     const FACE: [[u32; 2]; 3] = [
         [face_of(0, false), face_of(0, true)],
         [face_of(1, false), face_of(1, true)],
@@ -431,44 +437,20 @@ pub(crate) fn cuboid_lanes(
             if lanes >> l & 1 == 0 || off >> i & 1 != 0 {
                 continue;
             }
-            let faces = |a: usize| {
+            let slab = |a: usize| {
                 let [neg, posf] = FACE[a];
-                if flat[a] >> i & 1 != 0 {
+                let (enter, leave) = if flat[a] >> i & 1 != 0 {
                     (0, 0)
                 } else if pos[a] >> i & 1 != 0 {
                     (neg, posf)
                 } else {
                     (posf, neg)
-                }
+                };
+                (tn[a][i], tf[a][i], enter, leave)
             };
-            let (e0, x0) = faces(0);
-            let (mut near, mut near_face) = (tn[0][i], e0);
-            let (mut far, mut far_face) = (tf[0][i], x0);
-            for a in 1..3 {
-                let (e, x) = faces(a);
-                if tn[a][i] > near {
-                    (near, near_face) = (tn[a][i], e);
-                }
-                if tf[a][i] < far {
-                    (far, far_face) = (tf[a][i], x);
-                }
-            }
-            if near > far {
-                continue;
-            }
-            let cands = [
-                Cand {
-                    t: near,
-                    prim: near_face,
-                    front: true,
-                },
-                Cand {
-                    t: far,
-                    prim: far_face,
-                    front: false,
-                },
-            ];
-            if let Some((th, fh)) = closest(&cands, t_min[l], t_max[l], cull) {
+            if let Some((th, fh)) =
+                through_slabs([slab(0), slab(1), slab(2)], t_min[l], t_max[l], cull)
+            {
                 (hit, t[l], face[l]) = (hit | 1 << l, th, fh);
             }
         }
@@ -514,7 +496,21 @@ fn cuboid(
         slab(1, o.y, d.y, half.y)?,
         slab(2, o.z, d.z, half.z)?,
     );
-    // The latest entry and the earliest exit; on equal t the lower axis keeps its face.
+    through_slabs([x, y, z], t_min, t_max, cull)
+}
+
+/// A box's answer from its three slabs, each `(entry t, exit t, entry face, exit face)` (a
+/// slab the ray runs parallel to, inside it: (−∞, +∞)): the latest entry and the earliest
+/// exit, the lower axis keeping its face on equal t, then [`closest`] of the two. Shared by
+/// [`cuboid`] and [`cuboid_lanes`], so both choose alike.
+#[inline(always)]
+fn through_slabs(
+    slabs: [(f64, f64, u32, u32); 3],
+    t_min: f32,
+    t_max: f32,
+    cull: bool,
+) -> Option<(f32, u32)> {
+    let [x, y, z] = slabs;
     let (mut near, mut near_face) = (x.0, x.2);
     let (mut far, mut far_face) = (x.1, x.3);
     for s in [y, z] {
@@ -698,7 +694,14 @@ mod tests {
             [axis(o, 0), axis(o, 1), axis(o, 2)],
             [axis(d, 0), axis(d, 1), axis(d, 2)],
         );
-        sphere_lanes(o8, d8, r, t_min, t_max, cull, lanes)
+        let rays = LaneRays {
+            o: o8,
+            d: d8,
+            t_min,
+            t_max,
+            lanes,
+        };
+        sphere_lanes(&rays, r, cull)
     }
 
     /// Bit for bit the scalar test's answers, on rays from outside, inside and on the
@@ -799,7 +802,14 @@ mod tests {
             let axis = |v: &[Vec3; 8], a: usize| F8::from_array(&std::array::from_fn(|l| v[l][a]));
             let o8 = [axis(o, 0), axis(o, 1), axis(o, 2)];
             let d8 = [axis(d, 0), axis(d, 1), axis(d, 2)];
-            cuboid_lanes(o8, d8, half, t.0, t.1, cull, lanes)
+            let rays = LaneRays {
+                o: o8,
+                d: d8,
+                t_min: t.0,
+                t_max: t.1,
+                lanes,
+            };
+            cuboid_lanes(&rays, half, cull)
         }
         assert!(crate::simd::wide_simd(), "this test needs AVX");
         let steps = [-3.0, -2.0, -1.0, -0.5, 0.0, 0.5, 1.0, 2.0, 3.0];
