@@ -1793,10 +1793,7 @@ impl Scene {
                 let Some(idx) = mesh.triangles.get(hit.prim as usize) else {
                     return fallback();
                 };
-                // Not `array::map`: it stayed a call out of the AVX frame loop.
-                let vertex = |k: u32| mesh.positions.get(k as usize).copied();
-                let (Some(a), Some(b), Some(c)) = (vertex(idx[0]), vertex(idx[1]), vertex(idx[2]))
-                else {
+                let Some([a, b, c]) = corners(&mesh.positions, *idx) else {
                     return fallback();
                 };
                 let w = [1.0 - hit.u - hit.v, hit.u, hit.v];
@@ -1807,13 +1804,8 @@ impl Scene {
                     .get(hit.prim as usize)
                     .and_then(
                         #[inline(always)]
-                        |ci| {
-                            let normal = |k: u32| mesh.normals.get(k as usize).copied();
-                            let (Some(na), Some(nb), Some(nc)) =
-                                (normal(ci[0]), normal(ci[1]), normal(ci[2]))
-                            else {
-                                return None;
-                            };
+                        |&ci| {
+                            let [na, nb, nc] = corners(&mesh.normals, ci)?;
                             let n = to_world_n(w[0] * na + w[1] * nb + w[2] * nc);
                             (n != Vec3::ZERO && n.is_finite()).then_some(n)
                         },
@@ -1824,13 +1816,8 @@ impl Scene {
                     .get(hit.prim as usize)
                     .and_then(
                         #[inline(always)]
-                        |ci| {
-                            let colour = |k: u32| mesh.colors.get(k as usize).copied();
-                            let (Some(ca), Some(cb), Some(cc)) =
-                                (colour(ci[0]), colour(ci[1]), colour(ci[2]))
-                            else {
-                                return None;
-                            };
+                        |&ci| {
+                            let [ca, cb, cc] = corners(&mesh.colors, ci)?;
                             let mix = |j: usize| w[0] * ca[j] + w[1] * cb[j] + w[2] * cc[j];
                             Some([mix(0), mix(1), mix(2), mix(3)])
                         },
@@ -2005,6 +1992,15 @@ fn intersect_fast(p: &Placed, ray: &Ray, t_min: f32, t_max: f32) -> Option<Optio
             Some(Analytic::Cuboid { half }.intersect(o, ray.dir, t_min, t_max, p.cull_back))
         }
     }
+}
+
+/// The values at a triangle's three corners `ci` (indices into `values`), or `None` if one
+/// is out of range. Plain code, not `array::map`, whose closure stayed an out-of-line call
+/// in the AVX frame loop.
+#[inline(always)]
+fn corners<T: Copy>(values: &[T], ci: [u32; 3]) -> Option<[T; 3]> {
+    let at = |k: u32| values.get(k as usize).copied();
+    Some([at(ci[0])?, at(ci[1])?, at(ci[2])?])
 }
 
 /// Closest hit in one mesh instance (object-space ray `o + t·d`), offered to `best`. The ray
