@@ -835,6 +835,7 @@ fn area(n: &Node) -> f32 {
 mod tests {
     use super::*;
     use crate::bvh::BuildParams;
+    use crate::testing::uniforms;
 
     fn node(lo: [f32; 3], hi: [f32; 3]) -> Bvh4 {
         // One child in lane 0, a leaf of one item.
@@ -892,16 +893,6 @@ mod tests {
                 let (o, d) = (Vec3::new(x, 0.0, 5.0), Vec3::new(dx, 0.0, -1.0));
                 assert!(reached(&b, o, d, 0.0, f32::INFINITY), "x {x} dx {dx}");
             }
-        }
-    }
-
-    /// Uniform numbers in [0, 1) from a xorshift64 sequence (Marsaglia 2003) started at `seed`.
-    fn uniforms(mut seed: u64) -> impl FnMut() -> f32 {
-        move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 40) as f32 / (1u64 << 24) as f32
         }
     }
 

@@ -17,6 +17,8 @@ mod scene;
 mod shade;
 mod shapes;
 mod simd;
+#[cfg(test)]
+mod testing;
 pub mod texture;
 mod triangle;
 

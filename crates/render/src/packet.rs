@@ -252,10 +252,12 @@ mod avx {
                 },
                 _ => match p.fast {
                     Fast::Sphere { centre, radius } => {
-                        sphere_lanes(p, centre, radius, &world, q, want, best)
+                        sphere_lanes(p, centre, radius, &world, q, &tmax, want, best)
                     }
                     Fast::Cuboid { centre, half } => {
-                        cuboid_lanes(p, centre, half, &world, q, want, best)
+                        let rays = world.lanes(centre, q, &tmax, want);
+                        let (hit, t, face) = crate::shapes::cuboid_lanes(&rays, half, p.cull_back);
+                        offer_lanes(p, hit, &t, &face, best)
                     }
                     _ => {
                         let mut changed = 0u32;
@@ -294,6 +296,30 @@ mod avx {
     }
 
     impl WorldRays {
+        /// The lanes `lanes` for a shape's lane test ([`LaneRays`]): origins relative to
+        /// `centre` (`ray.origin − centre` in f32, as `intersect_fast`), the queries' `t_min`
+        /// and the lanes' closest hits so far `t_max`.
+        #[inline(always)]
+        fn lanes<'a>(
+            &self,
+            centre: Vec3,
+            q: &'a Query,
+            t_max: &'a [f32; LANES],
+            lanes: u32,
+        ) -> LaneRays<'a> {
+            LaneRays {
+                o: [
+                    self.o[0].sub(F8::splat(centre.x)),
+                    self.o[1].sub(F8::splat(centre.y)),
+                    self.o[2].sub(F8::splat(centre.z)),
+                ],
+                d: self.d,
+                t_min: &q.t_min,
+                t_max,
+                lanes,
+            }
+        }
+
         #[inline(always)]
         fn new(rays: &[Ray; LANES]) -> WorldRays {
             let mut o = [[0.0f32; LANES]; 3];
@@ -311,10 +337,11 @@ mod avx {
         }
     }
 
-    /// A world-space sphere for the lanes `want`: `intersect_fast`'s f32 rejection on eight
-    /// lanes (the same operations in the same order), then the double-precision test for the
-    /// lanes it did not reject, on four lanes a vector ([`crate::shapes::sphere_lanes`]).
-    /// Returns the lanes whose closest hit it changed.
+    /// A world-space sphere for the lanes `want`, whose closest hits so far are `tmax`:
+    /// `intersect_fast`'s f32 rejection on eight lanes (the same operations in the same
+    /// order), then the double-precision test for the lanes it did not reject, on four lanes
+    /// a vector ([`crate::shapes::sphere_lanes`]). Returns the lanes whose closest hit it
+    /// changed.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn sphere_lanes(
@@ -323,12 +350,12 @@ mod avx {
         radius: f32,
         world: &WorldRays,
         q: &Query,
+        tmax: &[f32; LANES],
         want: u32,
         best: &mut [Best; LANES],
     ) -> u32 {
-        let ox = world.o[0].sub(F8::splat(centre.x));
-        let oy = world.o[1].sub(F8::splat(centre.y));
-        let oz = world.o[2].sub(F8::splat(centre.z));
+        let mut rays = world.lanes(centre, q, tmax, want);
+        let [ox, oy, oz] = rays.o;
         let [dx, dy, dz] = world.d;
         // a = d·d; g = a·o − (o·d)·d; bound = a·(r(1 + 1e-4) + 1e-5·Σ|o|), as glam's Vec3
         // evaluates them (dot products and sums left to right).
@@ -340,65 +367,27 @@ mod avx {
         let g2 = gx.mul(gx).add(gy.mul(gy)).add(gz.mul(gz));
         let sum = ox.abs().add(oy.abs()).add(oz.abs());
         let bound = a.mul(F8::splat(radius * (1.0 + 1e-4)).add(F8::splat(1e-5).mul(sum)));
-        let reject = g2.gt(bound.mul(bound)).bits();
-        let test = want & !reject;
-        if test == 0 {
+        rays.lanes &= !g2.gt(bound.mul(bound)).bits();
+        if rays.lanes == 0 {
             return 0;
         }
-        let mut t_max = [0.0f32; LANES];
-        for (t, b) in t_max.iter_mut().zip(best.iter()) {
-            *t = b.t;
-        }
-        // The double-precision test of `Analytic::Sphere` (part 0), four lanes a vector.
-        let rays = LaneRays {
-            o: [ox, oy, oz],
-            d: world.d,
-            t_min: &q.t_min,
-            t_max: &t_max,
-            lanes: test,
-        };
         let (hit, t) = crate::shapes::sphere_lanes(&rays, radius, p.cull_back);
-        let mut changed = 0u32;
-        for l in each(hit) {
-            changed |= u32::from(best[l].offer(t[l], p.index, 0, 0.0, 0.0)) << l;
-        }
-        changed
+        offer_lanes(p, hit, &t, &[0; LANES], best)
     }
 
-    /// A world-space box for the lanes `want` (`intersect_fast`'s world box), four lanes a
-    /// vector ([`crate::shapes::cuboid_lanes`]). Returns the lanes whose closest hit it
-    /// changed.
+    /// Offers lane `l`'s hit `(t[l], part[l])` on instance `p` to `best[l]` for the lanes
+    /// `hit`; returns the lanes whose closest hit changed.
     #[inline(always)]
-    fn cuboid_lanes(
+    fn offer_lanes(
         p: &Placed,
-        centre: Vec3,
-        half: Vec3,
-        world: &WorldRays,
-        q: &Query,
-        want: u32,
+        hit: u32,
+        t: &[f32; LANES],
+        part: &[u32; LANES],
         best: &mut [Best; LANES],
     ) -> u32 {
-        // `ray.origin − centre` in f32, as `intersect_fast`.
-        let o = [
-            world.o[0].sub(F8::splat(centre.x)),
-            world.o[1].sub(F8::splat(centre.y)),
-            world.o[2].sub(F8::splat(centre.z)),
-        ];
-        let mut t_max = [0.0f32; LANES];
-        for (t, b) in t_max.iter_mut().zip(best.iter()) {
-            *t = b.t;
-        }
-        let rays = LaneRays {
-            o,
-            d: world.d,
-            t_min: &q.t_min,
-            t_max: &t_max,
-            lanes: want,
-        };
-        let (hit, t, face) = crate::shapes::cuboid_lanes(&rays, half, p.cull_back);
         let mut changed = 0u32;
         for l in each(hit) {
-            changed |= u32::from(best[l].offer(t[l], p.index, face[l], 0.0, 0.0)) << l;
+            changed |= u32::from(best[l].offer(t[l], p.index, part[l], 0.0, 0.0)) << l;
         }
         changed
     }

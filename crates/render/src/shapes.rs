@@ -259,6 +259,12 @@ const fn face_of(axis: usize, positive: bool) -> u32 {
     }
 }
 
+/// The faces a ray moving along `axis` (towards +axis if `positive`) enters and leaves its
+/// slab through: it enters through the face it moves away from.
+const fn slab_faces(axis: usize, positive: bool) -> (u32, u32) {
+    (face_of(axis, !positive), face_of(axis, positive))
+}
+
 #[inline(always)]
 fn cuboid_surface(p: DVec3, half: DVec3, prim: u32) -> (DVec3, DVec3, [f64; 2]) {
     let (axis, sign) = FACES[(prim as usize).min(5)];
@@ -293,23 +299,24 @@ fn sphere(o: DVec3, d: DVec3, r: f64, t_min: f32, t_max: f32, cull: bool) -> Opt
     let f = o - (b / a) * d;
     let disc = a * (r * r - f.length_squared());
     let (t0, t1) = quadratic(a, b, c, disc)?;
-    closest(
-        &[
-            Cand {
-                t: t0,
-                prim: 0,
-                front: true,
-            },
-            Cand {
-                t: t1,
-                prim: 0,
-                front: false,
-            },
-        ],
-        t_min,
-        t_max,
-        cull,
-    )
+    sphere_roots(t0, t1, t_min, t_max, cull)
+}
+
+/// A sphere's answer from its two roots `t0 ≤ t1`: the near one (the outside) if it lies in
+/// `(t_min, t_max]`, else, without culling, the far one (the inside). This is [`closest`] of
+/// the two: rounding to f32 keeps them ordered, and on equal `t` the first, of the same
+/// part, stays. Shared by [`sphere`] and [`sphere_lanes`], so both choose alike.
+#[inline(always)]
+fn sphere_roots(t0: f64, t1: f64, t_min: f32, t_max: f32, cull: bool) -> Option<(f32, u32)> {
+    let within = |t: f32| t > t_min && t <= t_max;
+    let (near, far) = (t0 as f32, t1 as f32);
+    if within(near) {
+        Some((near, 0))
+    } else if !cull && within(far) {
+        Some((far, 0))
+    } else {
+        None
+    }
 }
 
 /// Eight rays in AVX lanes for the lane tests of one shape ([`sphere_lanes`],
@@ -325,9 +332,11 @@ pub(crate) struct LaneRays<'a> {
     pub lanes: u32,
 }
 
-/// [`sphere`] for the lanes of `rays` at once: the lanes hit and their `t`. Lane by lane the same operations in double precision as `sphere`, in the same order,
-/// so each answer is bit for bit the scalar one; four lanes share each vector division and
-/// square root, whose latency one lane at a time was most of a sphere test's time.
+/// [`sphere`] for the lanes of `rays` at once: the lanes hit and their `t`. Lane by lane
+/// the same operations in double precision as `sphere`, in the same order, and the same
+/// choice of root ([`sphere_roots`]), so each answer is bit for bit the scalar one; four
+/// lanes share each vector division and square root, whose latency one lane at a time was
+/// most of a sphere test's time.
 ///
 /// Only call this from a function compiled with `#[target_feature(enable = "avx")]` after
 /// checking the CPU ([`crate::simd::wide_simd`]).
@@ -365,28 +374,24 @@ pub(crate) fn sphere_lanes(rays: &LaneRays, radius: f32, cull: bool) -> (u32, [f
         let real = disc.ge(D4::splat(0.0)).bits();
         let q = b.add(disc.sqrt().copysign(b)).neg();
         let (t0, t1) = (q.div(a), c.div(q));
-        let (near, far) = (t0.min_num(t1).to_f32(), t0.max_num(t1).to_f32());
+        let (near, far) = (t0.min_num(t1).to_array(), t0.max_num(t1).to_array());
         for i in 0..4 {
             let l = 4 * h + i;
             if lanes >> l & 1 == 0 || real >> i & 1 == 0 {
                 continue;
             }
-            // `closest` of the two: the near root first; the far one (the inside) only
-            // without culling. Rounding keeps near ≤ far, so the near one wins when both do.
-            let within = |t: f32| t > t_min[l] && t <= t_max[l];
-            if within(near[i]) {
-                (hit, t[l]) = (hit | 1 << l, near[i]);
-            } else if !cull && within(far[i]) {
-                (hit, t[l]) = (hit | 1 << l, far[i]);
+            if let Some((th, _)) = sphere_roots(near[i], far[i], t_min[l], t_max[l], cull) {
+                (hit, t[l]) = (hit | 1 << l, th);
             }
         }
     }
     (hit, t)
 }
 
-/// [`cuboid`] for the lanes of `rays` at once: the lanes hit, their `t` and their faces. The slab distances are `cuboid`'s double-precision quotients, four
-/// lanes a vector division, and each lane then picks its entry, exit and answer as `cuboid`
-/// does, so the answers are bit for bit the scalar ones.
+/// [`cuboid`] for the lanes of `rays` at once: the lanes hit, their `t` and their faces.
+/// The slab distances are `cuboid`'s double-precision quotients, four lanes a vector
+/// division, and each lane then picks its entry, exit and answer as `cuboid` does
+/// ([`through_slabs`]), so the answers are bit for bit the scalar ones.
 ///
 /// Only call this from a function compiled with `#[target_feature(enable = "avx")]` after
 /// checking the CPU ([`crate::simd::wide_simd`]).
@@ -401,11 +406,6 @@ pub(crate) fn cuboid_lanes(rays: &LaneRays, half: Vec3, cull: bool) -> (u32, [f3
         t_max,
         lanes,
     } = *rays;
-    const FACE: [[u32; 2]; 3] = [
-        [face_of(0, false), face_of(0, true)],
-        [face_of(1, false), face_of(1, true)],
-        [face_of(2, false), face_of(2, true)],
-    ];
     let (mut hit, mut t, mut face) = (0u32, [0.0f32; 8], [0u32; 8]);
     // Not `array::map`: its closure is not inlined into an AVX caller.
     let o = [D4::halves(o[0]), D4::halves(o[1]), D4::halves(o[2])];
@@ -438,13 +438,10 @@ pub(crate) fn cuboid_lanes(rays: &LaneRays, half: Vec3, cull: bool) -> (u32, [f3
                 continue;
             }
             let slab = |a: usize| {
-                let [neg, posf] = FACE[a];
                 let (enter, leave) = if flat[a] >> i & 1 != 0 {
                     (0, 0)
-                } else if pos[a] >> i & 1 != 0 {
-                    (neg, posf)
                 } else {
-                    (posf, neg)
+                    slab_faces(a, pos[a] >> i & 1 != 0)
                 };
                 (tn[a][i], tf[a][i], enter, leave)
             };
@@ -466,12 +463,6 @@ fn cuboid(
     t_max: f32,
     cull: bool,
 ) -> Option<(f32, u32)> {
-    // Each axis's −axis and +axis face.
-    const FACE: [[u32; 2]; 3] = [
-        [face_of(0, false), face_of(0, true)],
-        [face_of(1, false), face_of(1, true)],
-        [face_of(2, false), face_of(2, true)],
-    ];
     // One slab: where the ray enters and leaves it and through which faces, or `None` when
     // it runs parallel to the slab outside it. Parallel inside: (−∞, +∞), which no other
     // slab's bounds lose to.
@@ -481,14 +472,13 @@ fn cuboid(
         }
         let ta = (-h - o) / d;
         let tb = (h - o) / d;
-        // −h − o < h − o (h > 0): moving towards +axis `ta` is the entry, through the −axis
-        // face. (`ta.min(tb)` and `ta.max(tb)` without their NaN handling: the quotients of a
-        // finite ray are not NaN.)
-        let [neg, pos] = FACE[axis];
+        // −h − o < h − o (h > 0): moving towards +axis `ta` is the entry. (`ta.min(tb)` and
+        // `ta.max(tb)` without their NaN handling: the quotients of a finite ray are not NaN.)
+        let (enter, leave) = slab_faces(axis, d > 0.0);
         Some(if d > 0.0 {
-            (ta, tb, neg, pos)
+            (ta, tb, enter, leave)
         } else {
-            (tb, ta, pos, neg)
+            (tb, ta, enter, leave)
         })
     };
     let (x, y, z) = (
@@ -711,13 +701,7 @@ mod tests {
     #[test]
     fn sphere_lanes_are_the_scalar_sphere_test() {
         assert!(crate::simd::wide_simd(), "this test needs AVX");
-        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut next = crate::testing::uniforms(0x9e37_79b9_7f4a_7c15u64);
         let (mut hits, mut inside, mut far_hits) = (0, 0, 0);
         for round in 0..4000 {
             let r = 0.1 + 3.0 * next();

@@ -500,13 +500,6 @@ pub(crate) mod avx {
             unsafe { _mm256_storeu_pd(out.as_mut_ptr(), self.0) };
             out
         }
-        /// The lanes rounded to f32, as `as f32` does.
-        #[inline(always)]
-        pub fn to_f32(self) -> [f32; 4] {
-            let mut out = [0.0f32; 4];
-            unsafe { _mm_storeu_ps(out.as_mut_ptr(), _mm256_cvtpd_ps(self.0)) };
-            out
-        }
     }
 
     /// A per-lane mask of eight lanes, produced by comparisons.
