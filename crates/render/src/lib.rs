@@ -3,45 +3,39 @@
 
 mod accel;
 mod bvh;
-mod bvh4;
-#[cfg(target_arch = "x86_64")]
-mod bvh_packet;
-mod camera;
-mod film;
-mod integrator;
-mod overlay;
+mod frame;
+mod geometry;
 mod ray;
-mod raytrace;
-mod sampler;
 mod scene;
-mod shade;
-mod shapes;
+mod shading;
 mod simd;
 #[cfg(test)]
 mod testing;
-pub mod texture;
-mod triangle;
+
+pub use shading::texture;
 
 pub use accel::{Scene, SceneError, SceneStats, SkipReason, SkippedInstance};
 pub use bvh::Aabb;
-pub use camera::{bounding_sphere, CameraError, RayGenerator, Viewport};
-pub use film::{
+pub use frame::camera::{bounding_sphere, CameraError, RayGenerator, Viewport};
+pub use frame::film::{
     quantize, srgb_encode, Aovs, ColorMode, Frame, RenderError, RenderSettings, RenderStats,
     MAX_PIXELS,
 };
-pub use integrator::{render, render_region, RegionFrame, RenderControl, Window, MAX_LAYERS};
-pub use overlay::{gl_width, MAX_WIDTH};
-pub use ray::{Hit, Interaction, Ray};
-pub use raytrace::{
+pub use frame::integrator::{
+    render, render_region, RegionFrame, RenderControl, Window, MAX_LAYERS,
+};
+pub use frame::overlay::{gl_width, MAX_WIDTH};
+pub use frame::raytrace::{
     reflect, refract, trace_pixel, HitRecord, PixelTrace, RayCounts, RayKind, ShadowRecord,
     TreeRay, MAX_SHADOW_LAYERS,
 };
-pub use sampler::{Sampler, SamplerError, SamplerKind, MAX_SPP};
-pub use shade::{
+pub use frame::sampler::{Sampler, SamplerError, SamplerKind, MAX_SPP};
+pub use ray::{Hit, Interaction, Ray};
+pub use shading::{
     fog_factor, orient_normal, spot_factor, LightSample, ShadeContext, Shading, SurfaceColor,
 };
 
-pub use texture::{
+pub use shading::texture::{
     RayCone, TexGen, Texture, TextureError, TextureId, TextureMap, TextureModel, Wrap,
 };
 

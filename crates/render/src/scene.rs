@@ -6,7 +6,7 @@
 
 use glam::{Affine3A, Quat, Vec3};
 
-use crate::texture::{Texture, TextureMap};
+use crate::shading::texture::{Texture, TextureMap};
 
 /// Index of a [`Mesh`] in [`SceneDesc::meshes`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -117,7 +117,7 @@ pub struct Material {
     /// Index of refraction η inside the solid (1 outside); 1 bends nothing. Recursive model
     /// only.
     pub ior: f32,
-    /// The texture applied to the lit colour, if any (see [`crate::texture`]).
+    /// The texture applied to the lit colour, if any (see [`crate::shading::texture`]).
     pub texture: Option<TextureMap>,
 }
 

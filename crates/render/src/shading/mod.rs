@@ -4,15 +4,19 @@
 //! Everything here works on one [`Interaction`]; compositing transparent layers is the
 //! integrator's job, since it needs to trace the continuing ray.
 
+pub mod texture;
+
 use glam::Vec3;
 
-use crate::camera::{bounding_sphere, RayGenerator};
+use crate::frame::camera::{bounding_sphere, RayGenerator};
 use crate::ray::{Interaction, Ray};
 use crate::scene::{
     Camera, Environment, FogKind, Light, LightKind, LightSetId, Lighting, Material, SceneDesc,
     Sidedness,
 };
-use crate::texture::{footprint_texels, sphere_map, texture_env, RayCone, TexGen, TextureMap};
+use crate::shading::texture::{
+    footprint_texels, sphere_map, texture_env, RayCone, TexGen, TextureMap,
+};
 
 /// What a pixel shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]

@@ -17,10 +17,10 @@ use super::MeshAccel;
 use super::{
     lazy_tri_ray, mesh_closest, mesh_closest_from, offer_packet, Best, Filter, Kind, Placed, Scene,
 };
-use crate::bvh4::BoxRay4;
-use crate::bvh_packet::{each, BoxRay8, LANES};
+use crate::bvh::packet::{each, BoxRay8, LANES};
+use crate::bvh::wide::BoxRay4;
+use crate::geometry::triangle::TriRay4;
 use crate::ray::Ray;
-use crate::triangle::TriRay4;
 
 /// A packet child reached by this many lanes or fewer is left to those rays' own walks.
 const ALONE: u32 = 1;
@@ -47,7 +47,7 @@ impl Scene {
         let d = rays.map(|r| r.dir);
         let Some(packet) = BoxRay8::new(&o, &d, lanes) else {
             for l in each(lanes) {
-                self.top_from(crate::bvh4::ROOT, &rays[l], t_min, &mut best[l]);
+                self.top_from(crate::bvh::wide::ROOT, &rays[l], t_min, &mut best[l]);
             }
             return;
         };

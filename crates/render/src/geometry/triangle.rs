@@ -175,7 +175,7 @@ impl Tri4 {
 }
 
 /// A ray prepared for the watertight test of [`Tri4`] packets: [`TriRay`] and its constants
-/// broadcast to four lanes. The box test's [`crate::bvh4::BoxRay4`] is prepared apart, so a
+/// broadcast to four lanes. The box test's [`crate::bvh::wide::BoxRay4`] is prepared apart, so a
 /// ray that reaches no leaf (most camera rays of a view-all image miss below the root) never
 /// pays for this one.
 #[derive(Clone, Copy, Debug)]

@@ -186,12 +186,12 @@ mod avx {
 
     use super::{Query, LANES};
     use crate::accel::{Beam, Best, Fast, Filter, Kind, MeshAccel, Placed, Scene};
-    use crate::bvh4::BeamLeaf;
-    use crate::bvh_packet::each;
+    use crate::bvh::packet::each;
+    use crate::bvh::wide::BeamLeaf;
+    use crate::geometry::shapes::LaneRays;
+    use crate::geometry::triangle::{self, Tri4, TriRay};
     use crate::ray::Ray;
-    use crate::shapes::LaneRays;
     use crate::simd::avx::{F8, M8};
-    use crate::triangle::{self, Tri4, TriRay};
 
     /// The walk of `Scene::walk_beam` for the lanes `lanes` of a packet at once.
     #[inline(always)]
@@ -256,7 +256,8 @@ mod avx {
                     }
                     Fast::Cuboid { centre, half } => {
                         let rays = world.lanes(centre, q, &tmax, want);
-                        let (hit, t, face) = crate::shapes::cuboid_lanes(&rays, half, p.cull_back);
+                        let (hit, t, face) =
+                            crate::geometry::shapes::cuboid_lanes(&rays, half, p.cull_back);
                         offer_lanes(p, hit, &t, &face, best)
                     }
                     _ => {
@@ -340,7 +341,7 @@ mod avx {
     /// A world-space sphere for the lanes `want`, whose closest hits so far are `tmax`:
     /// `intersect_fast`'s f32 rejection on eight lanes (the same operations in the same
     /// order), then the double-precision test for the lanes it did not reject, on four lanes
-    /// a vector ([`crate::shapes::sphere_lanes`]). Returns the lanes whose closest hit it
+    /// a vector ([`crate::geometry::shapes::sphere_lanes`]). Returns the lanes whose closest hit it
     /// changed.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
@@ -371,7 +372,7 @@ mod avx {
         if rays.lanes == 0 {
             return 0;
         }
-        let (hit, t) = crate::shapes::sphere_lanes(&rays, radius, p.cull_back);
+        let (hit, t) = crate::geometry::shapes::sphere_lanes(&rays, radius, p.cull_back);
         offer_lanes(p, hit, &t, &[0; LANES], best)
     }
 

@@ -8,9 +8,9 @@ use std::time::Duration;
 
 use glam::Vec3;
 
-use crate::camera::CameraError;
-use crate::sampler::{SamplerError, SamplerKind};
-use crate::shade::Shading;
+use crate::frame::camera::CameraError;
+use crate::frame::sampler::{SamplerError, SamplerKind};
+use crate::shading::Shading;
 
 /// How the colour buffer's values are to be read.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -131,7 +131,7 @@ pub struct RenderStats {
     /// reflected and transmitted rays, and AOV centre rays.
     pub rays: u64,
     /// The same by kind (AOV centre rays count as primary).
-    pub ray_counts: crate::raytrace::RayCounts,
+    pub ray_counts: crate::frame::raytrace::RayCounts,
     /// Wall-clock time of the render (ray generation to assembled frame).
     pub render_time: Duration,
     /// Samples per pixel taken, and asked for (they differ when Regular rounds up).
@@ -236,7 +236,7 @@ pub enum RenderError {
     /// A window asked for ([`crate::render_region`]) is empty or reaches past the image;
     /// bounds are half-open, `x0..x1` × `y0..y1`.
     WindowOutside {
-        window: crate::integrator::Window,
+        window: crate::frame::integrator::Window,
         width: u32,
         height: u32,
     },
@@ -390,7 +390,7 @@ pub(crate) struct TileBuffer {
     pub id: Vec<i32>,
     pub albedo: Vec<[f32; 3]>,
     pub rays: u64,
-    pub counts: crate::raytrace::RayCounts,
+    pub counts: crate::frame::raytrace::RayCounts,
 }
 
 /// Copies a tile's rows into a frame-sized buffer. Tile and buffer sizes come from

@@ -1,7 +1,7 @@
 //! The frame loop: tiles in parallel, samples per pixel, transparency compositing, AOVs.
 //!
 //! Determinism: every sample position is a pure function of (seed, pixel, sample index,
-//! dimension) (see [`crate::sampler`]), each pixel's samples are summed in index order, and
+//! dimension) (see [`crate::frame::sampler`]), each pixel's samples are summed in index order, and
 //! tiles are assembled in a fixed order, so a frame is bit-identical for any thread count.
 
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -11,16 +11,16 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::accel::{Beam, Filter, Scene};
-use crate::camera::RayGenerator;
-use crate::film::{blit, check_size, tiles, try_filled, Frame, RenderError, RenderSettings};
-use crate::film::{RenderStats, Tile, TileBuffer, TILE};
-use crate::overlay::{FrameOverlay, SurfaceAt};
+use crate::frame::camera::RayGenerator;
+use crate::frame::film::{blit, check_size, tiles, try_filled, Frame, RenderError, RenderSettings};
+use crate::frame::film::{RenderStats, Tile, TileBuffer, TILE};
+use crate::frame::overlay::{FrameOverlay, SurfaceAt};
+use crate::frame::raytrace::{BlockScratch, RayCounts, Tracer};
+use crate::frame::sampler::{Sampler, SamplerKind};
 use crate::ray::{Hit, Interaction, Ray};
-use crate::raytrace::{BlockScratch, RayCounts, Tracer};
-use crate::sampler::{Sampler, SamplerKind};
 use crate::scene::{Camera, CropFrame};
-use crate::shade::{ShadeContext, Shading};
-use crate::texture::RayCone;
+use crate::shading::texture::RayCone;
+use crate::shading::{ShadeContext, Shading};
 
 /// Most surfaces composited along one ray; what is still visible behind the last one is the
 /// background. Sixteen covers every sample scene (two or four layers at most) with margin.
@@ -678,12 +678,12 @@ fn blit_window<T: Copy>(dst: &mut [T], window: &Window, tile: &Tile, src: &[T]) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::film::{quantize, Aovs, ColorMode};
+    use crate::frame::film::{quantize, Aovs, ColorMode};
     use crate::scene::{
         Instance, Light, LightKind, LightSetId, Material, MaterialId, Mesh, MeshId, Projection,
         SceneDesc, Shape, Sidedness, ViewportMapping,
     };
-    use crate::shade::Shading;
+    use crate::shading::Shading;
     use glam::{Affine3A, Quat};
     use std::sync::atomic::{AtomicU64, Ordering};
 

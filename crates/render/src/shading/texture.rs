@@ -12,7 +12,7 @@
 
 use glam::{Affine2, Vec2, Vec3, Vec4};
 
-use crate::shapes::Analytic;
+use crate::geometry::shapes::Analytic;
 
 /// Index of a [`Texture`] in [`crate::SceneDesc::textures`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -702,7 +702,7 @@ impl RayCone {
     }
 
     /// [`RayCone::camera`] for a view: the pixel side from the viewport's height.
-    pub fn for_view(view: &crate::camera::RayGenerator, spp: u32) -> RayCone {
+    pub fn for_view(view: &crate::frame::camera::RayGenerator, spp: u32) -> RayCone {
         let (_, half_h) = view.half_extent();
         let rows = view.viewport().height.max(1) as f32;
         RayCone::camera(2.0 * half_h / rows, view.is_orthographic(), spp)

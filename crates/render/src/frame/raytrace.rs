@@ -27,14 +27,14 @@
 use glam::Vec3;
 
 use crate::accel::{Beam, Filter, Query, Scene, ShadowCache, LANES};
-use crate::camera::RayGenerator;
-use crate::film::{RenderError, RenderSettings};
-use crate::integrator::{next_t_min, outside_viewport, BEAM_MIN_RAYS};
+use crate::frame::camera::RayGenerator;
+use crate::frame::film::{RenderError, RenderSettings};
+use crate::frame::integrator::{next_t_min, outside_viewport, BEAM_MIN_RAYS};
+use crate::frame::sampler::Sampler;
 use crate::ray::{Hit, Interaction, Ray};
-use crate::sampler::Sampler;
 use crate::scene::Camera;
-use crate::shade::{saturate, saturate1, LightSample, ShadeContext};
-use crate::texture::RayCone;
+use crate::shading::texture::RayCone;
+use crate::shading::{saturate, saturate1, LightSample, ShadeContext};
 
 /// Most surfaces a shadow ray is continued through (transparent ones); a ray that still
 /// meets surfaces after these is taken as blocked. Far above any sample scene's layering.
@@ -182,9 +182,9 @@ pub(crate) struct BlockScratch {
 impl BlockScratch {
     /// The first surface camera ray `i` of the last [`Tracer::block`] met (for the overlay's
     /// depth test), `None` for a miss.
-    pub(crate) fn first_surface(&self, i: usize) -> Option<crate::overlay::SurfaceAt> {
+    pub(crate) fn first_surface(&self, i: usize) -> Option<crate::frame::overlay::SurfaceAt> {
         let p = self.pending.get(i)?.as_ref()?;
-        Some(crate::overlay::SurfaceAt {
+        Some(crate::frame::overlay::SurfaceAt {
             p: p.it.p,
             n: p.it.n_geom,
         })
@@ -869,11 +869,11 @@ fn trace_samples(
         camera,
         view,
         (scene.bounds().min, scene.bounds().max),
-        crate::shade::Shading::Raytrace,
+        crate::shading::Shading::Raytrace,
     );
     let tracer = Tracer::new(scene, &ctx, settings);
     // Lines and labels over the pixel, as the frame draws them (the tree shows the surfaces).
-    let overlay = crate::overlay::FrameOverlay::new(
+    let overlay = crate::frame::overlay::FrameOverlay::new(
         &scene.desc().overlay,
         &ctx,
         view,
@@ -904,7 +904,7 @@ fn trace_samples(
             Some(ov) if ov.covers(sx, sy) => {
                 let surface = scene.intersect(&ray, 0.0, f32::INFINITY).map(|hit| {
                     let it = scene.interaction(&ray, &hit);
-                    crate::overlay::SurfaceAt {
+                    crate::frame::overlay::SurfaceAt {
                         p: it.p,
                         n: it.n_geom,
                     }

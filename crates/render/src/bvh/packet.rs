@@ -20,7 +20,7 @@ use std::mem::MaybeUninit;
 
 use glam::Vec3;
 
-use crate::bvh4::{leaf_items, WideBvh, WideNode, LEAF, NONE, STACK_WIDE};
+use crate::bvh::wide::{leaf_items, WideBvh, WideNode, LEAF, NONE, STACK_WIDE};
 use crate::simd::avx::{F8, M8};
 
 /// Lanes of a packet.
@@ -236,7 +236,7 @@ impl WideBvh<2> {
         let mut depth = 0usize;
         let mut live = lanes;
         let mut far_all = widest(t_max, live);
-        let (mut cur, mut cur_lanes) = (crate::bvh4::ROOT, lanes);
+        let (mut cur, mut cur_lanes) = (crate::bvh::wide::ROOT, lanes);
         'walk: loop {
             'visit: {
                 if cur_lanes.count_ones() <= alone {
@@ -315,7 +315,7 @@ impl WideBvh<2> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bvh4::BoxRay4;
+    use crate::bvh::wide::BoxRay4;
 
     struct Rng(u64);
 

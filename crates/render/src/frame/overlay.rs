@@ -30,9 +30,9 @@
 
 use glam::{Vec2, Vec3, Vec4};
 
-use crate::camera::RayGenerator;
+use crate::frame::camera::RayGenerator;
 use crate::scene::{Overlay, OverlayVertex};
-use crate::shade::{ShadeContext, Shading};
+use crate::shading::{ShadeContext, Shading};
 
 /// Side of the square screen bins, in pixels. On geography/coasts.iv (its coastline LineSet,
 /// 256² at 4 spp, callgrind) the overlay adds 253 M instructions with 8-pixel bins, 121 M with
@@ -716,9 +716,9 @@ fn bin_box(
 mod tests {
     use super::*;
     use crate::accel::Scene;
-    use crate::film::{Frame, RenderSettings};
-    use crate::integrator::render;
-    use crate::sampler::SamplerKind;
+    use crate::frame::film::{Frame, RenderSettings};
+    use crate::frame::integrator::render;
+    use crate::frame::sampler::SamplerKind;
     use crate::scene::{
         Camera, Instance, Label, Light, LightKind, LightSetId, LineSegment, Material, MaterialId,
         OverlayPoint, Projection, SceneDesc, Shape, Sidedness,
@@ -1214,14 +1214,15 @@ mod tests {
         let scene = Scene::build(d()).expect("builds");
         let f = render(&scene, &camera(), &s, &|_| {}).expect("renders");
         for (x, y) in [(20, 50), (50, 50), (50, 49), (50, 30)] {
-            let t = crate::raytrace::trace_pixel(&scene, &camera(), &s, x, y).expect("traces");
+            let t =
+                crate::frame::raytrace::trace_pixel(&scene, &camera(), &s, x, y).expect("traces");
             assert_eq!(Some(t.color.to_array()), f.pixel(x, y), "pixel ({x}, {y})");
         }
     }
 
     #[test]
     fn lines_add_nothing_to_the_aovs() {
-        let aovs = crate::film::Aovs {
+        let aovs = crate::frame::film::Aovs {
             depth: true,
             normal: true,
             id: true,

@@ -1,7 +1,11 @@
 //! Bounding volume hierarchies, build side: axis-aligned boxes and a binned-SAH builder that
 //! knows only boxes, producing a flat binary tree of 32-byte nodes with adjacent children.
 //! Both levels of the scene's two-level BVH (triangles of one mesh, instances of the scene)
-//! are built here and then collapsed into wide trees for traversal (`crate::bvh4`).
+//! are built here and then collapsed into wide trees for traversal (`crate::bvh::wide`).
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod packet;
+pub(crate) mod wide;
 
 use std::mem::MaybeUninit;
 
@@ -171,7 +175,7 @@ pub(crate) struct BuildParams {
 }
 
 impl BuildParams {
-    /// Triangles for 4-wide leaves (see `crate::bvh4`): up to two packets of four.
+    /// Triangles for 4-wide leaves (see `crate::bvh::wide`): up to two packets of four.
     pub const TRIANGLES: BuildParams = BuildParams {
         max_leaf: 8,
         block: 4,
