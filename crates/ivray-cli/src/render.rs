@@ -1,13 +1,13 @@
 //! `ivray render`: ray cast a scene to an image (and optional AOV images).
 
-use crate::common::{self, Failure, ReadArgs};
+use crate::common::{self, parse_vec3, Failure, PrepareArgs, ReadArgs};
 use glam::Vec3;
 use indicatif::{ProgressBar, ProgressStyle};
 use ivray::output::{self, Aov};
 use ivray::render::{
     self as core, Aovs, ColorMode, RenderControl, RenderSettings, SamplerKind, Shading, Window,
 };
-use ivray::{CameraOverride, PrepareOptions, ShortPolygons};
+use ivray::CameraOverride;
 use std::io::{IsTerminal, Write as _};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -67,40 +67,8 @@ pub struct Args {
     /// Background colour as R,G,B in 0..1.
     #[arg(long, value_parser = parse_vec3, default_value = "0,0,0")]
     pub background: Vec3,
-    /// SceneViewer environment file: camera, Environment, lights and headlight.
-    #[arg(short = 'e', long = "env", value_name = "FILE.env")]
-    pub env: Option<PathBuf>,
-    /// Orbit the camera around the view-all target: degrees about the vertical axis.
-    #[arg(long, allow_hyphen_values = true)]
-    pub azimuth: Option<f32>,
-    /// Orbit the camera around the view-all target: degrees above the horizon.
-    #[arg(long, allow_hyphen_values = true)]
-    pub elevation: Option<f32>,
-    /// Eye position X,Y,Z (looks at --look-at, or the scene's centre).
-    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    pub eye: Option<Vec3>,
-    /// Point to look at, X,Y,Z (with --eye).
-    #[arg(long = "look-at", value_parser = parse_vec3, allow_hyphen_values = true)]
-    pub look_at: Option<Vec3>,
-    /// Up direction X,Y,Z (with --eye; default 0,1,0).
-    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
-    pub up: Option<Vec3>,
-    /// Full vertical field of view in degrees (perspective cameras).
-    #[arg(long)]
-    pub fov: Option<f32>,
-    /// Turn the viewer's headlight off.
-    #[arg(long)]
-    pub no_headlight: bool,
-    /// Never cull back faces, whatever ShapeHints say (as ray picking does).
-    #[arg(long)]
-    pub no_cull: bool,
-    /// An IndexedFaceSet polygon with fewer than 3 indices (e.g. an empty `-1, -1`): `skip` it
-    /// and draw the polygons after it (SGI Inventor), or `end` the face set there (Coin3D).
-    #[arg(long, value_enum, default_value_t = ShortPolygonsArg::Skip)]
-    pub short_polygons: ShortPolygonsArg,
-    /// Leave out text (Text2, Text3, AsciiText), as if it were not in the file.
-    #[arg(long)]
-    pub no_text: bool,
+    #[command(flatten)]
+    pub prepare: PrepareArgs,
     /// Render only shard I of N (0 ≤ I < N) into an .exr that records where it lies: the
     /// image's rows of 16-pixel tiles split into N runs as even as whole rows allow.
     /// `ivray merge` puts the shards together.
@@ -168,42 +136,6 @@ pub enum ShadingArg {
     Raytrace,
 }
 
-/// Readings of a short face-set polygon, as given on the command line.
-#[derive(clap::ValueEnum, Clone, Copy, Debug)]
-pub enum ShortPolygonsArg {
-    Skip,
-    End,
-}
-
-/// The options both `render` and `view` prepare a scene with, from their shared scene flags.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn prepare_options(
-    read: &ReadArgs,
-    env: Option<PathBuf>,
-    camera: CameraOverride,
-    no_cull: bool,
-    no_headlight: bool,
-    no_text: bool,
-    short_polygons: ShortPolygonsArg,
-) -> PrepareOptions {
-    let mut opts = PrepareOptions {
-        read: read.options(),
-        env,
-        camera,
-        no_cull,
-        ..PrepareOptions::default()
-    };
-    if no_headlight {
-        opts.lower.headlight = None;
-    }
-    opts.lower.text = !no_text;
-    opts.lower.short_polygons = match short_polygons {
-        ShortPolygonsArg::Skip => ShortPolygons::Skip,
-        ShortPolygonsArg::End => ShortPolygons::EndFaceSet,
-    };
-    opts
-}
-
 /// Colour encodings, as given on the command line.
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 pub enum ColorArg {
@@ -245,21 +177,6 @@ fn parse_pixel(s: &str) -> Result<(u32, u32), String> {
     let x: u32 = x.trim().parse().map_err(|_| format!("bad pixel column `{x}`"))?;
     let y: u32 = y.trim().parse().map_err(|_| format!("bad pixel row `{y}`"))?;
     Ok((x, y))
-}
-
-fn parse_vec3(s: &str) -> Result<Vec3, String> {
-    let parts: Vec<&str> = s.split(',').collect();
-    if parts.len() != 3 {
-        return Err(format!("expected X,Y,Z, found `{s}`"));
-    }
-    let mut v = [0.0f32; 3];
-    for (slot, p) in v.iter_mut().zip(&parts) {
-        *slot = p.trim().parse().map_err(|_| format!("bad number `{p}` in `{s}`"))?;
-        if !slot.is_finite() {
-            return Err(format!("`{p}` is not a finite number"));
-        }
-    }
-    Ok(Vec3::from(v))
 }
 
 fn parse_tile(s: &str) -> Result<(u32, u32), String> {
@@ -352,7 +269,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     }
     let window = shard_window(args)?;
     let frames = frame_list(args)?;
-    if args.frames.is_some() && args.eye.is_some() {
+    if args.frames.is_some() && args.prepare.eye.is_some() {
         return Err(Failure(
             "--frames orbits the camera around the view-all target, so it takes --azimuth and \
              --elevation but not --eye"
@@ -378,22 +295,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let loaded = common::load(&args.scene, &args.read)?;
     let read_time = t0.elapsed();
 
-    let opts = prepare_options(
-        &args.read,
-        args.env.clone(),
-        CameraOverride {
-            azimuth: args.azimuth,
-            elevation: args.elevation,
-            eye: args.eye,
-            look_at: args.look_at,
-            up: args.up,
-            fov_deg: args.fov,
-        },
-        args.no_cull,
-        args.no_headlight,
-        args.no_text,
-        args.short_polygons,
-    );
+    let opts = args.prepare.options(&args.read);
     let scene_path = (!common::is_dash(&args.scene)).then_some(args.scene.as_path());
     let prepared = ivray::prepare(&loaded.doc, scene_path, &opts, width as f32 / height as f32)
         .map_err(|e| Failure(e.to_string()))?;
@@ -674,14 +576,14 @@ impl Job<'_> {
                     let over = CameraOverride {
                         // f64: 360·i/N exactly rounded once, the same in every process.
                         azimuth: Some(
-                            args.azimuth.unwrap_or(0.0)
+                            args.prepare.azimuth.unwrap_or(0.0)
                                 + (360.0 * f64::from(i) / f64::from(n)) as f32,
                         ),
-                        elevation: args.elevation,
+                        elevation: args.prepare.elevation,
                         eye: None,
                         look_at: None,
                         up: None,
-                        fov_deg: args.fov,
+                        fov_deg: args.prepare.fov,
                     };
                     self.prepared
                         .camera_for(&over, aspect)

@@ -15,8 +15,8 @@
 
 mod query;
 
-use crate::common::{self, Failure, ReadArgs};
-use crate::render::{prepare_options, ColorArg, ShortPolygonsArg};
+use crate::common::{self, parse_vec3, Failure, PrepareArgs, ReadArgs};
+use crate::render::ColorArg;
 use glam::Vec3;
 use ivray::output::{self, ImageFormat};
 use ivray::render::{
@@ -63,58 +63,12 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = ColorArg::Display)]
     pub color: ColorArg,
     /// Background colour as R,G,B in 0..1.
-    #[arg(long, value_parser = parse_vec3_arg, default_value = "0,0,0")]
+    #[arg(long, value_parser = parse_vec3, default_value = "0,0,0")]
     pub background: Vec3,
-    /// SceneViewer environment file: camera, Environment, lights and headlight.
-    #[arg(short = 'e', long = "env", value_name = "FILE.env")]
-    pub env: Option<PathBuf>,
-    /// Start orbited around the view-all target: degrees about the vertical axis.
-    #[arg(long, allow_hyphen_values = true)]
-    pub azimuth: Option<f32>,
-    /// Start orbited around the view-all target: degrees above the horizon.
-    #[arg(long, allow_hyphen_values = true)]
-    pub elevation: Option<f32>,
-    /// Start at eye position X,Y,Z (looks at --look-at, or the scene's centre).
-    #[arg(long, value_parser = parse_vec3_arg, allow_hyphen_values = true)]
-    pub eye: Option<Vec3>,
-    /// Start looking at X,Y,Z (with --eye).
-    #[arg(long = "look-at", value_parser = parse_vec3_arg, allow_hyphen_values = true)]
-    pub look_at: Option<Vec3>,
-    /// Start with up direction X,Y,Z (with --eye; default 0,1,0).
-    #[arg(long, value_parser = parse_vec3_arg, allow_hyphen_values = true)]
-    pub up: Option<Vec3>,
-    /// Start with this full vertical field of view in degrees.
-    #[arg(long)]
-    pub fov: Option<f32>,
-    /// Turn the viewer's headlight off.
-    #[arg(long)]
-    pub no_headlight: bool,
-    /// Never cull back faces, whatever ShapeHints say.
-    #[arg(long)]
-    pub no_cull: bool,
-    /// A face-set polygon with fewer than 3 indices: `skip` it (SGI) or `end` the set (Coin).
-    #[arg(long, value_enum, default_value_t = ShortPolygonsArg::Skip)]
-    pub short_polygons: ShortPolygonsArg,
-    /// Leave out text (Text2, Text3, AsciiText).
-    #[arg(long)]
-    pub no_text: bool,
+    #[command(flatten)]
+    pub prepare: PrepareArgs,
     #[command(flatten)]
     pub read: ReadArgs,
-}
-
-fn parse_vec3_arg(s: &str) -> Result<Vec3, String> {
-    let parts: Vec<&str> = s.split(',').collect();
-    if parts.len() != 3 {
-        return Err(format!("expected X,Y,Z, found `{s}`"));
-    }
-    let mut v = [0.0f32; 3];
-    for (slot, p) in v.iter_mut().zip(&parts) {
-        *slot = p.trim().parse().map_err(|_| format!("bad number `{p}` in `{s}`"))?;
-        if !slot.is_finite() {
-            return Err(format!("`{p}` is not a finite number"));
-        }
-    }
-    Ok(Vec3::from(v))
 }
 
 /// What every request handler reads: the prepared scene and the fixed render settings.
@@ -151,22 +105,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         )));
     }
     let loaded = common::load(&args.scene, &args.read)?;
-    let opts = prepare_options(
-        &args.read,
-        args.env.clone(),
-        CameraOverride {
-            azimuth: args.azimuth,
-            elevation: args.elevation,
-            eye: args.eye,
-            look_at: args.look_at,
-            up: args.up,
-            fov_deg: args.fov,
-        },
-        args.no_cull,
-        args.no_headlight,
-        args.no_text,
-        args.short_polygons,
-    );
+    let opts = args.prepare.options(&args.read);
     let scene_path = (!common::is_dash(&args.scene)).then_some(args.scene.as_path());
     // 4:3 only for this first camera; the page asks for its own aspect ratio.
     let prepared = ivray::prepare(&loaded.doc, scene_path, &opts, 4.0 / 3.0)

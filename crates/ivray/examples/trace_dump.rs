@@ -52,6 +52,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use glam::{Affine3A, Vec3};
+use ivray::render::fixtures::{displaced_sphere, sphere_view_rays, SplitMix64};
 use ivray::render::{
     Hit, Instance, LightSetId, Material, MaterialId, Mesh, MeshId, Ray, Scene, SceneDesc, Shape,
     Sidedness,
@@ -284,100 +285,6 @@ fn primary_rays(gen: &ivray::render::RayGenerator, w: u32, h: u32) -> Vec<Ray> {
     rays
 }
 
-/// SplitMix64, the seeded source of the generated mesh and of the random rays (the trace
-/// bench's generator, so that `--sphere` gives that bench's mesh).
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    fn f(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
-
-/// The trace bench's mesh (`crates/render/benches/trace.rs`, `displaced_sphere`): a unit
-/// sphere with `lat` rings and `2·lat` segments, radially displaced by a seeded sum of sines.
-fn displaced_sphere(lat: u32) -> (Vec<Vec3>, Vec<[u32; 3]>) {
-    let lon = 2 * lat;
-    let mut rng = Rng(0x1_5EED);
-    let waves: Vec<(Vec3, f32, f32)> = (0..12)
-        .map(|k| {
-            let d = Vec3::new(rng.f() - 0.5, rng.f() - 0.5, rng.f() - 0.5).normalize_or(Vec3::X);
-            let freq = 2.0 + 6.0 * k as f32;
-            (
-                d * freq,
-                std::f32::consts::TAU * rng.f(),
-                0.08 / (1.0 + k as f32),
-            )
-        })
-        .collect();
-    let displace = |p: Vec3| {
-        let r = 1.0
-            + waves
-                .iter()
-                .map(|&(f, ph, a)| a * (f.dot(p) + ph).sin())
-                .sum::<f32>();
-        p * r
-    };
-    let mut positions = vec![displace(Vec3::Y), displace(Vec3::NEG_Y)];
-    for i in 1..lat {
-        let theta = std::f32::consts::PI * i as f32 / lat as f32;
-        for j in 0..lon {
-            let phi = 2.0 * std::f32::consts::PI * j as f32 / lon as f32;
-            positions.push(displace(Vec3::new(
-                theta.sin() * phi.cos(),
-                theta.cos(),
-                -theta.sin() * phi.sin(),
-            )));
-        }
-    }
-    let v = |i: u32, j: u32| 2 + (i - 1) * lon + (j % lon);
-    let mut triangles = Vec::new();
-    for j in 0..lon {
-        triangles.push([0, v(1, j), v(1, j + 1)]);
-        triangles.push([1, v(lat - 1, j + 1), v(lat - 1, j)]);
-    }
-    for i in 1..lat - 1 {
-        for j in 0..lon {
-            triangles.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
-            triangles.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
-        }
-    }
-    (positions, triangles)
-}
-
-/// The trace bench's camera: a pinhole at (0, 0.3, 3.2) looking at the origin, 40° vertical
-/// field of view, one ray through each pixel centre in 16×16 tiles, rows within a tile.
-fn sphere_rays(w: u32, h: u32) -> Vec<Ray> {
-    const TILE: u32 = 16;
-    let eye = Vec3::new(0.0, 0.3, 3.2);
-    let fwd = (-eye).normalize();
-    let right = fwd.cross(Vec3::Y).normalize();
-    let up = right.cross(fwd);
-    let half = (20f32).to_radians().tan();
-    let aspect = w as f32 / h as f32;
-    let mut rays = Vec::with_capacity(w as usize * h as usize);
-    for ty in (0..h).step_by(TILE as usize) {
-        for tx in (0..w).step_by(TILE as usize) {
-            for y in ty..(ty + TILE).min(h) {
-                for x in tx..(tx + TILE).min(w) {
-                    let sx = (2.0 * (x as f32 + 0.5) / w as f32 - 1.0) * half * aspect;
-                    let sy = (1.0 - 2.0 * (y as f32 + 0.5) / h as f32) * half;
-                    rays.push(Ray::new(eye, (fwd + sx * right + sy * up).normalize()));
-                }
-            }
-        }
-    }
-    rays
-}
-
 /// Shadow rays start this far along `light − origin` (a ten-thousandth of the way to the
 /// light), so that the surface they leave does not shadow them; both peers get the same range.
 const SHADOW_T_MIN: f32 = 1e-4;
@@ -403,18 +310,18 @@ fn shadow_rays(rays: &[Ray], hits: &[Option<Hit>], light: Vec3) -> Vec<Ray> {
 /// `n` incoherent rays: origins uniform in the ball around the box (centre, half diagonal),
 /// directions uniform on the unit sphere; seeded, so both peers and every run get the same.
 fn random_rays(lo: Vec3, hi: Vec3, n: usize) -> Vec<Ray> {
-    let mut rng = Rng(0x5EED_0009);
+    let mut rng = SplitMix64(0x5EED_0009);
     let (c, r) = (0.5 * (lo + hi), 0.5 * (hi - lo).length());
     (0..n)
         .map(|_| {
             let o = loop {
-                let p = Vec3::new(rng.f(), rng.f(), rng.f()) * 2.0 - Vec3::ONE;
+                let p = Vec3::new(rng.unit(), rng.unit(), rng.unit()) * 2.0 - Vec3::ONE;
                 if p.length_squared() <= 1.0 {
                     break c + r * p;
                 }
             };
-            let z = 2.0 * rng.f() - 1.0;
-            let phi = std::f32::consts::TAU * rng.f();
+            let z = 2.0 * rng.unit() - 1.0;
+            let phi = std::f32::consts::TAU * rng.unit();
             let s = (1.0 - z * z).max(0.0).sqrt();
             Ray::new(o, Vec3::new(s * phi.cos(), s * phi.sin(), z))
         })
@@ -646,9 +553,13 @@ fn run() -> Res<()> {
         report_trace("scene_", rays.len(), &t);
         (positions, triangles, rays)
     } else if let Some(lat) = a.sphere {
-        let (positions, triangles) = displaced_sphere(lat);
+        let Mesh {
+            positions,
+            triangles,
+            ..
+        } = displaced_sphere(lat);
         println!("sphere {lat}");
-        (positions, triangles, sphere_rays(a.size.0, a.size.1))
+        (positions, triangles, sphere_view_rays(a.size.0, a.size.1))
     } else {
         let dir = a.raw.as_deref().ok_or("no --raw folder")?;
         let v = read_f32s(&dir.join("vertices.f32"))?;

@@ -20,6 +20,7 @@ use std::time::Instant;
 
 use glam::{Affine3A, Vec3};
 use rayon::prelude::*;
+use render::fixtures::{displaced_sphere, sphere_view_rays, SplitMix64};
 use render::{
     Instance, LightSetId, Material, MaterialId, Mesh, MeshId, Ray, Scene, SceneDesc, Shape,
     Sidedness,
@@ -64,111 +65,15 @@ fn args() -> Args {
     a
 }
 
-/// SplitMix64: the seeded source of the displacement terms.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn f(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
-
-/// A unit sphere with `lat` rings and `2·lat` segments (2·lat·(2·lat) − 2·(2·lat) + … ≈
-/// 4·lat² triangles), radially displaced by a seeded sum of sines so that the BVH sees an
-/// irregular surface.
-fn displaced_sphere(lat: u32) -> Mesh {
-    let lon = 2 * lat;
-    let mut rng = Rng(0x1_5EED);
-    let waves: Vec<(Vec3, f32, f32)> = (0..12)
-        .map(|k| {
-            let d = Vec3::new(rng.f() - 0.5, rng.f() - 0.5, rng.f() - 0.5).normalize_or(Vec3::X);
-            let freq = 2.0 + 6.0 * k as f32;
-            (
-                d * freq,
-                std::f32::consts::TAU * rng.f(),
-                0.08 / (1.0 + k as f32),
-            )
-        })
-        .collect();
-    let displace = |p: Vec3| {
-        let r = 1.0
-            + waves
-                .iter()
-                .map(|&(f, ph, a)| a * (f.dot(p) + ph).sin())
-                .sum::<f32>();
-        p * r
-    };
-    let mut m = Mesh::default();
-    // Pole vertices 0 (north) and 1 (south), then rings 1..lat−1 of `lon` vertices.
-    m.positions.push(displace(Vec3::Y));
-    m.positions.push(displace(Vec3::NEG_Y));
-    for i in 1..lat {
-        let theta = std::f32::consts::PI * i as f32 / lat as f32;
-        for j in 0..lon {
-            let phi = 2.0 * std::f32::consts::PI * j as f32 / lon as f32;
-            let p = Vec3::new(
-                theta.sin() * phi.cos(),
-                theta.cos(),
-                -theta.sin() * phi.sin(),
-            );
-            m.positions.push(displace(p));
-        }
-    }
-    let v = |i: u32, j: u32| 2 + (i - 1) * lon + (j % lon);
-    for j in 0..lon {
-        m.triangles.push([0, v(1, j), v(1, j + 1)]);
-        m.triangles.push([1, v(lat - 1, j + 1), v(lat - 1, j)]);
-    }
-    for i in 1..lat - 1 {
-        for j in 0..lon {
-            m.triangles.push([v(i, j), v(i + 1, j), v(i + 1, j + 1)]);
-            m.triangles.push([v(i, j), v(i + 1, j + 1), v(i, j + 1)]);
-        }
-    }
-    m
-}
-
-/// Pinhole camera at (0, 0.3, 3.2) looking at the origin, 40° vertical field of view:
-/// the sphere fills most of the frame, the corners miss. One ray through each pixel centre,
-/// in 16×16 tiles (the order the renderer traces them), rows within a tile.
-fn primary_rays(w: u32) -> Vec<Ray> {
-    const TILE: u32 = 16;
-    let eye = Vec3::new(0.0, 0.3, 3.2);
-    let fwd = (-eye).normalize();
-    let right = fwd.cross(Vec3::Y).normalize();
-    let up = right.cross(fwd);
-    let half = (20f32).to_radians().tan();
-    let mut rays = Vec::with_capacity((w * w) as usize);
-    for ty in (0..w).step_by(TILE as usize) {
-        for tx in (0..w).step_by(TILE as usize) {
-            for y in ty..(ty + TILE).min(w) {
-                for x in tx..(tx + TILE).min(w) {
-                    let sx = (2.0 * (x as f32 + 0.5) / w as f32 - 1.0) * half;
-                    let sy = (1.0 - 2.0 * (y as f32 + 0.5) / w as f32) * half;
-                    rays.push(Ray::new(eye, (fwd + sx * right + sy * up).normalize()));
-                }
-            }
-        }
-    }
-    rays
-}
-
 /// The Inventor-like case: `n` placed shapes inside the unit ball the camera looks at, a
 /// quarter analytic (sphere, cube, cone, cylinder in turn) and the rest instances of the one
 /// mesh, each with a seeded random rotation, anisotropic scale and position.
 fn instanced_scene(mesh: Mesh, n: u32) -> SceneDesc {
-    let mut rng = Rng(0xC0FFEE);
+    let mut rng = SplitMix64(0xC0FFEE);
     let mut instances = Vec::with_capacity(n as usize);
     let size = 0.9 / (n as f32).cbrt();
     for i in 0..n {
-        let mut v = || Vec3::new(rng.f(), rng.f(), rng.f());
+        let mut v = || Vec3::new(rng.unit(), rng.unit(), rng.unit());
         let pos = (v() * 2.0 - Vec3::ONE) * 0.9;
         let axis = (v() - Vec3::splat(0.5)).normalize_or(Vec3::Y);
         let scale = size * (Vec3::splat(0.5) + v());
@@ -241,7 +146,7 @@ fn main() {
     let mesh = displaced_sphere(a.lat);
     let gen_s = t0.elapsed().as_secs_f64();
     let tris = mesh.triangles.len();
-    let rays = primary_rays(a.image);
+    let rays = sphere_view_rays(a.image, a.image);
 
     let desc = if a.instances > 0 {
         instanced_scene(mesh, a.instances)

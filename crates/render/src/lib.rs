@@ -3,6 +3,8 @@
 
 mod accel;
 mod bvh;
+#[doc(hidden)]
+pub mod fixtures;
 mod frame;
 mod geometry;
 mod ray;

@@ -3,6 +3,7 @@
 
 use glam::{Affine3A, Mat3, Vec3};
 use proptest::prelude::*;
+use render::fixtures::SplitMix64;
 use render::{
     Cone, Cylinder, Hit, Instance, LightSetId, Material, MaterialId, Mesh, MeshId, Ray, Scene,
     SceneDesc, SceneError, Shape, Sidedness, SkipReason,
@@ -421,39 +422,26 @@ proptest! {
 
 // ---------------------------------------------------------------- BVH = brute force
 
-/// A small deterministic generator (SplitMix64), so failures reproduce.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn f(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * ((self.next() >> 40) as f32 / (1u64 << 24) as f32)
-    }
-    fn v(&mut self, lo: f32, hi: f32) -> Vec3 {
-        Vec3::new(self.f(lo, hi), self.f(lo, hi), self.f(lo, hi))
-    }
-    fn affine(&mut self) -> Affine3A {
-        loop {
-            let m = Mat3::from_cols(self.v(-1.5, 1.5), self.v(-1.5, 1.5), self.v(-1.5, 1.5));
-            if m.determinant().abs() > 0.1 {
-                return Affine3A::from_mat3_translation(m, self.v(-10.0, 10.0));
-            }
+/// A random invertible affine map (|det| > 0.1 of its linear part).
+fn random_affine(rng: &mut SplitMix64) -> Affine3A {
+    loop {
+        let m = Mat3::from_cols(
+            rng.vec3(-1.5, 1.5),
+            rng.vec3(-1.5, 1.5),
+            rng.vec3(-1.5, 1.5),
+        );
+        if m.determinant().abs() > 0.1 {
+            return Affine3A::from_mat3_translation(m, rng.vec3(-10.0, 10.0));
         }
     }
 }
 
-fn random_mesh(rng: &mut Rng, tris: usize) -> Mesh {
+fn random_mesh(rng: &mut SplitMix64, tris: usize) -> Mesh {
     let mut m = Mesh::default();
     for i in 0..tris {
-        let c = rng.v(-3.0, 3.0);
+        let c = rng.vec3(-3.0, 3.0);
         for _ in 0..3 {
-            m.positions.push(c + rng.v(-0.7, 0.7));
+            m.positions.push(c + rng.vec3(-0.7, 0.7));
         }
         let k = 3 * i as u32;
         m.triangles.push([k, k + 1, k + 2]);
@@ -462,31 +450,31 @@ fn random_mesh(rng: &mut Rng, tris: usize) -> Mesh {
 }
 
 fn random_scene(seed: u64) -> Scene {
-    let mut rng = Rng(seed);
+    let mut rng = SplitMix64(seed);
     let meshes: Vec<Mesh> = (0..3).map(|_| random_mesh(&mut rng, 300)).collect();
     let mut instances = Vec::new();
     let sides = [Sidedness::AsIs, Sidedness::TwoSided, Sidedness::CullBack];
     for i in 0..40 {
-        let shape = match rng.next() % 8 {
+        let shape = match rng.next_u64() % 8 {
             0 => Shape::Sphere {
-                radius: rng.f(0.2, 2.0),
+                radius: rng.range(0.2, 2.0),
             },
             1 => Shape::Cuboid {
-                half: rng.v(0.1, 1.5),
+                half: rng.vec3(0.1, 1.5),
             },
             2 => Shape::Cone(Cone {
-                bottom_radius: rng.f(0.2, 2.0),
-                height: rng.f(0.2, 2.0),
-                parts: 1 + (rng.next() % 3) as u8,
+                bottom_radius: rng.range(0.2, 2.0),
+                height: rng.range(0.2, 2.0),
+                parts: 1 + (rng.next_u64() % 3) as u8,
             }),
             3 => Shape::Cylinder(Cylinder {
-                radius: rng.f(0.2, 2.0),
-                height: rng.f(0.2, 2.0),
-                parts: 1 + (rng.next() % 7) as u8,
+                radius: rng.range(0.2, 2.0),
+                height: rng.range(0.2, 2.0),
+                parts: 1 + (rng.next_u64() % 7) as u8,
             }),
-            _ => Shape::Mesh(MeshId((rng.next() % 3) as u32)),
+            _ => Shape::Mesh(MeshId((rng.next_u64() % 3) as u32)),
         };
-        let mut x = inst(shape, rng.affine());
+        let mut x = inst(shape, random_affine(&mut rng));
         x.sidedness = sides[i % 3];
         instances.push(x);
     }
@@ -502,15 +490,15 @@ fn bvh_equals_brute_force_on_random_scenes() {
     for seed in 0..6u64 {
         let mut s = random_scene(seed);
         s.set_wide_simd(seed < 3);
-        let mut rng = Rng(1000 + seed);
+        let mut rng = SplitMix64(1000 + seed);
         let b = s.bounds();
         let mut hits = 0;
         for _ in 0..3000 {
-            let o = rng.v(-20.0, 20.0);
-            let target = b.min + (b.max - b.min) * rng.v(0.0, 1.0);
-            let r = Ray::new(o, (target - o) * rng.f(0.1, 2.0));
-            let t_min = if rng.next() & 3 == 0 {
-                rng.f(0.0, 0.5)
+            let o = rng.vec3(-20.0, 20.0);
+            let target = b.min + (b.max - b.min) * rng.vec3(0.0, 1.0);
+            let r = Ray::new(o, (target - o) * rng.range(0.1, 2.0));
+            let t_min = if rng.next_u64() & 3 == 0 {
+                rng.range(0.0, 0.5)
             } else {
                 0.0
             };
@@ -545,10 +533,10 @@ fn rays_grazing_the_scene_box_are_answered_as_without_it() {
     // that skim that face almost parallel to it and cross a point of the vertex's triangle
     // within 1e-4 of an edge of the vertex: they stay that shallow inside the box.
     for seed in 0..4u64 {
-        let mut rng = Rng(77 + seed);
+        let mut rng = SplitMix64(77 + seed);
         let mesh = random_mesh(&mut rng, 200);
-        let m = Affine3A::from_translation(rng.v(-1.0e3, 1.0e3))
-            * Affine3A::from_scale(rng.v(0.3, 3.0));
+        let m = Affine3A::from_translation(rng.vec3(-1.0e3, 1.0e3))
+            * Affine3A::from_scale(rng.vec3(0.3, 3.0));
         let world: Vec<Vec3> = mesh
             .positions
             .iter()
@@ -571,13 +559,13 @@ fn rays_grazing_the_scene_box_are_answered_as_without_it() {
                     .map(|j| world[j])
                     .collect();
                 for _ in 0..300 {
-                    let (u, v) = (rng.f(0.0, 1e-4), rng.f(0.0, 1e-4));
+                    let (u, v) = (rng.range(0.0, 1e-4), rng.range(0.0, 1e-4));
                     let p = world[k] + (others[0] - world[k]) * u + (others[1] - world[k]) * v;
                     // A direction in the face's plane, tilted off it by about 1e-7.
-                    let mut w = rng.v(-1.0, 1.0);
+                    let mut w = rng.vec3(-1.0, 1.0);
                     w[a] = 0.0;
                     let mut w = w.normalize_or(Vec3::ONE.with_x(0.0)) * size * 3.0;
-                    w[a] = size * rng.f(-3e-7, 3e-7);
+                    w[a] = size * rng.range(-3e-7, 3e-7);
                     let r = Ray::new(p - w, w);
                     let fast = s.intersect(&r, 0.0, INF);
                     assert_eq!(
@@ -636,7 +624,7 @@ fn instance_boxes_contain_the_surface() {
     // shapes (all parts enabled) must hit before reaching the point: if a world box used by
     // the BVH were too tight, the ray would miss. Extreme points (the ones a wrong box formula cuts
     // off) are sampled as densely as any other.
-    let mut rng = Rng(4242);
+    let mut rng = SplitMix64(4242);
     let shapes = [
         Shape::Sphere { radius: 1.3 },
         Shape::Cuboid {
@@ -655,15 +643,19 @@ fn instance_boxes_contain_the_surface() {
     ];
     for shape in shapes {
         for _ in 0..20 {
-            let m = rng.affine();
+            let m = random_affine(&mut rng);
             let s = one(shape, m);
             for _ in 0..200 {
-                let p_obj =
-                    surface_point(&shape, rng.f(0.0, 1.0), rng.f(0.0, 1.0), rng.f(0.0, 1.0));
+                let p_obj = surface_point(
+                    &shape,
+                    rng.range(0.0, 1.0),
+                    rng.range(0.0, 1.0),
+                    rng.range(0.0, 1.0),
+                );
                 // Just inside (the shapes are star-shaped around the origin), so that no ray
                 // is tangent: a tangent ray may miss by rounding, box or no box.
                 let p = m.transform_point3(p_obj * 0.999);
-                let dir = rng.v(-1.0, 1.0).normalize_or(Vec3::X);
+                let dir = rng.vec3(-1.0, 1.0).normalize_or(Vec3::X);
                 let o = p - dir * 50.0;
                 let h = s.intersect(&Ray::new(o, dir), 0.0, INF);
                 let t = h.map_or(INF, |h| h.t);
@@ -822,14 +814,14 @@ fn closed_meshes_shot_from_inside_leak_nothing() {
     // side plus the vertices = 27 522 targets, from 24 origins = 660 528 rays; with the two
     // cases below, just over 10⁶ rays.
     let origins: Vec<Vec3> = {
-        let mut rng = Rng(7);
+        let mut rng = SplitMix64(7);
         let mut o = vec![
             Vec3::ZERO,
             Vec3::new(0.5, 0.0, 0.0),
             Vec3::new(0.0, -0.3, 0.2),
         ];
         while o.len() < 24 {
-            o.push(rng.v(-0.5, 0.5));
+            o.push(rng.vec3(-0.5, 0.5));
         }
         o
     };
@@ -842,9 +834,9 @@ fn closed_meshes_shot_from_inside_leak_nothing() {
         Vec3::new(0.0, 0.0, 0.5),
         Vec3::new(0.25, 0.0, 0.0),
     ];
-    let mut rng = Rng(9);
+    let mut rng = SplitMix64(9);
     while cube_origins.len() < 14 {
-        cube_origins.push(rng.v(-0.9, 0.9));
+        cube_origins.push(rng.vec3(-0.9, 0.9));
     }
     assert_watertight(grid_cube(8), Affine3A::IDENTITY, &cube_origins, 7, 230_000);
     // The same under an anisotropic, rotated, translated instance transform: 3 origins.

@@ -1,28 +1,11 @@
 use super::*;
+use crate::fixtures::SplitMix64;
 use crate::scene::{Instance, LightSetId, Material, MaterialId};
 use glam::{Mat3, Quat};
 
 thread_local! {
     /// Shadow rays [`Scene::occluded_cached`] answered from its cache, on this thread.
     pub(super) static CACHE_HITS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
-}
-
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn f(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * ((self.next() >> 40) as f32 / (1u64 << 24) as f32)
-    }
-    fn v(&mut self, lo: f32, hi: f32) -> Vec3 {
-        Vec3::new(self.f(lo, hi), self.f(lo, hi), self.f(lo, hi))
-    }
 }
 
 /// One instance of `shape` under `m`, with its placed record.
@@ -69,31 +52,31 @@ fn same(fast: Answer, general: Answer) {
 
 #[test]
 fn world_sphere_equals_object_space_sphere_under_similarities() {
-    let mut rng = Rng(7);
+    let mut rng = SplitMix64(7);
     let sides = [Sidedness::AsIs, Sidedness::CullBack];
     for i in 0..300 {
-        let axis = rng.v(-1.0, 1.0).normalize_or(Vec3::Y);
-        let rot = Mat3::from_quat(Quat::from_axis_angle(axis, rng.f(-3.0, 3.0)));
+        let axis = rng.vec3(-1.0, 1.0).normalize_or(Vec3::Y);
+        let rot = Mat3::from_quat(Quat::from_axis_angle(axis, rng.range(-3.0, 3.0)));
         // Every third a reflection: still a similarity.
         let flip = if i % 3 == 0 { -1.0 } else { 1.0 };
         let m = Affine3A::from_mat3_translation(
-            rot * Mat3::from_diagonal(Vec3::new(flip, 1.0, 1.0)) * rng.f(0.2, 3.0),
-            rng.v(-10.0, 10.0),
+            rot * Mat3::from_diagonal(Vec3::new(flip, 1.0, 1.0)) * rng.range(0.2, 3.0),
+            rng.vec3(-10.0, 10.0),
         );
-        let radius = rng.f(0.2, 2.0);
+        let radius = rng.range(0.2, 2.0);
         let s = single(Shape::Sphere { radius }, m, sides[i % 2]);
         assert!(matches!(s.placed[0].fast, Fast::Sphere { .. }), "{m:?}");
         let centre: Vec3 = m.translation.into();
         for _ in 0..20 {
-            let o = rng.v(-20.0, 20.0);
+            let o = rng.vec3(-20.0, 20.0);
             // Aim well inside or well outside the silhouette: grazing rays may round
             // either way in either path.
             let world_r = match s.placed[0].fast {
                 Fast::Sphere { radius, .. } => radius,
                 _ => unreachable!(),
             };
-            let target: Vec3 = centre + rng.v(-0.6, 0.6) * world_r * (1 + i % 2) as f32;
-            let ray = Ray::new(o, (target - o).normalize_or(Vec3::X) * rng.f(0.5, 2.0));
+            let target: Vec3 = centre + rng.vec3(-0.6, 0.6) * world_r * (1 + i % 2) as f32;
+            let ray = Ray::new(o, (target - o).normalize_or(Vec3::X) * rng.range(0.5, 2.0));
             let (fast, general) = both(&s, &ray, 0.0);
             if let (Some(f), Some(g)) = (fast, general) {
                 same(Some(f), Some(g));
@@ -108,7 +91,7 @@ fn world_sphere_equals_object_space_sphere_under_similarities() {
                 );
             }
             // From the inside too: only the far side.
-            let inside = Ray::new(centre + rng.v(-0.3, 0.3) * world_r, ray.dir);
+            let inside = Ray::new(centre + rng.vec3(-0.3, 0.3) * world_r, ray.dir);
             let (fast, general) = both(&s, &inside, 0.0);
             same(fast, general);
         }
@@ -117,28 +100,28 @@ fn world_sphere_equals_object_space_sphere_under_similarities() {
 
 #[test]
 fn world_box_equals_object_space_cuboid_under_scale_and_translation() {
-    let mut rng = Rng(11);
+    let mut rng = SplitMix64(11);
     let sides = [Sidedness::AsIs, Sidedness::CullBack];
     for i in 0..300 {
         let m = Affine3A::from_scale_rotation_translation(
-            rng.v(0.2, 3.0),
+            rng.vec3(0.2, 3.0),
             Quat::IDENTITY,
-            rng.v(-10.0, 10.0),
+            rng.vec3(-10.0, 10.0),
         );
-        let half = rng.v(0.1, 1.5);
+        let half = rng.vec3(0.1, 1.5);
         let s = single(Shape::Cuboid { half }, m, sides[i % 2]);
         let Fast::Cuboid { centre, half: wh } = s.placed[0].fast else {
             panic!("no fast form for {m:?}")
         };
         for _ in 0..20 {
-            let o = rng.v(-20.0, 20.0);
-            let target = centre + rng.v(-0.9, 0.9) * wh * (1 + i % 2) as f32;
+            let o = rng.vec3(-20.0, 20.0);
+            let target = centre + rng.vec3(-0.9, 0.9) * wh * (1 + i % 2) as f32;
             let ray = Ray::new(o, (target - o).normalize_or(Vec3::X));
             let (fast, general) = both(&s, &ray, 0.0);
             if fast.is_some() == general.is_some() {
                 same(fast, general);
             }
-            let inside = Ray::new(centre + rng.v(-0.8, 0.8) * wh, ray.dir);
+            let inside = Ray::new(centre + rng.vec3(-0.8, 0.8) * wh, ray.dir);
             let (fast, general) = both(&s, &inside, 0.0);
             same(fast, general);
         }
@@ -147,21 +130,21 @@ fn world_box_equals_object_space_cuboid_under_scale_and_translation() {
 
 #[test]
 fn sphere_pre_rejection_only_drops_misses() {
-    let mut rng = Rng(5);
+    let mut rng = SplitMix64(5);
     for _ in 0..2000 {
-        let centre = rng.v(-10.0, 10.0);
-        let radius = rng.f(0.05, 2.0);
+        let centre = rng.vec3(-10.0, 10.0);
+        let radius = rng.range(0.05, 2.0);
         let s = single(
             Shape::Sphere { radius },
             Affine3A::from_translation(centre),
             Sidedness::AsIs,
         );
-        let d = rng.v(-1.0, 1.0).normalize_or(Vec3::X) * rng.f(0.5, 2.0);
+        let d = rng.vec3(-1.0, 1.0).normalize_or(Vec3::X) * rng.range(0.5, 2.0);
         // A point at the grazing distance (within a few parts in a million) from the
         // centre, perpendicular to d, and an origin far back along the ray.
         let side = d.any_orthonormal_vector();
-        let graze = radius * (1.0 + rng.f(-3e-6, 3e-6));
-        let o = centre + side * graze - d * rng.f(1.0, 30.0);
+        let graze = radius * (1.0 + rng.range(-3e-6, 3e-6));
+        let o = centre + side * graze - d * rng.range(1.0, 30.0);
         let ray = Ray::new(o, d);
         let fast = intersect_fast(&s.placed[0], &ray, 0.0, f32::INFINITY).expect("fast");
         let exact = Analytic::Sphere { radius }.intersect(o - centre, d, 0.0, f32::INFINITY, false);
@@ -171,29 +154,29 @@ fn sphere_pre_rejection_only_drops_misses() {
 
 #[test]
 fn fast_interactions_match_the_object_space_record() {
-    let mut rng = Rng(3);
+    let mut rng = SplitMix64(3);
     for i in 0..200 {
         let rot = Mat3::from_quat(Quat::from_axis_angle(
-            rng.v(-1.0, 1.0).normalize_or(Vec3::Y),
-            rng.f(-3.0, 3.0),
+            rng.vec3(-1.0, 1.0).normalize_or(Vec3::Y),
+            rng.range(-3.0, 3.0),
         ));
         let (shape, m) = if i % 2 == 0 {
-            let m = Affine3A::from_mat3_translation(rot * rng.f(0.2, 3.0), rng.v(-5.0, 5.0));
+            let m = Affine3A::from_mat3_translation(rot * rng.range(0.2, 3.0), rng.vec3(-5.0, 5.0));
             (
                 Shape::Sphere {
-                    radius: rng.f(0.2, 2.0),
+                    radius: rng.range(0.2, 2.0),
                 },
                 m,
             )
         } else {
             let m = Affine3A::from_scale_rotation_translation(
-                rng.v(0.2, 3.0),
+                rng.vec3(0.2, 3.0),
                 Quat::IDENTITY,
-                rng.v(-5.0, 5.0),
+                rng.vec3(-5.0, 5.0),
             );
             (
                 Shape::Cuboid {
-                    half: rng.v(0.1, 1.5),
+                    half: rng.vec3(0.1, 1.5),
                 },
                 m,
             )
@@ -201,8 +184,8 @@ fn fast_interactions_match_the_object_space_record() {
         let mut s = single(shape, m, Sidedness::AsIs);
         assert_ne!(s.placed[0].fast, Fast::General);
         let centre: Vec3 = m.translation.into();
-        let o = centre + rng.v(-20.0, 20.0);
-        let ray = Ray::new(o, (centre + rng.v(-0.05, 0.05) - o).normalize());
+        let o = centre + rng.vec3(-20.0, 20.0);
+        let ray = Ray::new(o, (centre + rng.vec3(-0.05, 0.05) - o).normalize());
         let hit = s
             .intersect(&ray, 0.0, f32::INFINITY)
             .expect("aimed at the centre");
@@ -227,45 +210,49 @@ fn fast_interactions_match_the_object_space_record() {
 /// A scene of many small shapes of every kind (fast spheres and boxes, general
 /// transforms, meshes), as a field of them a bundle looks into.
 fn field(seed: u64) -> Scene {
-    let mut rng = Rng(seed);
+    let mut rng = SplitMix64(seed);
     let mut mesh = Mesh::default();
     for i in 0..60u32 {
-        let c = rng.v(-1.0, 1.0);
+        let c = rng.vec3(-1.0, 1.0);
         mesh.positions
-            .extend([c, c + rng.v(-0.4, 0.4), c + rng.v(-0.4, 0.4)]);
+            .extend([c, c + rng.vec3(-0.4, 0.4), c + rng.vec3(-0.4, 0.4)]);
         mesh.triangles.push([3 * i, 3 * i + 1, 3 * i + 2]);
     }
     let sides = [Sidedness::AsIs, Sidedness::TwoSided, Sidedness::CullBack];
     let instances = (0..300)
         .map(|i| {
-            let at = rng.v(-8.0, 8.0);
+            let at = rng.vec3(-8.0, 8.0);
             let (shape, m) = match i % 5 {
                 0 => (
                     Shape::Sphere {
-                        radius: rng.f(0.1, 0.8),
+                        radius: rng.range(0.1, 0.8),
                     },
                     Affine3A::from_translation(at),
                 ),
                 1 => (
                     Shape::Cuboid {
-                        half: rng.v(0.1, 0.6),
+                        half: rng.vec3(0.1, 0.6),
                     },
                     Affine3A::from_translation(at),
                 ),
                 2 => (
                     Shape::Cylinder(Cylinder {
-                        radius: rng.f(0.1, 0.6),
-                        height: rng.f(0.2, 1.0),
+                        radius: rng.range(0.1, 0.6),
+                        height: rng.range(0.2, 1.0),
                         parts: 7,
                     }),
                     Affine3A::from_mat3_translation(
-                        Mat3::from_cols(rng.v(-1.0, 1.0), rng.v(-1.0, 1.0), rng.v(-1.0, 1.0)),
+                        Mat3::from_cols(
+                            rng.vec3(-1.0, 1.0),
+                            rng.vec3(-1.0, 1.0),
+                            rng.vec3(-1.0, 1.0),
+                        ),
                         at,
                     ),
                 ),
                 3 => (
                     Shape::Sphere {
-                        radius: rng.f(0.1, 0.8),
+                        radius: rng.range(0.1, 0.8),
                     },
                     // Sheared: the general object-space test.
                     Affine3A::from_mat3_translation(
@@ -276,8 +263,8 @@ fn field(seed: u64) -> Scene {
                 _ => (
                     Shape::Mesh(crate::scene::MeshId(0)),
                     Affine3A::from_scale_rotation_translation(
-                        Vec3::splat(rng.f(0.3, 1.2)),
-                        Quat::from_rotation_y(rng.f(-3.0, 3.0)),
+                        Vec3::splat(rng.range(0.3, 1.2)),
+                        Quat::from_rotation_y(rng.range(-3.0, 3.0)),
                         at,
                     ),
                 ),
@@ -315,7 +302,7 @@ unsafe fn intersect_beam_avx(s: &Scene, beam: &Beam, i: usize, t_min: f32) -> Op
 #[test]
 fn beam_answers_equal_single_rays() {
     let avx = cfg!(target_arch = "x86_64") && crate::simd::wide_simd();
-    let mut rng = Rng(11);
+    let mut rng = SplitMix64(11);
     let (mut used, mut bundles, mut hits, mut rays, mut meshes) = (0, 0, 0, 0, 0);
     let mut beam = Beam::default();
     for seed in 0..3 {
@@ -323,8 +310,8 @@ fn beam_answers_equal_single_rays() {
         for b in 0..400 {
             // Pinhole pixels of several sizes, orthographic pixels (parallel rays from a
             // small square), and directions with a component at or across zero.
-            let eye = rng.v(-20.0, 20.0) * Vec3::new(1.0, 0.5, 1.0) + Vec3::Z * 14.0;
-            let target = rng.v(-8.0, 8.0);
+            let eye = rng.vec3(-20.0, 20.0) * Vec3::new(1.0, 0.5, 1.0) + Vec3::Z * 14.0;
+            let target = rng.vec3(-8.0, 8.0);
             let mut axis = target - eye;
             if b % 7 == 0 {
                 axis.x = 0.0;
@@ -334,7 +321,7 @@ fn beam_answers_equal_single_rays() {
             let side = axis.any_orthonormal_vector();
             let up = axis.normalize().cross(side);
             beam.fill((0..16).map(|_| {
-                let (u, v) = (rng.f(-1.0, 1.0), rng.f(-1.0, 1.0));
+                let (u, v) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
                 if ortho {
                     Ray::new(eye + (side * u + up * v) * spread * 10.0, axis)
                 } else {
@@ -359,7 +346,7 @@ fn beam_answers_equal_single_rays() {
                 meshes += beam.meshes_gathered();
                 for i in 0..beam.rays().len() {
                     let ray = beam.rays()[i];
-                    for t_min in [0.0, rng.f(0.0, 25.0)] {
+                    for t_min in [0.0, rng.range(0.0, 25.0)] {
                         let want = s.intersect_no_uv(&ray, t_min, f32::INFINITY);
                         let got = if use_avx {
                             // SAFETY: as above.
@@ -535,7 +522,7 @@ fn packets_equal_single_rays() {
     );
     #[cfg(target_arch = "x86_64")]
     {
-        let mut rng = Rng(23);
+        let mut rng = SplitMix64(23);
         let mut beam = Beam::default();
         let (mut lanes, mut packed, mut hits, mut edge_rays) = (0u32, 0u32, 0u32, 0u32);
         let mut tie_splits = 0u32;
@@ -545,20 +532,24 @@ fn packets_equal_single_rays() {
             for b in 0..300 {
                 let tie_scene = si == 2;
                 let eye = if tie_scene {
-                    Vec3::new(rng.f(-1.0, 1.0), rng.f(-1.0, 1.0), rng.f(3.0, 6.0))
+                    Vec3::new(
+                        rng.range(-1.0, 1.0),
+                        rng.range(-1.0, 1.0),
+                        rng.range(3.0, 6.0),
+                    )
                 } else {
-                    rng.v(-20.0, 20.0) * Vec3::new(1.0, 0.5, 1.0) + Vec3::Z * 14.0
+                    rng.vec3(-20.0, 20.0) * Vec3::new(1.0, 0.5, 1.0) + Vec3::Z * 14.0
                 };
                 let target = if tie_scene {
-                    Vec3::new(rng.f(-1.5, 1.5), rng.f(-1.5, 1.5), 0.0)
+                    Vec3::new(rng.range(-1.5, 1.5), rng.range(-1.5, 1.5), 0.0)
                 } else {
-                    rng.v(-8.0, 8.0)
+                    rng.vec3(-8.0, 8.0)
                 };
                 let mut axis = target - eye;
                 match b % 6 {
                     0 => axis.x = 0.0,
                     // Near a diagonal: the lanes' dominant axes (permutations) differ.
-                    1 => axis = Vec3::new(1.0, 1.0, rng.f(-0.01, 0.01)) * axis.length(),
+                    1 => axis = Vec3::new(1.0, 1.0, rng.range(-0.01, 0.01)) * axis.length(),
                     _ => {}
                 }
                 let spread = [1e-4, 2e-3, 3e-2, 0.2][b % 4];
@@ -568,12 +559,12 @@ fn packets_equal_single_rays() {
                 beam.fill((0..16).map(|k| {
                     if tie_scene && k % 2 == 0 {
                         // Through a grid vertex or edge midpoint: edge functions 0.
-                        let (gx, gy) = ((rng.next() % 9) as f32, (rng.next() % 17) as f32);
+                        let (gx, gy) = ((rng.next_u64() % 9) as f32, (rng.next_u64() % 17) as f32);
                         let p = Vec3::new(gx * 0.5 - 2.0, gy * 0.25 - 2.0, 0.0);
                         edge_rays += 1;
                         return Ray::new(eye, p - eye);
                     }
-                    let (u, v) = (rng.f(-1.0, 1.0), rng.f(-1.0, 1.0));
+                    let (u, v) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
                     if ortho {
                         Ray::new(eye + (side * u + up * v) * spread * 10.0, axis)
                     } else {
@@ -581,7 +572,7 @@ fn packets_equal_single_rays() {
                     }
                 }));
                 let far = if b % 5 == 0 {
-                    rng.f(1.0, 30.0)
+                    rng.range(1.0, 30.0)
                 } else {
                     f32::INFINITY
                 };
@@ -593,21 +584,21 @@ fn packets_equal_single_rays() {
                 for first in [0, LANES] {
                     let mut q = Query::uniform(first, LANES, 0.0, far);
                     for l in 0..LANES {
-                        if rng.next().is_multiple_of(3) {
-                            q.t_min[l] = rng.f(0.0, 20.0);
+                        if rng.next_u64().is_multiple_of(3) {
+                            q.t_min[l] = rng.range(0.0, 20.0);
                         }
-                        if rng.next().is_multiple_of(3) {
-                            q.t_max[l] = rng.f(0.0, far.min(40.0));
+                        if rng.next_u64().is_multiple_of(3) {
+                            q.t_max[l] = rng.range(0.0, far.min(40.0));
                         }
-                        if rng.next().is_multiple_of(4) {
+                        if rng.next_u64().is_multiple_of(4) {
                             q.filter[l] = Filter {
-                                skip: (rng.next() % u64::from(n_inst)) as u32,
+                                skip: (rng.next_u64() % u64::from(n_inst)) as u32,
                             };
                         }
                     }
                     // One packet in four is short.
                     if b % 4 == 1 {
-                        q.n = 1 + (rng.next() % LANES as u64) as usize;
+                        q.n = 1 + (rng.next_u64() % LANES as u64) as usize;
                     }
                     let mut got = [None; LANES];
                     let mut got_uv = [None; LANES];
@@ -664,14 +655,14 @@ fn any_hit_walk_agrees_with_closest_hit() {
     // still say "blocked" exactly when a closest hit exists in the same open range, on
     // incoherent rays (origins inside and outside the field, every direction, axis-aligned
     // and grazing ones) with and without the wide node test.
-    let mut rng = Rng(11);
+    let mut rng = SplitMix64(11);
     let mut s = field(3);
     let (mut blocked, mut rays) = (0, 0);
     for wide in [true, false] {
         s.set_wide_simd(wide);
         for k in 0..20_000 {
-            let origin = rng.v(-12.0, 12.0);
-            let mut dir = rng.v(-1.0, 1.0);
+            let origin = rng.vec3(-12.0, 12.0);
+            let mut dir = rng.vec3(-1.0, 1.0);
             // Axis-aligned directions: infinite reciprocals in the slab test.
             match k % 7 {
                 0 => dir = Vec3::new(dir.x, 0.0, 0.0),
@@ -681,8 +672,8 @@ fn any_hit_walk_agrees_with_closest_hit() {
             let ray = Ray::new(origin, dir);
             let (t_min, t_max) = match k % 3 {
                 0 => (0.0, f32::INFINITY),
-                1 => (rng.f(0.0, 5.0), rng.f(5.0, 30.0)),
-                _ => (0.0, rng.f(0.0, 3.0)),
+                1 => (rng.range(0.0, 5.0), rng.range(5.0, 30.0)),
+                _ => (0.0, rng.range(0.0, 3.0)),
             };
             let want = s.intersect(&ray, t_min, t_max).is_some();
             assert_eq!(
@@ -703,13 +694,13 @@ fn any_hit_walk_agrees_with_closest_hit() {
 
 #[test]
 fn batches_equal_single_rays() {
-    let mut rng = Rng(5);
+    let mut rng = SplitMix64(5);
     for (k, s) in [field(2), ties()].iter().enumerate() {
         let mut rays: Vec<Ray> = (0..1000)
             .map(|k| {
                 let eye = Vec3::new(0.5, 0.3, 14.0);
                 let d = Vec3::new(k as f32 % 32.0 - 16.0, (k / 32) as f32 - 16.0, -30.0);
-                Ray::new(eye, d + rng.v(-0.01, 0.01))
+                Ray::new(eye, d + rng.vec3(-0.01, 0.01))
             })
             .collect();
         // Bad rays and degenerate directions in the batch: they hit nothing, and their
@@ -772,14 +763,18 @@ fn batch_packets_equal_single_rays() {
         !cfg!(target_arch = "x86_64") || crate::simd::wide_simd(),
         "the packet walk needs AVX, which this x86_64 CPU lacks: nothing would be tested"
     );
-    let mut rng = Rng(77);
+    let mut rng = SplitMix64(77);
     let (mut packets, mut hit) = (0usize, 0usize);
     for (k, s) in [one_mesh(), field(3), ties()].iter().enumerate() {
         for e in 0..6 {
             // Camera rays of a 64×64 block, row by row (eight neighbours a packet), from
             // eyes around the scene; every third eye's rays run exactly along the grid.
-            let eye = Vec3::new(rng.f(-3.0, 3.0), rng.f(-3.0, 3.0), rng.f(6.0, 14.0));
-            let look = -eye + rng.v(-1.0, 1.0);
+            let eye = Vec3::new(
+                rng.range(-3.0, 3.0),
+                rng.range(-3.0, 3.0),
+                rng.range(6.0, 14.0),
+            );
+            let look = -eye + rng.vec3(-1.0, 1.0);
             let (right, up) = (Vec3::X * 0.02, Vec3::Y * 0.02);
             let rays: Vec<Ray> = (0..64 * 64)
                 .map(|i| {
@@ -790,7 +785,7 @@ fn batch_packets_equal_single_rays() {
                         if e % 3 == 0 {
                             d
                         } else {
-                            d + rng.v(-1e-3, 1e-3)
+                            d + rng.vec3(-1e-3, 1e-3)
                         },
                     )
                 })
@@ -872,7 +867,7 @@ fn a_leaf_box_test_decides_whether_the_walk_reaches_the_leaf() {
     // leaves it admits (boxes nest, the slab test is monotone in the planes), on a mesh
     // tree and on a top-level tree, for rays from inside and outside, axis-aligned ones
     // (infinite reciprocals) included, with both node tests.
-    let mut rng = Rng(5);
+    let mut rng = SplitMix64(5);
     let (mesh_scene, top_scene) = (one_mesh(), field(3));
     let trees = [&mesh_scene.meshes[0].bvh, &top_scene.top];
     let mut reached = 0;
@@ -881,9 +876,9 @@ fn a_leaf_box_test_decides_whether_the_walk_reaches_the_leaf() {
         assert!(leaves.len() > 20, "{} leaves", leaves.len());
         let (lo, hi) = (bvh.bounds.min, bvh.bounds.max);
         for k in 0..3000 {
-            let o = lo + (hi - lo) * rng.v(-0.2, 1.2);
+            let o = lo + (hi - lo) * rng.vec3(-0.2, 1.2);
             // Mostly toward a point of the tree's box, so that rays meet leaves.
-            let mut d = lo + (hi - lo) * rng.v(0.0, 1.0) - o;
+            let mut d = lo + (hi - lo) * rng.vec3(0.0, 1.0) - o;
             match k % 5 {
                 0 => d = Vec3::new(d.x, 0.0, 0.0),
                 1 => d = Vec3::new(0.0, d.y, d.z),
@@ -894,7 +889,7 @@ fn a_leaf_box_test_decides_whether_the_walk_reaches_the_leaf() {
             let (t_min, t_max) = match k % 3 {
                 0 => (0.0, f32::INFINITY),
                 1 => (1e-4, 1.0),
-                _ => (rng.f(0.0, 2.0), rng.f(2.0, 40.0)),
+                _ => (rng.range(0.0, 2.0), rng.range(2.0, 40.0)),
             };
             reached += admits_matches_walk::<false>(bvh, &leaves, o, d, t_min, t_max);
             #[cfg(target_arch = "x86_64")]
@@ -923,16 +918,20 @@ fn cached_blockers_give_the_walks_answers() {
     // scene: `occluded_many` (which tries the last blocker first) and the frames' cached
     // query with a filter must answer each exactly as the ray's own walk does, and the
     // cache must have answered many of them.
-    let mut rng = Rng(31);
+    let mut rng = SplitMix64(31);
     let (mut blocked, mut shadow) = (0, 0);
     CACHE_HITS.with(|c| c.set(0));
     for (k, mut s) in [one_mesh(), field(3), ties()].into_iter().enumerate() {
         for wide in [true, false] {
             s.set_wide_simd(wide);
             for e in 0..4 {
-                let eye = Vec3::new(rng.f(-3.0, 3.0), rng.f(-3.0, 3.0), rng.f(6.0, 14.0));
-                let look = -eye + rng.v(-1.0, 1.0);
-                let light = rng.v(-10.0, 10.0) + Vec3::Z * 4.0;
+                let eye = Vec3::new(
+                    rng.range(-3.0, 3.0),
+                    rng.range(-3.0, 3.0),
+                    rng.range(6.0, 14.0),
+                );
+                let look = -eye + rng.vec3(-1.0, 1.0);
+                let light = rng.vec3(-10.0, 10.0) + Vec3::Z * 4.0;
                 let mut rays = Vec::new();
                 let mut filters = Vec::new();
                 for i in 0..48 * 48 {
