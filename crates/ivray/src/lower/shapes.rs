@@ -43,6 +43,41 @@ pub(crate) struct Soup {
     pub faces: Vec<(u32, u32)>,
 }
 
+impl Soup {
+    /// Appends the face of `corners` (each the coordinate index as the file gives it, its
+    /// counters and, for generated normals, its normal's index), or, when an index names no
+    /// coordinate, only the count in `issues.no_coords`.
+    fn push_face(
+        &mut self,
+        binds: &Binds,
+        n_coords: usize,
+        corners: impl IntoIterator<Item = (i64, Counters, Option<u32>)>,
+        issues: &mut Issues,
+    ) {
+        let first = self.corners.len();
+        let mut ok = true;
+        for (index, counters, normal) in corners {
+            match clamp_coord(index, n_coords, issues) {
+                Some(ci) => {
+                    let mut corner = binds.corner(ci, counters, issues);
+                    if let Some(k) = normal {
+                        corner.normal = k;
+                    }
+                    self.corners.push(corner);
+                }
+                None => ok = false,
+            }
+        }
+        if ok {
+            let count = self.corners.len() - first;
+            self.faces.push((first as u32, count as u32));
+        } else {
+            issues.no_coords += 1;
+            self.corners.truncate(first);
+        }
+    }
+}
+
 /// Problems met while building one mesh, turned into warnings and stats by the caller.
 #[derive(Default, Debug, Clone, Copy)]
 pub(crate) struct Issues {
@@ -369,9 +404,7 @@ pub(crate) fn indexed_triangle_strip_set(
         }
         let len = i - start;
         for k in 0..len.saturating_sub(2) {
-            let first = soup.corners.len();
-            let mut ok = true;
-            for q in strip_corners(k) {
+            let corners = strip_corners(k).map(|q| {
                 let pos = start + q;
                 let c = Counters {
                     part: s,
@@ -379,17 +412,9 @@ pub(crate) fn indexed_triangle_strip_set(
                     vertex: v + q,
                     pos,
                 };
-                match clamp_coord(coord_index[pos] as i64, n, issues) {
-                    Some(ci) => soup.corners.push(binds.corner(ci, c, issues)),
-                    None => ok = false,
-                }
-            }
-            if ok {
-                soup.faces.push((first as u32, 3));
-            } else {
-                issues.no_coords += 1;
-                soup.corners.truncate(first);
-            }
+                (i64::from(coord_index[pos]), c, None)
+            });
+            soup.push_face(&binds, n, corners, issues);
             t += 1;
         }
         s += 1;
@@ -430,28 +455,17 @@ pub(crate) fn face_set(
     let mut soup = Soup::default();
     let mut v = start_index.max(0) as usize;
     for (f, count) in runs(num_vertices, v, n, issues).into_iter().enumerate() {
-        let first = soup.corners.len();
-        let mut ok = true;
         if count >= 3 {
-            for k in 0..count {
-                let vk = v + k;
+            let corners = (v..v + count).map(|vk| {
                 let c = Counters {
                     part: f,
                     face: f,
                     vertex: vk,
                     pos: vk,
                 };
-                match clamp_coord(vk as i64, n, issues) {
-                    Some(ci) => soup.corners.push(binds.corner(ci, c, issues)),
-                    None => ok = false,
-                }
-            }
-            if ok {
-                soup.faces.push((first as u32, count as u32));
-            } else {
-                issues.no_coords += 1;
-                soup.corners.truncate(first);
-            }
+                (vk as i64, c, None)
+            });
+            soup.push_face(&binds, n, corners, issues);
         }
         v = v.saturating_add(count);
     }
@@ -472,9 +486,7 @@ pub(crate) fn triangle_strip_set(
     let mut t = 0usize;
     for (s, count) in runs(num_vertices, v, n, issues).into_iter().enumerate() {
         for k in 0..count.saturating_sub(2) {
-            let first = soup.corners.len();
-            let mut ok = true;
-            for q in strip_corners(k) {
+            let corners = strip_corners(k).map(|q| {
                 let vk = v + q;
                 let c = Counters {
                     part: s,
@@ -482,17 +494,9 @@ pub(crate) fn triangle_strip_set(
                     vertex: vk,
                     pos: vk,
                 };
-                match clamp_coord(vk as i64, n, issues) {
-                    Some(ci) => soup.corners.push(binds.corner(ci, c, issues)),
-                    None => ok = false,
-                }
-            }
-            if ok {
-                soup.faces.push((first as u32, 3));
-            } else {
-                issues.no_coords += 1;
-                soup.corners.truncate(first);
-            }
+                (vk as i64, c, None)
+            });
+            soup.push_face(&binds, n, corners, issues);
             t += 1;
         }
         v = v.saturating_add(count);
@@ -541,9 +545,7 @@ pub(crate) fn quad_mesh(
                 [(r, c), (r + 1, c), (r + 1, c + 1)],
                 [(r, c), (r + 1, c + 1), (r, c + 1)],
             ] {
-                let first = soup.corners.len();
-                let mut ok = true;
-                for (rr, cc) in tri {
+                let corners = tri.map(|(rr, cc)| {
                     let local = rr * cols + cc;
                     let vk = start + local;
                     let counters = Counters {
@@ -552,23 +554,9 @@ pub(crate) fn quad_mesh(
                         vertex: vk,
                         pos: vk,
                     };
-                    match clamp_coord(vk as i64, n, issues) {
-                        Some(ci) => {
-                            let mut corner = binds.corner(ci, counters, issues);
-                            if generate {
-                                corner.normal = local as u32;
-                            }
-                            soup.corners.push(corner);
-                        }
-                        None => ok = false,
-                    }
-                }
-                if ok {
-                    soup.faces.push((first as u32, 3));
-                } else {
-                    issues.no_coords += 1;
-                    soup.corners.truncate(first);
-                }
+                    (vk as i64, counters, generate.then_some(local as u32))
+                });
+                soup.push_face(&binds, n, corners, issues);
             }
         }
     }
