@@ -230,6 +230,28 @@ struct Binds<'a> {
 }
 
 impl<'a> Binds<'a> {
+    /// An indexed shape's bindings: its materialIndex and normalIndex, each standing for
+    /// the coordIndex when it is `[-1]` or empty.
+    fn indexed(
+        a: &Attrs<'a>,
+        coord_index: &'a [i32],
+        material_index: &'a [i32],
+        normal_index: &'a [i32],
+    ) -> Self {
+        Binds::new(
+            a,
+            effective_index(material_index, coord_index),
+            effective_index(normal_index, coord_index),
+            coord_index,
+            true,
+        )
+    }
+
+    /// A non-indexed shape's bindings (FaceSet, TriangleStripSet, QuadMesh).
+    fn non_indexed(a: &Attrs<'a>) -> Self {
+        Binds::new(a, &[], &[], &[], false)
+    }
+
     /// `coord_index`: the shape's coordIndex, for the `[-1]` rule of the textureCoordIndex
     /// (empty for non-indexed shapes).
     fn new(
@@ -300,13 +322,7 @@ pub(crate) fn indexed_face_set(
     short: ShortPolygons,
     issues: &mut Issues,
 ) -> Soup {
-    let binds = Binds::new(
-        a,
-        effective_index(material_index, coord_index),
-        effective_index(normal_index, coord_index),
-        coord_index,
-        true,
-    );
+    let binds = Binds::indexed(a, coord_index, material_index, normal_index);
     let n = a.coords.len();
     let mut soup = Soup::default();
     let (mut f, mut v) = (0usize, 0usize);
@@ -386,13 +402,7 @@ pub(crate) fn indexed_triangle_strip_set(
     normal_index: &[i32],
     issues: &mut Issues,
 ) -> Soup {
-    let binds = Binds::new(
-        a,
-        effective_index(material_index, coord_index),
-        effective_index(normal_index, coord_index),
-        coord_index,
-        true,
-    );
+    let binds = Binds::indexed(a, coord_index, material_index, normal_index);
     let n = a.coords.len();
     let mut soup = Soup::default();
     let (mut s, mut t, mut v) = (0usize, 0usize, 0usize);
@@ -450,7 +460,7 @@ pub(crate) fn face_set(
     num_vertices: &[i32],
     issues: &mut Issues,
 ) -> Soup {
-    let binds = Binds::new(a, &[], &[], &[], false);
+    let binds = Binds::non_indexed(a);
     let n = a.coords.len();
     let mut soup = Soup::default();
     let mut v = start_index.max(0) as usize;
@@ -479,7 +489,7 @@ pub(crate) fn triangle_strip_set(
     num_vertices: &[i32],
     issues: &mut Issues,
 ) -> Soup {
-    let binds = Binds::new(a, &[], &[], &[], false);
+    let binds = Binds::non_indexed(a);
     let n = a.coords.len();
     let mut soup = Soup::default();
     let mut v = start_index.max(0) as usize;
@@ -523,7 +533,7 @@ pub(crate) fn quad_mesh(
     generate: bool,
     issues: &mut Issues,
 ) -> (Soup, usize) {
-    let binds = Binds::new(a, &[], &[], &[], false);
+    let binds = Binds::non_indexed(a);
     let n = a.coords.len();
     let start = start_index.max(0) as usize;
     let mut soup = Soup::default();

@@ -969,56 +969,10 @@ impl<'a> Lowerer<'a> {
             return Ok(());
         }
         match kind {
-            Kind::Sphere => {
-                let radius = v.f32_or("radius", 1.0).abs();
-                if positive_finite(&[radius]) {
-                    self.analytic(v.id, Shape::Sphere { radius }, Parts::None, st)?;
-                } else {
-                    self.degenerate(v.class);
-                }
-            }
-            Kind::Cube => {
-                let half = Vec3::new(
-                    v.f32_or("width", 2.0),
-                    v.f32_or("height", 2.0),
-                    v.f32_or("depth", 2.0),
-                )
-                .abs()
-                    * 0.5;
-                if half.is_finite() && half.max_element() > 0.0 {
-                    self.analytic(v.id, Shape::Cuboid { half }, Parts::Cube, st)?;
-                } else {
-                    self.degenerate(v.class);
-                }
-            }
-            Kind::Cone => {
-                let parts = self.parts_mask(v, 3);
-                let bottom_radius = v.f32_or("bottomRadius", 1.0).abs();
-                let height = v.f32_or("height", 2.0).abs();
-                if parts != 0 && positive_finite(&[bottom_radius, height]) {
-                    let shape = Shape::Cone(render::Cone {
-                        bottom_radius,
-                        height,
-                        parts,
-                    });
-                    self.analytic(v.id, shape, Parts::Cone, st)?;
-                } else {
-                    self.degenerate(v.class);
-                }
-            }
-            Kind::Cylinder => {
-                let parts = self.parts_mask(v, 7);
-                let radius = v.f32_or("radius", 1.0).abs();
-                let height = v.f32_or("height", 2.0).abs();
-                if parts != 0 && positive_finite(&[radius, height]) {
-                    let shape = Shape::Cylinder(render::Cylinder {
-                        radius,
-                        height,
-                        parts,
-                    });
-                    self.analytic(v.id, shape, Parts::Cylinder, st)?;
-                } else {
-                    self.degenerate(v.class);
+            Kind::Sphere | Kind::Cube | Kind::Cone | Kind::Cylinder => {
+                match self.analytic_shape(v, kind) {
+                    Some((shape, parts)) => self.analytic(v.id, shape, parts, st)?,
+                    None => self.degenerate(v.class),
                 }
             }
             Kind::LineSet | Kind::IndexedLineSet | Kind::PointSet => self.line_set(v, kind, st)?,
@@ -1040,6 +994,54 @@ impl<'a> Lowerer<'a> {
     }
 
     /// The parts bitmask of a Cone or Cylinder; an ignored field means ALL (spec §2.7).
+    /// The analytic shape a Sphere, Cube, Cone or Cylinder node describes, with the part
+    /// names of its material binding; `None` when its sizes are zero, negative-only or not
+    /// finite, or it has no parts left.
+    fn analytic_shape(&self, v: &View, kind: Kind) -> Option<(Shape, Parts)> {
+        match kind {
+            Kind::Sphere => {
+                let radius = v.f32_or("radius", 1.0).abs();
+                positive_finite(&[radius]).then_some((Shape::Sphere { radius }, Parts::None))
+            }
+            Kind::Cube => {
+                let half = Vec3::new(
+                    v.f32_or("width", 2.0),
+                    v.f32_or("height", 2.0),
+                    v.f32_or("depth", 2.0),
+                )
+                .abs()
+                    * 0.5;
+                (half.is_finite() && half.max_element() > 0.0)
+                    .then_some((Shape::Cuboid { half }, Parts::Cube))
+            }
+            Kind::Cone => {
+                let parts = self.parts_mask(v, 3);
+                let bottom_radius = v.f32_or("bottomRadius", 1.0).abs();
+                let height = v.f32_or("height", 2.0).abs();
+                let cone = render::Cone {
+                    bottom_radius,
+                    height,
+                    parts,
+                };
+                (parts != 0 && positive_finite(&[bottom_radius, height]))
+                    .then_some((Shape::Cone(cone), Parts::Cone))
+            }
+            Kind::Cylinder => {
+                let parts = self.parts_mask(v, 7);
+                let radius = v.f32_or("radius", 1.0).abs();
+                let height = v.f32_or("height", 2.0).abs();
+                let cylinder = render::Cylinder {
+                    radius,
+                    height,
+                    parts,
+                };
+                (parts != 0 && positive_finite(&[radius, height]))
+                    .then_some((Shape::Cylinder(cylinder), Parts::Cylinder))
+            }
+            _ => None,
+        }
+    }
+
     fn parts_mask(&self, v: &View, all: u8) -> u8 {
         if v.ignored("parts") {
             return all;
