@@ -38,7 +38,8 @@ pub struct PrepareArgs {
     /// SceneViewer environment file: camera, Environment, lights and headlight.
     #[arg(short = 'e', long = "env", value_name = "FILE.env")]
     pub env: Option<PathBuf>,
-    /// Orbit the camera around the view-all target: degrees about the vertical axis.
+    /// Orbit the camera around the view-all target: degrees about the vertical axis. These
+    /// camera flags give `view` the camera its page starts with.
     #[arg(long, allow_hyphen_values = true)]
     pub azimuth: Option<f32>,
     /// Orbit the camera around the view-all target: degrees above the horizon.
