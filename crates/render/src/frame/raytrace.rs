@@ -487,7 +487,37 @@ impl<'a> Tracer<'a> {
     /// the fog of the segment. Fills in the hit's record and the returned colour when a tree
     /// is recorded (`node` is the ray's entry).
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn surface(
+        &self,
+        ray: &Ray,
+        hit: &Hit,
+        it: &Interaction,
+        local: Vec3,
+        kind: RayKind,
+        depth: u32,
+        weight: Vec3,
+        counts: &mut RayCounts,
+        tree: Tree<'_>,
+        node: Option<usize>,
+        cone: RayCone,
+    ) -> Vec3 {
+        if tree.is_none() {
+            if let Some(c) = self.opaque_colour(ray, hit, it, local, kind) {
+                // Opaque and not a mirror: the local colour is all there is.
+                return c;
+            }
+        }
+        self.mirror_and_glass(
+            ray, hit, it, local, kind, depth, weight, counts, tree, node, cone,
+        )
+    }
+
+    /// [`Tracer::surface`] past its opaque test: the reflected and transmitted rays of a
+    /// mirror or a transparent surface (or of any surface when a tree is recorded). The
+    /// block's camera hits come here straight from their own `opaque_colour` test.
+    #[allow(clippy::too_many_arguments)]
+    fn mirror_and_glass(
         &self,
         ray: &Ray,
         hit: &Hit,
@@ -501,12 +531,6 @@ impl<'a> Tracer<'a> {
         node: Option<usize>,
         cone: RayCone,
     ) -> Vec3 {
-        if tree.is_none() {
-            if let Some(c) = self.opaque_colour(ray, hit, it, local, kind) {
-                // Opaque and not a mirror: the local colour is all there is.
-                return c;
-            }
-        }
         let material = self.ctx.material(it.instance);
         let tau = saturate1(it.color[3]);
         let kr = saturate(material.reflective);
@@ -661,7 +685,7 @@ impl<'a> Tracer<'a> {
             }
             let opaque = self.opaque_colour(ray, &p.hit, it, local, RayKind::Primary);
             let color = opaque.unwrap_or_else(|| {
-                self.surface(
+                self.mirror_and_glass(
                     ray,
                     &p.hit,
                     it,
