@@ -1,10 +1,10 @@
-//! Batches of rays traced eight at a time through both BVH levels (`bvh_packet`): one packet
+//! Batches of rays traced eight at a time through both BVH levels (`bvh::packet`): one packet
 //! walk of the top level, and of each mesh instance's tree in its object space, with each ray
 //! of the packet in its own AVX lane, and per-ray walks where the rays part ways.
 //!
 //! Every lane computes what its single ray computes, operation for operation: the instance
 //! transform (`Affine3A` on the lane's ray), the slab constants (`BoxRay4::new`), the node tests
-//! (`bvh_packet` tests each lane exactly as `WideBvh::test_children` would), and the triangle
+//! (`bvh::packet` tests each lane exactly as `WideBvh::test_children` would), and the triangle
 //! test (`triangle::intersect4`), offering hits to the lane's own [`Best`], whose
 //! `(t, instance, prim)` order settles exact ties whatever the visiting order. A lane enters a
 //! child only where its own node test admits it at its current closest hit, as its single walk
