@@ -455,6 +455,12 @@ impl<'a> Tracer<'a> {
                 });
             }
         }
+        if tree.is_none() {
+            if let Some(c) = self.opaque_colour(ray, &hit, &it, local, kind) {
+                // Opaque and not a mirror: the local colour is all there is.
+                return c;
+            }
+        }
         self.surface(
             ray, &hit, &it, local, kind, depth, weight, counts, tree, node, cone,
         )
@@ -482,42 +488,13 @@ impl<'a> Tracer<'a> {
         Some(self.ctx.fog_segment(local, it.p, secondary))
     }
 
-    /// The colour a ray returns from its hit, given the hit's shadowed local colour: the
-    /// reflected and transmitted rays (single-ray queries), the weighted sum, the clamp and
-    /// the fog of the segment. Fills in the hit's record and the returned colour when a tree
-    /// is recorded (`node` is the ray's entry).
+    /// The colour a ray returns from its hit, given the hit's shadowed local colour, for the
+    /// hits [`Tracer::opaque_colour`] does not answer (its callers ask it first, unless a
+    /// tree is recorded): the reflected and transmitted rays (single-ray queries), the
+    /// weighted sum, the clamp and the fog of the segment. Fills in the hit's record and the
+    /// returned colour when a tree is recorded (`node` is the ray's entry).
     #[allow(clippy::too_many_arguments)]
-    #[inline(always)]
     fn surface(
-        &self,
-        ray: &Ray,
-        hit: &Hit,
-        it: &Interaction,
-        local: Vec3,
-        kind: RayKind,
-        depth: u32,
-        weight: Vec3,
-        counts: &mut RayCounts,
-        tree: Tree<'_>,
-        node: Option<usize>,
-        cone: RayCone,
-    ) -> Vec3 {
-        if tree.is_none() {
-            if let Some(c) = self.opaque_colour(ray, hit, it, local, kind) {
-                // Opaque and not a mirror: the local colour is all there is.
-                return c;
-            }
-        }
-        self.mirror_and_glass(
-            ray, hit, it, local, kind, depth, weight, counts, tree, node, cone,
-        )
-    }
-
-    /// [`Tracer::surface`] past its opaque test: the reflected and transmitted rays of a
-    /// mirror or a transparent surface (or of any surface when a tree is recorded). The
-    /// block's camera hits come here straight from their own `opaque_colour` test.
-    #[allow(clippy::too_many_arguments)]
-    fn mirror_and_glass(
         &self,
         ray: &Ray,
         hit: &Hit,
@@ -685,7 +662,7 @@ impl<'a> Tracer<'a> {
             }
             let opaque = self.opaque_colour(ray, &p.hit, it, local, RayKind::Primary);
             let color = opaque.unwrap_or_else(|| {
-                self.mirror_and_glass(
+                self.surface(
                     ray,
                     &p.hit,
                     it,
