@@ -1,5 +1,5 @@
 //! Mesh instances: building a mesh's BVH over its triangle packets, and the closest-hit and
-//! any-hit walks of one instance, with the shadow rays' cache of the last blocker.
+//! any-hit walks of one instance.
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -148,7 +148,7 @@ pub(super) fn lazy_tri_ray(slot: &mut Option<TriRay4>, o: Vec3, d: Vec3) -> &Tri
 }
 
 /// Any hit with `t_min < t < t_max` in one mesh instance: `Some((leaf, items))` when there is
-/// one, with `TRACK` the blocking leaf's parent and child references (see [`Blocker`]), else
+/// one, with `TRACK` the blocking leaf's parent and child references (see [`super::Blocker`]), else
 /// [`NONE`] for both.
 #[inline(always)]
 pub(super) fn mesh_any<const AVX: bool, const TRACK: bool>(
@@ -203,26 +203,6 @@ pub(super) fn packet_blocks(
         .filter(|&l| h.t[l] < t_max)
         .fold(0, |m, l| m | 1 << l);
     h.mask & below != 0
-}
-
-/// The blocker of the last shadow ray of a run that was blocked, for
-/// [`Scene::occluded_cached`]; empty at first.
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct ShadowCache(pub(super) Option<Blocker>);
-
-/// What blocked a shadow ray, for trying it first on the next ([`Scene::occluded_many`]).
-#[derive(Clone, Copy, Debug)]
-pub(super) struct Blocker {
-    /// The parent reference (node index · 8 + slot) of the top-level leaf holding the
-    /// instance (unused in a scene of one instance, which has no top-level walk).
-    pub(super) top: u32,
-    /// The instance: its index in `Scene::placed`.
-    pub(super) placed: u32,
-    /// For a mesh, the parent reference of the leaf holding the blocking triangle in the
-    /// mesh's tree; [`NONE`] for an analytic shape.
-    pub(super) leaf: u32,
-    /// For a mesh, that leaf's child reference (its packets); [`NONE`] for an analytic shape.
-    pub(super) items: u32,
 }
 
 /// Tests a packet and offers its hits (lower triangle index first on exact ties, which

@@ -35,10 +35,9 @@ mod mesh;
 mod tests;
 
 pub(crate) use beam::Beam;
-pub(crate) use mesh::ShadowCache;
 use mesh::{
     build_mesh, lazy_tri_ray, mesh_any, mesh_closest, mesh_closest_from, offer_packet,
-    packet_blocks, Blocker,
+    packet_blocks,
 };
 
 /// A batch's run of eight rays is walked as a packet when at least this many of them pass the
@@ -1386,6 +1385,26 @@ fn intersect_fast(p: &Placed, ray: &Ray, t_min: f32, t_max: f32) -> Option<Optio
             Some(Analytic::Cuboid { half }.intersect(o, ray.dir, t_min, t_max, p.cull_back))
         }
     }
+}
+
+/// The blocker of the last shadow ray of a run that was blocked, for
+/// [`Scene::occluded_cached`]; empty at first.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct ShadowCache(Option<Blocker>);
+
+/// What blocked a shadow ray, for trying it first on the next ([`Scene::occluded_many`]).
+#[derive(Clone, Copy, Debug)]
+struct Blocker {
+    /// The parent reference (node index · 8 + slot) of the top-level leaf holding the
+    /// instance (unused in a scene of one instance, which has no top-level walk).
+    top: u32,
+    /// The instance: its index in `Scene::placed`.
+    placed: u32,
+    /// For a mesh, the parent reference of the leaf holding the blocking triangle in the
+    /// mesh's tree; [`NONE`] for an analytic shape.
+    leaf: u32,
+    /// For a mesh, that leaf's child reference (its packets); [`NONE`] for an analytic shape.
+    items: u32,
 }
 
 /// Rays the traversal can handle: finite origin, finite non-zero direction. In three
