@@ -7,6 +7,7 @@ mod bvh;
 pub mod fixtures;
 mod frame;
 mod geometry;
+mod memory;
 mod ray;
 mod scene;
 mod shading;

@@ -8,6 +8,7 @@ use super::{Best, MeshAccel, Placed};
 use crate::bvh::wide::{leaf_child, BoxRay4, Bvh8, NONE, ROOT};
 use crate::bvh::{Aabb, BuildParams, Bvh};
 use crate::geometry::triangle::{self, Tri4, TriRay4};
+use crate::memory::huge_vec;
 use crate::scene::Mesh;
 
 /// Builds a mesh's BVH, dropping triangles with an index out of range, a non-finite vertex,
@@ -18,8 +19,8 @@ pub(super) fn build_mesh(mesh: &Mesh) -> MeshAccel {
     // and copies them together); the rare unusable triangles are marked with a NaN vertex,
     // counted, and removed afterwards only when there are some.
     let bad = std::sync::atomic::AtomicUsize::new(0);
-    let mut tris: Vec<([Vec3; 3], u32)> = mesh
-        .triangles
+    let mut tris: Vec<([Vec3; 3], u32)> = huge_vec(mesh.triangles.len());
+    mesh.triangles
         .par_iter()
         .enumerate()
         .with_min_len(1 << 12)
@@ -39,7 +40,7 @@ pub(super) fn build_mesh(mesh: &Mesh) -> MeshAccel {
                 }
             }
         })
-        .collect();
+        .collect_into_vec(&mut tris);
     let dropped = bad.into_inner();
     if dropped > 0 {
         // Usable triangles have finite vertices.
@@ -61,8 +62,10 @@ pub(super) fn build_mesh(mesh: &Mesh) -> MeshAccel {
             runs.push((at as u32, (first + count - at).min(4) as u32));
         }
     });
-    let packets: Vec<Tri4> = runs
-        .par_iter()
+    // The packets and the tree's nodes (`from_binary_runs`) are the arrays the walks read
+    // at random: on 2 MiB pages where the system allows (`crate::memory`).
+    let mut packets: Vec<Tri4> = huge_vec(runs.len());
+    runs.par_iter()
         .with_min_len(1 << 10)
         .map(|&(at, n)| {
             let mut four = [([Vec3::ZERO; 3], 0u32); 4];
@@ -75,7 +78,7 @@ pub(super) fn build_mesh(mesh: &Mesh) -> MeshAccel {
             }
             Tri4::new(&four[..order.len()])
         })
-        .collect();
+        .collect_into_vec(&mut packets);
     MeshAccel {
         bvh,
         packets,

@@ -424,11 +424,12 @@ impl Bvh {
         if n == 0 {
             return Bvh::default();
         }
-        let mut refs: Vec<PrimRef> = (0..n)
+        let mut refs: Vec<PrimRef> = crate::memory::huge_vec(n);
+        (0..n)
             .into_par_iter()
             .with_min_len(CHUNK)
             .map(|i| PrimRef::new(&bound(i), i as u32))
-            .collect();
+            .collect_into_vec(&mut refs);
         let root = Bounds::of_par(&refs);
         let (nodes, depth) = grow(&params, &mut refs, root, 1);
         let order = refs.iter().map(|r| r.id).collect();
@@ -460,7 +461,7 @@ impl Bvh {
 /// build on two cores, the other one waiting.
 fn grow(p: &BuildParams, refs: &mut [PrimRef], root: Bounds, depth: u32) -> (Vec<Node>, u32) {
     // About two nodes a leaf of a few primitives: a list this long seldom grows.
-    let mut nodes = Vec::with_capacity(refs.len().max(1));
+    let mut nodes = crate::memory::huge_vec(refs.len().max(1));
     nodes.push(Node::ZERO);
     let (me, depth) = subtree(p, refs, &mut nodes, 0, root, depth, &mut Bins::new());
     nodes[0] = me;

@@ -131,8 +131,7 @@ impl<const Q: usize> WideBvh<Q> {
                 (sub.nodes, items)
             })
             .collect();
-        out.nodes
-            .reserve(1 + parts.iter().map(|p| p.0.len()).sum::<usize>());
+        out.nodes = crate::memory::huge_vec(1 + parts.iter().map(|p| p.0.len()).sum::<usize>());
         out.nodes.push(WideNode::EMPTY);
         for (lane, (&k, (nodes, part_items))) in kids[..len].iter().zip(parts).enumerate() {
             let (node_base, item_base) = (out.nodes.len() as u32, items.len() as u32);
