@@ -314,30 +314,49 @@ static void *worker(void *arg) {
   return NULL;
 }
 
-/* Times one kind: `reps` single-thread passes (wall and thread CPU) and `reps` passes on
- * `threads` pthreads; prints PREFIX trace1_s, trace1_cpu_s, traceN_s. The answers of the
- * last single-thread pass stay in out_t / out_prim. */
+/* Each timing covers at least this long, repeating the pass (as trace_dump does): a pass
+ * over a sample's few thousand shadow rays takes about a millisecond. */
+#define MIN_TIMING_S 0.02
+
+/* One pass over the rays on `threads` pthreads (1024-ray chunks from an atomic counter). */
+static void multi_pass(pthread_t *th, int threads) {
+  atomic_store(&next_chunk, 0);
+  for (int k = 0; k < threads; k++) pthread_create(&th[k], NULL, worker, NULL);
+  for (int k = 0; k < threads; k++) pthread_join(th[k], NULL);
+}
+
+/* Times one kind: `reps` single-thread timings (wall and thread CPU) and `reps` on `threads`
+ * pthreads, each of one pass or, when a pass is shorter than MIN_TIMING_S, of as many
+ * passes as make it that long (counted from a first, discarded single-thread pass); prints
+ * PREFIX trace1_s, trace1_cpu_s, traceN_s, per pass. The answers of the last single-thread
+ * pass stay in out_t / out_prim. */
 static void time_kind(const char *prefix, void (*range)(size_t, size_t), const float *rs, size_t n,
                       float tnear, float tfar, int reps, int threads) {
   cur_rays = rs, cur_n = n, cur_tnear = tnear, cur_tfar = tfar, cur_range = range;
   double *v = malloc(sizeof(double) * reps), *c = malloc(sizeof(double) * reps);
   pthread_t *th = malloc(sizeof(pthread_t) * threads);
-  for (int r = 0; r < reps; r++) {
-    atomic_store(&next_chunk, 0);
-    double t0 = now(CLOCK_MONOTONIC);
-    for (int k = 0; k < threads; k++) pthread_create(&th[k], NULL, worker, NULL);
-    for (int k = 0; k < threads; k++) pthread_join(th[k], NULL);
-    v[r] = now(CLOCK_MONOTONIC) - t0;
-  }
-  printf("%straceN_s %.6f\n", prefix, median(v, reps));
-  for (int r = 0; r < reps; r++) {
+  int passes = 1;
+  for (int r = 0; r < reps;) {
     double c0 = now(CLOCK_THREAD_CPUTIME_ID), t0 = now(CLOCK_MONOTONIC);
-    range(0, n);
-    v[r] = now(CLOCK_MONOTONIC) - t0;
-    c[r] = now(CLOCK_THREAD_CPUTIME_ID) - c0;
+    for (int p = 0; p < passes; p++) range(0, n);
+    double wall = now(CLOCK_MONOTONIC) - t0, cpu = now(CLOCK_THREAD_CPUTIME_ID) - c0;
+    if (passes == 1 && r == 0 && wall < MIN_TIMING_S) {
+      double k = ceil(MIN_TIMING_S / (wall > 1e-7 ? wall : 1e-7));
+      passes = k > 10000 ? 10000 : (int)k;
+      continue;
+    }
+    v[r] = wall / passes;
+    c[r] = cpu / passes;
+    r++;
   }
   printf("%strace1_s %.6f\n", prefix, median(v, reps));
   printf("%strace1_cpu_s %.6f\n", prefix, median(c, reps));
+  for (int r = 0; r < reps; r++) {
+    double t0 = now(CLOCK_MONOTONIC);
+    for (int p = 0; p < passes; p++) multi_pass(th, threads);
+    v[r] = (now(CLOCK_MONOTONIC) - t0) / passes;
+  }
+  printf("%straceN_s %.6f\n", prefix, median(v, reps));
   free(v), free(c), free(th);
 }
 

@@ -400,8 +400,9 @@ struct TraceTimes {
     threads: usize,
 }
 
-/// Median wall (and thread CPU) time of tracing all rays with `q`, on one thread and on every
-/// core (chunks of `CHUNK` rays handed out by an atomic counter, as a work queue).
+/// Median wall (and thread CPU) time of one pass tracing all rays with `q`, on one thread
+/// and on every core ([`multi_pass`]); each timing repeats the pass until it lasts at least
+/// [`MIN_TIMING_S`].
 fn time_query(
     scene: &Scene,
     q: Query,
@@ -411,40 +412,35 @@ fn time_query(
     all_cores: bool,
 ) -> TraceTimes {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // A timing shorter than MIN_TIMING_S is noise: the first one, if it is, only says how
+    // many passes the others repeat (so that a run that counts instructions with
+    // `--reps 1` under callgrind, where every pass is long, still makes one pass).
+    let mut passes = 1usize;
     let mut walls = Vec::new();
     let mut cpus = Vec::new();
-    for _ in 0..reps {
+    while walls.len() < reps {
         let c0 = thread_cpu_s();
         let t = Instant::now();
-        std::hint::black_box(trace_with(scene, q, rays, t_min, t_max));
-        walls.push(t.elapsed().as_secs_f64());
+        for _ in 0..passes {
+            std::hint::black_box(trace_with(scene, q, rays, t_min, t_max));
+        }
+        let wall = t.elapsed().as_secs_f64();
+        if passes == 1 && walls.is_empty() && wall < MIN_TIMING_S {
+            passes = (MIN_TIMING_S / wall.max(1e-7)).ceil().min(10_000.0) as usize;
+            continue;
+        }
+        walls.push(wall / passes as f64);
         if let (Some(c0), Some(c1)) = (c0, thread_cpu_s()) {
-            cpus.push(c1 - c0);
+            cpus.push((c1 - c0) / passes as f64);
         }
     }
     let mut multi = Vec::new();
     for _ in 0..if all_cores { reps } else { 0 } {
-        let next = AtomicUsize::new(0);
         let t = Instant::now();
-        std::thread::scope(|s| {
-            for _ in 0..threads {
-                s.spawn(|| {
-                    let mut acc = 0u32;
-                    loop {
-                        let i = next.fetch_add(CHUNK, Ordering::Relaxed);
-                        let Some(chunk) = rays.get(i..(i + CHUNK).min(rays.len())) else {
-                            break;
-                        };
-                        if chunk.is_empty() {
-                            break;
-                        }
-                        acc = acc.wrapping_add(trace_with(scene, q, chunk, t_min, t_max));
-                    }
-                    std::hint::black_box(acc);
-                });
-            }
-        });
-        multi.push(t.elapsed().as_secs_f64());
+        for _ in 0..passes {
+            multi_pass(scene, q, rays, (t_min, t_max), threads);
+        }
+        multi.push(t.elapsed().as_secs_f64() / passes as f64);
     }
     TraceTimes {
         single_wall: median(walls),
@@ -456,6 +452,35 @@ fn time_query(
         multi_wall: median(multi),
         threads,
     }
+}
+
+/// Each timing covers at least this long, repeating the pass: a pass over a sample's few
+/// thousand shadow rays takes about a millisecond, and runs minutes apart gave medians of
+/// such single passes 1.5× apart.
+const MIN_TIMING_S: f64 = 0.02;
+
+/// One pass over `rays` on `threads` threads: chunks of [`CHUNK`] rays handed out by an
+/// atomic counter, as a work queue.
+fn multi_pass(scene: &Scene, q: Query, rays: &[Ray], (t_min, t_max): (f32, f32), threads: usize) {
+    let next = AtomicUsize::new(0);
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| {
+                let mut acc = 0u32;
+                loop {
+                    let i = next.fetch_add(CHUNK, Ordering::Relaxed);
+                    let Some(chunk) = rays.get(i..(i + CHUNK).min(rays.len())) else {
+                        break;
+                    };
+                    if chunk.is_empty() {
+                        break;
+                    }
+                    acc = acc.wrapping_add(trace_with(scene, q, chunk, t_min, t_max));
+                }
+                std::hint::black_box(acc);
+            });
+        }
+    });
 }
 
 fn report_trace(prefix: &str, rays: usize, t: &TraceTimes) {
