@@ -327,7 +327,8 @@ static void multi_pass(pthread_t *th, int threads) {
 
 /* Times one kind: `reps` single-thread timings (wall and thread CPU) and `reps` on `threads`
  * pthreads, each of one pass or, when a pass is shorter than MIN_TIMING_S, of as many
- * passes as make it that long (counted from a first, discarded single-thread pass); prints
+ * passes as make it that long (counted from a first, discarded single-thread pass), or of
+ * BENCH_PASSES passes where the environment sets it; prints
  * PREFIX trace1_s, trace1_cpu_s, traceN_s, per pass. The answers of the last single-thread
  * pass stay in out_t / out_prim. */
 static void time_kind(const char *prefix, void (*range)(size_t, size_t), const float *rs, size_t n,
@@ -335,12 +336,15 @@ static void time_kind(const char *prefix, void (*range)(size_t, size_t), const f
   cur_rays = rs, cur_n = n, cur_tnear = tnear, cur_tfar = tfar, cur_range = range;
   double *v = malloc(sizeof(double) * reps), *c = malloc(sizeof(double) * reps);
   pthread_t *th = malloc(sizeof(pthread_t) * threads);
-  int passes = 1;
+  /* BENCH_PASSES fixes the count (as in trace_dump; 1 for counting instructions). */
+  const char *fixed_env = getenv("BENCH_PASSES");
+  int fixed = fixed_env ? atoi(fixed_env) : 0;
+  int passes = fixed > 0 ? fixed : 1;
   for (int r = 0; r < reps;) {
     double c0 = now(CLOCK_THREAD_CPUTIME_ID), t0 = now(CLOCK_MONOTONIC);
     for (int p = 0; p < passes; p++) range(0, n);
     double wall = now(CLOCK_MONOTONIC) - t0, cpu = now(CLOCK_THREAD_CPUTIME_ID) - c0;
-    if (passes == 1 && r == 0 && wall < MIN_TIMING_S) {
+    if (fixed <= 0 && passes == 1 && r == 0 && wall < MIN_TIMING_S) {
       double k = ceil(MIN_TIMING_S / (wall > 1e-7 ? wall : 1e-7));
       passes = k > 10000 ? 10000 : (int)k;
       continue;

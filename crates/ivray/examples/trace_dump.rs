@@ -36,7 +36,11 @@
 //! The flattened triangles become a one-mesh scene (identity transform, no culling), which is
 //! built `--reps` times and traced `--reps` times on one thread and on all cores. The prepared
 //! scene itself (two-level BVH, analytic shapes, culling as the file says) is traced too, as
-//! the renderer sees it. Results are `key value` lines on stdout, times are medians.
+//! the renderer sees it. Results are `key value` lines on stdout, times are medians, per pass
+//! over the rays. A timing repeats its pass until it lasts 20 ms (the first, shorter one only
+//! counts the passes); `BENCH_PASSES=N` in the environment fixes N passes a timing instead, as
+//! counting instructions wants (`BENCH_PASSES=1 valgrind --tool=callgrind
+//! --toggle-collect='*trace_with*' trace_dump --raw DIR --reps 1 --only KIND`: one pass).
 //!
 //! Files written to `--dump DIR` (the format of the render crate's trace bench): `vertices.f32`
 //! (n×3), `indices.u32` (m×3), `rays.f32` (k×6: origin, unit direction), `hit_t.f32` (k; +inf
@@ -413,9 +417,10 @@ fn time_query(
 ) -> TraceTimes {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     // A timing shorter than MIN_TIMING_S is noise: the first one, if it is, only says how
-    // many passes the others repeat (so that a run that counts instructions with
-    // `--reps 1` under callgrind, where every pass is long, still makes one pass).
-    let mut passes = 1usize;
+    // many passes the others repeat. BENCH_PASSES fixes the count instead (1 for counting
+    // instructions under callgrind: one pass a rep, and no first pass to throw away).
+    let fixed = fixed_passes();
+    let mut passes = fixed.unwrap_or(1);
     let mut walls = Vec::new();
     let mut cpus = Vec::new();
     while walls.len() < reps {
@@ -425,7 +430,7 @@ fn time_query(
             std::hint::black_box(trace_with(scene, q, rays, t_min, t_max));
         }
         let wall = t.elapsed().as_secs_f64();
-        if passes == 1 && walls.is_empty() && wall < MIN_TIMING_S {
+        if fixed.is_none() && passes == 1 && walls.is_empty() && wall < MIN_TIMING_S {
             passes = (MIN_TIMING_S / wall.max(1e-7)).ceil().min(10_000.0) as usize;
             continue;
         }
@@ -458,6 +463,16 @@ fn time_query(
 /// thousand shadow rays takes about a millisecond, and runs minutes apart gave medians of
 /// such single passes 1.5× apart.
 const MIN_TIMING_S: f64 = 0.02;
+
+/// The passes a timing repeats when the environment's `BENCH_PASSES` says so (a positive
+/// count; `bench/embree_direct.c` reads the same variable).
+fn fixed_passes() -> Option<usize> {
+    std::env::var("BENCH_PASSES")
+        .ok()?
+        .parse::<usize>()
+        .ok()
+        .filter(|&n| n > 0)
+}
 
 /// One pass over `rays` on `threads` threads: chunks of [`CHUNK`] rays handed out by an
 /// atomic counter, as a work queue.
