@@ -320,6 +320,11 @@ pub(crate) mod avx {
         pub fn div(self, o: F8) -> F8 {
             F8(unsafe { _mm256_div_ps(self.0, o.0) })
         }
+        /// Correctly rounded IEEE square root, lane by lane (vsqrtps, as `f32::sqrt`).
+        #[inline(always)]
+        pub fn sqrt(self) -> F8 {
+            F8(unsafe { _mm256_sqrt_ps(self.0) })
+        }
         #[inline(always)]
         pub fn lt(self, o: F8) -> M8 {
             M8(unsafe { _mm256_cmp_ps::<_CMP_LT_OQ>(self.0, o.0) })

@@ -132,6 +132,70 @@ impl RayGenerator {
         }
     }
 
+    /// The primary rays through pixel `(x, y)`'s samples `(x + o.x, y + o.y)`, in order, each
+    /// bit for bit the one [`RayGenerator::ray`] gives. With `AVX` (only from a function
+    /// compiled with AVX enabled, after checking the CPU) a perspective camera makes them
+    /// eight at a time: the same operations in the same order lane by lane, IEEE division and
+    /// square root included, so that the divisions and the normalisation of neighbouring
+    /// samples overlap instead of waiting on each other.
+    #[inline(always)]
+    pub(crate) fn pixel_rays<const AVX: bool>(
+        &self,
+        x: u32,
+        y: u32,
+        offsets: &[glam::Vec2],
+        mut push: impl FnMut(Ray),
+    ) {
+        let (fx, fy) = (x as f32, y as f32);
+        #[allow(unused_mut)]
+        let mut rest = offsets;
+        #[cfg(target_arch = "x86_64")]
+        if AVX && !self.orthographic {
+            use crate::simd::avx::F8;
+            let mut chunks = offsets.chunks_exact(8);
+            for c in &mut chunks {
+                let (mut sx, mut sy) = ([0.0f32; 8], [0.0f32; 8]);
+                for (i, o) in c.iter().enumerate() {
+                    sx[i] = fx + o.x;
+                    sy[i] = fy + o.y;
+                }
+                let (one, two) = (F8::splat(1.0), F8::splat(2.0));
+                let px = two
+                    .mul(F8::from_array(&sx).sub(F8::splat(self.vp_x0)))
+                    .div(F8::splat(self.width))
+                    .sub(one)
+                    .mul(F8::splat(self.half_w));
+                let py = one
+                    .sub(
+                        two.mul(F8::from_array(&sy).sub(F8::splat(self.vp_y0)))
+                            .div(F8::splat(self.height)),
+                    )
+                    .mul(F8::splat(self.half_h));
+                // x·right + y·up + forward, then the direction over its length.
+                let axis = |a: usize| {
+                    px.mul(F8::splat(self.right[a]))
+                        .add(py.mul(F8::splat(self.up[a])))
+                        .add(F8::splat(self.forward[a]))
+                };
+                let (dx, dy, dz) = (axis(0), axis(1), axis(2));
+                let len = dx.mul(dx).add(dy.mul(dy)).add(dz.mul(dz)).sqrt();
+                let recip = one.div(len);
+                let (dx, dy, dz) = (
+                    dx.mul(recip).to_array(),
+                    dy.mul(recip).to_array(),
+                    dz.mul(recip).to_array(),
+                );
+                for i in 0..8 {
+                    push(Ray::new(self.position, Vec3::new(dx[i], dy[i], dz[i])));
+                }
+            }
+            rest = chunks.remainder();
+        }
+        for o in rest {
+            push(self.ray(fx + o.x, fy + o.y));
+        }
+    }
+
     /// Camera-space depth of a world point: its distance in front of the eye along the view
     /// axis (OpenGL's |z_eye|), used for fog.
     pub fn view_depth(&self, p: Vec3) -> f32 {
@@ -505,6 +569,64 @@ mod tests {
             position: Vec3::ZERO,
             projection: Projection::Perspective { height_angle: ha },
             ..Camera::inventor_default()
+        }
+    }
+
+    /// Every ray of `pixel_rays::<AVX>` against `ray` for the same sample, bit for bit.
+    fn pixel_rays_match<const AVX: bool>(g: &RayGenerator, offsets: &[glam::Vec2]) {
+        for (x, y) in [(0, 0), (17, 3), (639, 479), (320, 240)] {
+            let mut got = Vec::new();
+            g.pixel_rays::<AVX>(x, y, offsets, |r| got.push(r));
+            let want: Vec<Ray> = offsets
+                .iter()
+                .map(|o| g.ray(x as f32 + o.x, y as f32 + o.y))
+                .collect();
+            assert_eq!(got.len(), want.len());
+            for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+                let bits = |r: &Ray| {
+                    (
+                        r.origin.to_array().map(f32::to_bits),
+                        r.dir.to_array().map(f32::to_bits),
+                    )
+                };
+                assert_eq!(
+                    bits(a),
+                    bits(b),
+                    "pixel ({x}, {y}) sample {k}: {a:?} against {b:?}"
+                );
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn pixel_rays_match_avx(g: &RayGenerator, offsets: &[glam::Vec2]) {
+        pixel_rays_match::<true>(g, offsets);
+    }
+
+    #[test]
+    fn pixel_rays_are_the_single_rays_bit_for_bit() {
+        // Eleven samples (one group of eight, three left over) at awkward positions, through
+        // a tilted perspective camera and an orthographic one, on both paths.
+        let mut u = crate::testing::uniforms(41);
+        let offsets: Vec<glam::Vec2> = (0..11).map(|_| glam::Vec2::new(u(), u())).collect();
+        let tilted = Camera {
+            position: Vec3::new(3.25, -1.5, 7.0),
+            orientation: Quat::from_axis_angle(Vec3::new(0.3, 1.0, -0.2).normalize(), 0.7),
+            ..persp(0.61)
+        };
+        let ortho = Camera {
+            projection: Projection::Orthographic { height: 3.5 },
+            ..tilted
+        };
+        for cam in [tilted, ortho] {
+            let g = cam.ray_generator(640, 480).unwrap();
+            pixel_rays_match::<false>(&g, &offsets);
+            #[cfg(target_arch = "x86_64")]
+            if crate::simd::wide_simd() {
+                // SAFETY: the CPU has AVX (checked just above).
+                unsafe { pixel_rays_match_avx(&g, &offsets) };
+            }
         }
     }
 

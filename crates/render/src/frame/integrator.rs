@@ -195,11 +195,11 @@ impl FrameJob<'_> {
                         }
                         pixels.push((x, y, idx, beam.rays().len()));
                         self.sampler.pixel_samples(x, y, &mut offsets);
-                        for o in &offsets {
-                            let (sx, sy) = (x as f32 + o.x, y as f32 + o.y);
-                            beam.push(self.view.ray(sx, sy));
-                            if OVERLAY {
-                                positions.push(Vec2::new(sx, sy));
+                        self.view
+                            .pixel_rays::<AVX>(x, y, &offsets, |ray| beam.push(ray));
+                        if OVERLAY {
+                            for o in &offsets {
+                                positions.push(Vec2::new(x as f32 + o.x, y as f32 + o.y));
                             }
                         }
                     }
