@@ -4,7 +4,10 @@
 use glam::{Vec2, Vec3};
 
 /// A ray `origin + t·dir`. `dir` need not be unit length: `t` is measured in units of `dir`.
+/// Laid out as six f32s, origin then direction (`repr(C)`), which the packets' transposition
+/// of eight rays into lanes relies on.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C)]
 pub struct Ray {
     pub origin: Vec3,
     pub dir: Vec3,

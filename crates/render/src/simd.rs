@@ -320,6 +320,43 @@ pub(crate) mod avx {
         pub fn div(self, o: F8) -> F8 {
             F8(unsafe { _mm256_div_ps(self.0, o.0) })
         }
+        /// Eight consecutive rays' origins and directions, one register per coordinate
+        /// (`[ox, oy, oz]`, `[dx, dy, dz]`): the rays' floats moved into lanes by loads and
+        /// shuffles only, so every lane holds the value stored. Element-wise copies into
+        /// arrays read back as vectors would stall on store forwarding instead.
+        #[inline(always)]
+        pub fn transpose_rays(rays: &[crate::ray::Ray; 8]) -> ([F8; 3], [F8; 3]) {
+            // `Ray` is `repr(C)`: six f32s each, origin then direction, so ray k's floats
+            // are 6k..6k + 6 of the array.
+            let p = rays.as_ptr().cast::<f32>();
+            // SAFETY: every load reads floats 6k..6k + 4 or 6k + 4..6k + 6 of ray k < 8,
+            // inside the array `p` points to; unaligned loads have no other requirement.
+            let half = |g: usize| unsafe {
+                let a = |k: usize| _mm_loadu_ps(p.add(6 * (4 * g + k)));
+                let b =
+                    |k: usize| _mm_castsi128_ps(_mm_loadl_epi64(p.add(6 * (4 * g + k) + 4).cast()));
+                // Four rays at a time: a 4×4 transpose of (ox, oy, oz, dx), and the pairs
+                // (dy, dz) interleaved.
+                let (a0, a1, a2, a3) = (a(0), a(1), a(2), a(3));
+                let (t0, t1) = (_mm_unpacklo_ps(a0, a1), _mm_unpacklo_ps(a2, a3));
+                let (t2, t3) = (_mm_unpackhi_ps(a0, a1), _mm_unpackhi_ps(a2, a3));
+                let (u0, u1) = (_mm_unpacklo_ps(b(0), b(1)), _mm_unpacklo_ps(b(2), b(3)));
+                [
+                    _mm_movelh_ps(t0, t1),
+                    _mm_movehl_ps(t1, t0),
+                    _mm_movelh_ps(t2, t3),
+                    _mm_movehl_ps(t3, t2),
+                    _mm_movelh_ps(u0, u1),
+                    _mm_movehl_ps(u1, u0),
+                ]
+            };
+            let (lo, hi) = (half(0), half(1));
+            let lanes = |i: usize| F8(unsafe { _mm256_set_m128(hi[i], lo[i]) });
+            (
+                [lanes(0), lanes(1), lanes(2)],
+                [lanes(3), lanes(4), lanes(5)],
+            )
+        }
         /// Correctly rounded IEEE square root, lane by lane (vsqrtps, as `f32::sqrt`).
         #[inline(always)]
         pub fn sqrt(self) -> F8 {
@@ -550,6 +587,49 @@ pub(crate) mod avx {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn transposed_rays() {
+        use crate::ray::Ray;
+        use glam::Vec3;
+        // Every float distinct, NaN and signed zero included: each must land in its lane.
+        let rays: [Ray; 8] = std::array::from_fn(|k| {
+            let f = |c: usize| match (k, c) {
+                (3, 1) => -0.0,
+                (6, 4) => f32::from_bits(0x7fc0_1234),
+                _ => (10 * k + c) as f32 + 0.25,
+            };
+            Ray::new(Vec3::new(f(0), f(1), f(2)), Vec3::new(f(3), f(4), f(5)))
+        });
+        let (o, d) = avx::F8::transpose_rays(&rays);
+        for axis in 0..3 {
+            let (oa, da) = (o[axis].to_array(), d[axis].to_array());
+            for (k, r) in rays.iter().enumerate() {
+                assert_eq!(
+                    oa[k].to_bits(),
+                    r.origin[axis].to_bits(),
+                    "origin {axis} lane {k}"
+                );
+                assert_eq!(
+                    da[k].to_bits(),
+                    r.dir[axis].to_bits(),
+                    "dir {axis} lane {k}"
+                );
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn eight_rays_transpose_into_lanes() {
+        if wide_simd() {
+            // SAFETY: the CPU has AVX (checked just above).
+            unsafe { transposed_rays() };
+        } else {
+            eprintln!("no AVX on this CPU: the transposition is not used, not checked");
+        }
+    }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]

@@ -208,7 +208,7 @@ mod avx {
                 .copied()
                 .unwrap_or(Ray::new(Vec3::ZERO, Vec3::Z))
         });
-        let world = WorldRays::new(&rays);
+        let world = WorldRays::new(&beam.rays, q.first, &rays);
         // Each lane's closest hit so far (−∞ for lanes not traced: no bound is below it).
         let mut tmax = [f32::NEG_INFINITY; LANES];
         for l in each(lanes) {
@@ -321,8 +321,17 @@ mod avx {
             }
         }
 
+        /// The rays `first..first + LANES` of `all`, straight from the beam where it has
+        /// them all, else from `rays` (the packet's copy, dummy rays in the missing lanes).
         #[inline(always)]
-        fn new(rays: &[Ray; LANES]) -> WorldRays {
+        fn new(all: &[Ray], first: usize, rays: &[Ray; LANES]) -> WorldRays {
+            if let Some(eight) = all
+                .get(first..first + LANES)
+                .and_then(|r| <&[Ray; LANES]>::try_from(r).ok())
+            {
+                let (o, d) = F8::transpose_rays(eight);
+                return WorldRays { o, d };
+            }
             let mut o = [[0.0f32; LANES]; 3];
             let mut d = [[0.0f32; LANES]; 3];
             for (l, r) in rays.iter().enumerate() {
