@@ -262,6 +262,13 @@ impl Beam {
         self.rays.push(ray);
     }
 
+    /// Adds the rays `add` appends to the list it is given (as [`Beam::push`] does one).
+    #[inline(always)]
+    pub fn extend_with(&mut self, add: impl FnOnce(&mut Vec<Ray>)) {
+        self.used = false;
+        add(&mut self.rays);
+    }
+
     /// Replaces the rays.
     #[cfg(test)]
     pub fn fill(&mut self, rays: impl IntoIterator<Item = Ray>) {

@@ -132,7 +132,7 @@ impl RayGenerator {
         }
     }
 
-    /// The primary rays through pixel `(x, y)`'s samples `(x + o.x, y + o.y)`, in order, each
+    /// Appends to `out` the primary rays through pixel `(x, y)`'s samples `(x + o.x, y + o.y)`, in order, each
     /// bit for bit the one [`RayGenerator::ray`] gives. With `AVX` (only from a function
     /// compiled with AVX enabled, after checking the CPU) a perspective camera makes them
     /// eight at a time: the same operations in the same order lane by lane, IEEE division and
@@ -144,8 +144,9 @@ impl RayGenerator {
         x: u32,
         y: u32,
         offsets: &[glam::Vec2],
-        mut push: impl FnMut(Ray),
+        out: &mut Vec<Ray>,
     ) {
+        out.reserve(offsets.len());
         let (fx, fy) = (x as f32, y as f32);
         #[allow(unused_mut)]
         let mut rest = offsets;
@@ -185,15 +186,14 @@ impl RayGenerator {
                     dy.mul(recip).to_array(),
                     dz.mul(recip).to_array(),
                 );
-                for i in 0..8 {
-                    push(Ray::new(self.position, Vec3::new(dx[i], dy[i], dz[i])));
-                }
+                let eight: [Ray; 8] = std::array::from_fn(|i| {
+                    Ray::new(self.position, Vec3::new(dx[i], dy[i], dz[i]))
+                });
+                out.extend_from_slice(&eight);
             }
             rest = chunks.remainder();
         }
-        for o in rest {
-            push(self.ray(fx + o.x, fy + o.y));
-        }
+        out.extend(rest.iter().map(|o| self.ray(fx + o.x, fy + o.y)));
     }
 
     /// Camera-space depth of a world point: its distance in front of the eye along the view
@@ -576,7 +576,7 @@ mod tests {
     fn pixel_rays_match<const AVX: bool>(g: &RayGenerator, offsets: &[glam::Vec2]) {
         for (x, y) in [(0, 0), (17, 3), (639, 479), (320, 240)] {
             let mut got = Vec::new();
-            g.pixel_rays::<AVX>(x, y, offsets, |r| got.push(r));
+            g.pixel_rays::<AVX>(x, y, offsets, &mut got);
             let want: Vec<Ray> = offsets
                 .iter()
                 .map(|o| g.ray(x as f32 + o.x, y as f32 + o.y))

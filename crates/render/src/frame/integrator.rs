@@ -195,8 +195,7 @@ impl FrameJob<'_> {
                         }
                         pixels.push((x, y, idx, beam.rays().len()));
                         self.sampler.pixel_samples(x, y, &mut offsets);
-                        self.view
-                            .pixel_rays::<AVX>(x, y, &offsets, |ray| beam.push(ray));
+                        beam.extend_with(|rays| self.view.pixel_rays::<AVX>(x, y, &offsets, rays));
                         if OVERLAY {
                             for o in &offsets {
                                 positions.push(Vec2::new(x as f32 + o.x, y as f32 + o.y));
