@@ -581,6 +581,11 @@ pub(crate) mod avx {
         pub fn and_not(self, o: M8) -> M8 {
             M8(unsafe { _mm256_andnot_ps(o.0, self.0) })
         }
+        /// Every lane flipped.
+        #[inline(always)]
+        pub fn not(self) -> M8 {
+            M8(unsafe { _mm256_xor_ps(self.0, _mm256_castsi256_ps(_mm256_set1_epi32(-1))) })
+        }
     }
 }
 

@@ -202,13 +202,7 @@ mod avx {
         lanes: u32,
         best: &mut [Best; LANES],
     ) {
-        let rays: [Ray; LANES] = std::array::from_fn(|l| {
-            beam.rays
-                .get(q.first + l)
-                .copied()
-                .unwrap_or(Ray::new(Vec3::ZERO, Vec3::Z))
-        });
-        let world = WorldRays::new(&beam.rays, q.first, &rays);
+        let world = WorldRays::new(&beam.rays, q.first);
         // Each lane's closest hit so far (−∞ for lanes not traced: no bound is below it).
         let mut tmax = [f32::NEG_INFINITY; LANES];
         for l in each(lanes) {
@@ -247,7 +241,7 @@ mod avx {
                     .get(c.leaves.0 as usize..c.leaves.1 as usize),
             ) {
                 (Kind::Mesh(m), Some(leaves)) => match s.meshes.get(m as usize) {
-                    Some(mesh) => mesh_lanes::<ANY>(mesh, p, leaves, &rays, q, want, best),
+                    Some(mesh) => mesh_lanes::<ANY>(mesh, p, leaves, &world, q, want, best),
                     None => 0,
                 },
                 _ => match p.fast {
@@ -263,10 +257,13 @@ mod avx {
                     _ => {
                         let mut changed = 0u32;
                         for l in each(want) {
+                            let Some(ray) = beam.rays.get(q.first + l) else {
+                                continue;
+                            };
                             let before = (best[l].t, best[l].instance, best[l].prim);
                             s.intersect_placed::<true>(
                                 p,
-                                &rays[l],
+                                ray,
                                 q.t_min[l],
                                 q.filter[l],
                                 &mut best[l],
@@ -322,9 +319,10 @@ mod avx {
         }
 
         /// The rays `first..first + LANES` of `all`, straight from the beam where it has
-        /// them all, else from `rays` (the packet's copy, dummy rays in the missing lanes).
+        /// them all; lanes past its end get a dummy ray (origin 0, direction +z), which no
+        /// query of the packet uses.
         #[inline(always)]
-        fn new(all: &[Ray], first: usize, rays: &[Ray; LANES]) -> WorldRays {
+        fn new(all: &[Ray], first: usize) -> WorldRays {
             if let Some(eight) = all
                 .get(first..first + LANES)
                 .and_then(|r| <&[Ray; LANES]>::try_from(r).ok())
@@ -332,6 +330,11 @@ mod avx {
                 let (o, d) = F8::transpose_rays(eight);
                 return WorldRays { o, d };
             }
+            let rays: [Ray; LANES] = std::array::from_fn(|l| {
+                all.get(first + l)
+                    .copied()
+                    .unwrap_or(Ray::new(Vec3::ZERO, Vec3::Z))
+            });
             let mut o = [[0.0f32; LANES]; 3];
             let mut d = [[0.0f32; LANES]; 3];
             for (l, r) in rays.iter().enumerate() {
@@ -403,58 +406,119 @@ mod avx {
     }
 
     /// The lanes' rays in one mesh instance's object space, prepared for the watertight test
-    /// exactly as `TriRay::new` prepares a single ray.
+    /// exactly as `TriRay::new` prepares a single ray: the same operations lane by lane.
     struct MeshRays {
-        /// Per lane: the watertight test's permutation, permuted origin and shear.
-        tri: [TriRay; LANES],
+        /// The object-space origins and directions (`intersect_placed`'s transform), from
+        /// which a lane's `TriRay` is made where a test falls back to the scalar one.
+        o: [F8; 3],
+        d: [F8; 3],
+        /// Per lane: the watertight test's permuted origin and shear.
         po: [F8; 3],
         sh: [F8; 3],
         /// Per permuted axis, the lanes whose source axis is y, and z (blend masks).
         is_y: [M8; 3],
         is_z: [M8; 3],
-        /// Every lane of the packet uses the same permutation, `k`.
+        /// Every lane of `want` uses the same permutation, `k`.
         uniform: Option<[usize; 3]>,
     }
 
     impl MeshRays {
+        /// In registers throughout: per-lane scalar setups stored into arrays and read back
+        /// as vectors stalled on store forwarding (5.7 % of a teapot.iv frame's samples).
         #[inline(always)]
-        fn new(p: &Placed, rays: &[Ray; LANES], want: u32) -> MeshRays {
-            let mut po = [[0.0f32; LANES]; 3];
-            let mut sh = [[0.0f32; LANES]; 3];
-            let mut ky = [[0.0f32; LANES]; 3];
-            let mut kz = [[0.0f32; LANES]; 3];
-            let dummy = TriRay::new(Vec3::ZERO, Vec3::Z);
-            let mut tri = [dummy; LANES];
-            let mut uniform = None;
-            let mut same = true;
-            for l in each(want) {
-                let r = &rays[l];
-                // The object-space ray exactly as `intersect_placed` computes it.
-                let o = p.object_from_world.transform_point3(r.origin);
-                let d = p.object_from_world.transform_vector3(r.dir);
-                let t = TriRay::new(o, d);
-                for a in 0..3 {
-                    po[a][l] = t.org[a];
-                    sh[a][l] = t.s[a];
-                    // Sign bits as blend masks (−0.0 is not a set mask lane, −1 is).
-                    ky[a][l] = if t.k[a] == 1 { -1.0 } else { 0.0 };
-                    kz[a][l] = if t.k[a] == 2 { -1.0 } else { 0.0 };
-                }
-                match uniform {
-                    None => uniform = Some(t.k),
-                    Some(k) => same &= k == t.k,
-                }
-                tri[l] = t;
+        fn new(p: &Placed, world: &WorldRays, want: u32) -> MeshRays {
+            // `Affine3A::transform_point3` / `transform_vector3` lane by lane:
+            // ((X·x + Y·y) + Z·z) + T, component by component.
+            let m = &p.object_from_world;
+            let axes = [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis];
+            let [ox, oy, oz] = world.o;
+            let [dx, dy, dz] = world.d;
+            // No closures and arrays built by hand: a closure left out of line would be
+            // compiled without AVX (ARCHITECTURE.md, the AVX frame loop).
+            #[inline(always)]
+            fn lin(axes: &[glam::Vec3A; 3], c: usize, x: F8, y: F8, z: F8) -> F8 {
+                x.mul(F8::splat(axes[0][c]))
+                    .add(y.mul(F8::splat(axes[1][c])))
+                    .add(z.mul(F8::splat(axes[2][c])))
             }
-            let f = |a: &[[f32; LANES]; 3]| std::array::from_fn(|k| F8::from_array(&a[k]));
+            let t = m.translation;
+            let o = [
+                lin(&axes, 0, ox, oy, oz).add(F8::splat(t.x)),
+                lin(&axes, 1, ox, oy, oz).add(F8::splat(t.y)),
+                lin(&axes, 2, ox, oy, oz).add(F8::splat(t.z)),
+            ];
+            let d = [
+                lin(&axes, 0, dx, dy, dz),
+                lin(&axes, 1, dx, dy, dz),
+                lin(&axes, 2, dx, dy, dz),
+            ];
+            // `TriRay::new`: kz the dominant axis (x on ties with y or z, then y), kx and ky
+            // the next ones cyclically, swapped where d[kz] < 0.
+            let a = [d[0].abs(), d[1].abs(), d[2].abs()];
+            let kz_x = a[1].le(a[0]).and(a[2].le(a[0]));
+            let kz_y = a[2].le(a[1]).and_not(kz_x);
+            let kz_z = kz_y.or(kz_x).not();
+            let dkz = d[0].select(d[1], kz_y).select(d[2], kz_z);
+            let neg = dkz.lt(F8::splat(0.0));
+            let pos = neg.not();
+            // k[0] = kx and k[1] = ky are 1 (y) or 2 (z) in these lanes.
+            let is_y = [
+                kz_x.and(pos).or(kz_z.and(neg)),
+                kz_z.and(pos).or(kz_x.and(neg)),
+                kz_y,
+            ];
+            let is_z = [
+                kz_y.and(pos).or(kz_x.and(neg)),
+                kz_x.and(pos).or(kz_y.and(neg)),
+                kz_z,
+            ];
+            #[inline(always)]
+            fn pick(v: &[F8; 3], is_y: M8, is_z: M8) -> F8 {
+                v[0].select(v[1], is_y).select(v[2], is_z)
+            }
+            let sz = F8::splat(1.0).div(dkz);
+            // The permutation every lane of `want` shares, if they do: the first lane's.
+            let (bx, by, bn) = (kz_x.bits() & want, kz_y.bits() & want, neg.bits() & want);
+            let shared = |b: u32| b == 0 || b == want;
+            let uniform = if want != 0 && shared(bx) && shared(by) && shared(bn) {
+                const NEXT: [usize; 3] = [1, 2, 0];
+                let kz = if bx != 0 {
+                    0
+                } else if by != 0 {
+                    1
+                } else {
+                    2
+                };
+                let (kx, ky) = (NEXT[kz], NEXT[NEXT[kz]]);
+                Some(if bn != 0 { [ky, kx, kz] } else { [kx, ky, kz] })
+            } else {
+                None
+            };
             MeshRays {
-                tri,
-                po: f(&po),
-                sh: f(&sh),
-                is_y: std::array::from_fn(|k| F8::from_array(&ky[k]).sign_mask()),
-                is_z: std::array::from_fn(|k| F8::from_array(&kz[k]).sign_mask()),
-                uniform: if same { uniform } else { None },
+                po: [
+                    pick(&o, is_y[0], is_z[0]),
+                    pick(&o, is_y[1], is_z[1]),
+                    pick(&o, is_y[2], is_z[2]),
+                ],
+                sh: [
+                    pick(&d, is_y[0], is_z[0]).mul(sz),
+                    pick(&d, is_y[1], is_z[1]).mul(sz),
+                    sz,
+                ],
+                o,
+                d,
+                is_y,
+                is_z,
+                uniform,
             }
+        }
+
+        /// Lane `l`'s ray for the scalar test, as `TriRay::new` of `intersect_placed`'s
+        /// object-space ray.
+        fn tri_ray(&self, l: usize) -> TriRay {
+            let lane =
+                |v: &[F8; 3]| Vec3::new(v[0].to_array()[l], v[1].to_array()[l], v[2].to_array()[l]);
+            TriRay::new(lane(&self.o), lane(&self.d))
         }
     }
 
@@ -472,12 +536,12 @@ mod avx {
         mesh: &MeshAccel,
         p: &Placed,
         leaves: &[BeamLeaf],
-        rays: &[Ray; LANES],
+        world: &WorldRays,
         q: &Query,
         want: u32,
         best: &mut [Best; LANES],
     ) -> u32 {
-        let mr = MeshRays::new(p, rays, want);
+        let mr = MeshRays::new(p, world, want);
         let t_min = F8::from_array(&q.t_min);
         let mut tmax: [f32; LANES] = std::array::from_fn(|l| best[l].t);
         let mut changed = 0u32;
@@ -610,7 +674,7 @@ mod avx {
         for l in each(edge) {
             let tri = pk.lane(j);
             if let Some(h) =
-                triangle::intersect(&mr.tri[l], &tri, q.t_min[l], best[l].t, p.cull_back)
+                triangle::intersect(&mr.tri_ray(l), &tri, q.t_min[l], best[l].t, p.cull_back)
             {
                 if best[l].offer(h.t, p.index, prim, h.u, h.v) {
                     tmax[l] = best[l].t;
