@@ -363,14 +363,17 @@ fn a_newer_render_request_stops_the_running_one() {
     };
     // A slow render holds the worker; a request that arrives meanwhile stops it between
     // tiles (409) and runs in its place.
-    let slow = get("/render?width=400&height=400&spp=64&shading=raytrace".into());
+    // 1024² at 64 spp: the most samples a request may ask for, so that the render is still
+    // running half a second later even in a release build on a fast core (400² at 64 spp
+    // was not, in release on the AMD core measured).
+    let slow = get("/render?width=1024&height=1024&spp=64&shading=raytrace".into());
     std::thread::sleep(Duration::from_millis(500));
     let sent = std::time::Instant::now();
     let newer = get("/render?width=9&height=9&spp=1".into());
     let slow = slow.join().expect("slow request");
     let stopped_after = sent.elapsed();
     let newer = newer.join().expect("newer request");
-    // 400² at 64 spp under raytrace on one thread takes many seconds: it was still running.
+    // 1024² at 64 spp under raytrace on one thread takes many seconds: it was still running.
     assert_eq!(slow.status, 409, "{}", slow.text());
     assert!(slow.text().contains("superseded"));
     assert!(
@@ -380,7 +383,10 @@ fn a_newer_render_request_stops_the_running_one() {
     assert_eq!(newer.status, 200, "{}", newer.text());
     assert_eq!(png_size(&newer.body), (9, 9));
     // The page is served while a render runs: the worker is not the thread that answers.
-    let slow = get("/render?width=400&height=400&spp=64&shading=raytrace".into());
+    // 1024² at 64 spp: the most samples a request may ask for, so that the render is still
+    // running half a second later even in a release build on a fast core (400² at 64 spp
+    // was not, in release on the AMD core measured).
+    let slow = get("/render?width=1024&height=1024&spp=64&shading=raytrace".into());
     std::thread::sleep(Duration::from_millis(300));
     let started = std::time::Instant::now();
     assert_eq!(v.get("/").status, 200);
