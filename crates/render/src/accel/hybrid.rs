@@ -13,6 +13,7 @@
 
 use glam::Vec3;
 
+use super::packet::avx::object_lanes;
 use super::MeshAccel;
 use super::{
     lazy_tri_ray, mesh_closest, mesh_closest_from, offer_packet, Best, Filter, Kind, Placed, Scene,
@@ -21,6 +22,19 @@ use crate::bvh::packet::{each, BoxRay8, LANES};
 use crate::bvh::wide::BoxRay4;
 use crate::geometry::triangle::TriRay4;
 use crate::ray::Ray;
+use crate::simd::avx::F8;
+
+/// Lanes back to one vector a lane (for the lanes' own walks and leaf tests). A function, not
+/// a closure: one left out of line would be compiled without AVX.
+#[inline(always)]
+fn per_lane(v: &[F8; 3]) -> [Vec3; LANES] {
+    let [x, y, z] = [v[0].to_array(), v[1].to_array(), v[2].to_array()];
+    let mut out = [Vec3::ZERO; LANES];
+    for l in 0..LANES {
+        out[l] = Vec3::new(x[l], y[l], z[l]);
+    }
+    out
+}
 
 /// A packet child reached by this many lanes or fewer is left to those rays' own walks.
 const ALONE: u32 = 1;
@@ -43,9 +57,8 @@ impl Scene {
             self.placed_packet(only, rays, lanes, t_min, best);
             return;
         }
-        let o = rays.map(|r| r.origin);
-        let d = rays.map(|r| r.dir);
-        let Some(packet) = BoxRay8::new(&o, &d, lanes) else {
+        let (o8, d8) = F8::transpose_rays(rays);
+        let Some(packet) = BoxRay8::from_lanes(o8, d8, lanes) else {
             for l in each(lanes) {
                 self.top_from(crate::bvh::wide::ROOT, &rays[l], t_min, &mut best[l]);
             }
@@ -119,12 +132,12 @@ impl Scene {
             }
             return;
         };
-        // The object-space rays exactly as `intersect_placed` computes them.
-        let o: [Vec3; LANES] =
-            std::array::from_fn(|l| p.object_from_world.transform_point3(rays[l].origin));
-        let d: [Vec3; LANES] =
-            std::array::from_fn(|l| p.object_from_world.transform_vector3(rays[l].dir));
-        let Some(packet) = BoxRay8::new(&o, &d, lanes) else {
+        // The object-space rays exactly as `intersect_placed` computes them, made in lanes
+        // (the packet's constants) and kept per lane for the single walks and leaf tests.
+        let (wo, wd) = F8::transpose_rays(rays);
+        let (o8, d8) = object_lanes(&p.object_from_world, &wo, &wd);
+        let (o, d) = (per_lane(&o8), per_lane(&d8));
+        let Some(packet) = BoxRay8::from_lanes(o8, d8, lanes) else {
             for l in each(lanes) {
                 mesh_closest::<true>(mesh, o[l], d[l], t_min, p, &mut best[l]);
             }

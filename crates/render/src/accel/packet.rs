@@ -181,7 +181,7 @@ impl Best {
 
 /// The AVX packet kernels.
 #[cfg(target_arch = "x86_64")]
-mod avx {
+pub(super) mod avx {
     use glam::Vec3;
 
     use super::{Query, LANES};
@@ -405,6 +405,29 @@ mod avx {
         changed
     }
 
+    /// Eight world-space rays in lanes (`o[axis]`, `d[axis]`) through `m` into an instance's
+    /// object space, lane by lane exactly as `Affine3A::transform_point3` and
+    /// `transform_vector3` compute one ray: ((X·x + Y·y) + Z·z) + T, component by component.
+    #[inline(always)]
+    pub(crate) fn object_lanes(m: &glam::Affine3A, o: &[F8; 3], d: &[F8; 3]) -> ([F8; 3], [F8; 3]) {
+        let axes = [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis];
+        #[inline(always)]
+        fn lin(axes: &[glam::Vec3A; 3], c: usize, v: &[F8; 3]) -> F8 {
+            v[0].mul(F8::splat(axes[0][c]))
+                .add(v[1].mul(F8::splat(axes[1][c])))
+                .add(v[2].mul(F8::splat(axes[2][c])))
+        }
+        let t = m.translation;
+        (
+            [
+                lin(&axes, 0, o).add(F8::splat(t.x)),
+                lin(&axes, 1, o).add(F8::splat(t.y)),
+                lin(&axes, 2, o).add(F8::splat(t.z)),
+            ],
+            [lin(&axes, 0, d), lin(&axes, 1, d), lin(&axes, 2, d)],
+        )
+    }
+
     /// The lanes' rays in one mesh instance's object space, prepared for the watertight test
     /// exactly as `TriRay::new` prepares a single ray: the same operations lane by lane.
     struct MeshRays {
@@ -427,31 +450,9 @@ mod avx {
         /// as vectors stalled on store forwarding (5.7 % of a teapot.iv frame's samples).
         #[inline(always)]
         fn new(p: &Placed, world: &WorldRays, want: u32) -> MeshRays {
-            // `Affine3A::transform_point3` / `transform_vector3` lane by lane:
-            // ((X·x + Y·y) + Z·z) + T, component by component.
-            let m = &p.object_from_world;
-            let axes = [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis];
-            let [ox, oy, oz] = world.o;
-            let [dx, dy, dz] = world.d;
             // No closures and arrays built by hand: a closure left out of line would be
             // compiled without AVX (ARCHITECTURE.md, the AVX frame loop).
-            #[inline(always)]
-            fn lin(axes: &[glam::Vec3A; 3], c: usize, x: F8, y: F8, z: F8) -> F8 {
-                x.mul(F8::splat(axes[0][c]))
-                    .add(y.mul(F8::splat(axes[1][c])))
-                    .add(z.mul(F8::splat(axes[2][c])))
-            }
-            let t = m.translation;
-            let o = [
-                lin(&axes, 0, ox, oy, oz).add(F8::splat(t.x)),
-                lin(&axes, 1, ox, oy, oz).add(F8::splat(t.y)),
-                lin(&axes, 2, ox, oy, oz).add(F8::splat(t.z)),
-            ];
-            let d = [
-                lin(&axes, 0, dx, dy, dz),
-                lin(&axes, 1, dx, dy, dz),
-                lin(&axes, 2, dx, dy, dz),
-            ];
+            let (o, d) = object_lanes(&p.object_from_world, &world.o, &world.d);
             // `TriRay::new`: kz the dominant axis (x on ties with y or z, then y), kx and ky
             // the next ones cyclically, swapped where d[kz] < 0.
             let a = [d[0].abs(), d[1].abs(), d[2].abs()];

@@ -14,10 +14,11 @@
 //! extreme origins and reciprocals bound every lane's computed distances. That needs every
 //! reciprocal finite (no direction component 0, whose 0·∞ would be NaN) and all lanes sharing
 //! each direction sign (the near plane of each axis is then the same row for all lanes);
-//! [`BoxRay8::new`] declines other packets, whose rays then walk alone.
+//! [`BoxRay8::from_lanes`] declines other packets, whose rays then walk alone.
 
 use std::mem::MaybeUninit;
 
+#[cfg(test)]
 use glam::Vec3;
 
 use crate::bvh::wide::{leaf_items, WideBvh, WideNode, LEAF, NONE, STACK_WIDE};
@@ -52,15 +53,33 @@ impl BoxRay8 {
     /// (infinite reciprocal). Each lane's constants are those `BoxRay4::new` computes for its
     /// ray (the same IEEE division and product); lanes outside `lanes` may hold anything
     /// (NaN included): they are left out of the bounds and the checks.
-    #[inline(always)]
+    #[cfg(test)]
     pub fn new(origin: &[Vec3; LANES], dir: &[Vec3; LANES], lanes: u32) -> Option<BoxRay8> {
+        // Plain loops, not `array::from_fn`: its closures are not inlined into the AVX caller.
+        let zero = F8::splat(0.0);
+        let (mut org, mut dirs) = ([zero; 3], [zero; 3]);
+        for a in 0..3 {
+            let (mut o, mut d) = ([0.0f32; LANES], [0.0f32; LANES]);
+            for l in 0..LANES {
+                o[l] = origin[l][a];
+                d[l] = dir[l][a];
+            }
+            org[a] = F8::from_array(&o);
+            dirs[a] = F8::from_array(&d);
+        }
+        Self::from_lanes(org, dirs, lanes)
+    }
+
+    /// [`BoxRay8::new`] of rays already in lanes (`origin[axis]`, `dir[axis]`), as the
+    /// callers make them in registers (element stores read back as vectors would stall).
+    #[inline(always)]
+    pub fn from_lanes(origin: [F8; 3], dir: [F8; 3], lanes: u32) -> Option<BoxRay8> {
         if lanes == 0 {
             return None;
         }
         let m = M8::from_bits(lanes);
-        // Plain loops, not `array::from_fn`: its closures are not inlined into the AVX caller.
         let zero = F8::splat(0.0);
-        let (mut org, mut inv, mut inv_far) = ([zero; 3], [zero; 3], [zero; 3]);
+        let (org, mut inv, mut inv_far) = (origin, [zero; 3], [zero; 3]);
         let mut slab = [(0, 1), (2, 3), (4, 5)];
         let (mut near_org, mut far_org) = ([0.0f32; 3], [0.0f32; 3]);
         let (mut inv_lo, mut inv_hi, mut inv_far_lo, mut inv_far_hi) =
@@ -71,24 +90,14 @@ impl BoxRay8 {
         let hi = |v: F8| F8::splat(f32::NEG_INFINITY).select(v, m).hmax();
         // The signs first (1/d has d's sign, −0 giving −∞): incoherent rays, the usual
         // reason for no packet, are turned away before any division.
-        let mut d8 = [zero; 3];
-        for (a, d8) in d8.iter_mut().enumerate() {
-            let mut d = [0.0f32; LANES];
-            for l in 0..LANES {
-                d[l] = dir[l][a];
-            }
-            *d8 = F8::from_array(&d);
-            let negative = d8.sign_mask().bits() & lanes;
+        let d8 = dir;
+        for d in &d8 {
+            let negative = d.sign_mask().bits() & lanes;
             if negative != 0 && negative != lanes {
                 return None;
             }
         }
         for a in 0..3 {
-            let mut o = [0.0f32; LANES];
-            for l in 0..LANES {
-                o[l] = origin[l][a];
-            }
-            org[a] = F8::from_array(&o);
             inv[a] = F8::splat(1.0).div(d8[a]);
             let negative = inv[a].sign_mask().bits() & lanes;
             let finite = inv[a].abs().lt(F8::splat(f32::INFINITY)).bits() & lanes;
