@@ -450,8 +450,9 @@ pub(super) mod avx {
         /// as vectors stalled on store forwarding (5.7 % of a teapot.iv frame's samples).
         #[inline(always)]
         fn new(p: &Placed, world: &WorldRays, want: u32) -> MeshRays {
-            // No closures and arrays built by hand: a closure left out of line would be
-            // compiled without AVX (ARCHITECTURE.md, the AVX frame loop).
+            // The vector work in inlined functions, not closures, and arrays built by hand:
+            // a closure left out of line would be compiled without AVX (ARCHITECTURE.md, the
+            // AVX frame loop).
             let (o, d) = object_lanes(&p.object_from_world, &world.o, &world.d);
             // `TriRay::new`: kz the dominant axis (x on ties with y or z, then y), kx and ky
             // the next ones cyclically, swapped where d[kz] < 0.
@@ -515,11 +516,16 @@ pub(super) mod avx {
         }
 
         /// Lane `l`'s ray for the scalar test, as `TriRay::new` of `intersect_placed`'s
-        /// object-space ray.
+        /// object-space ray. Inlined (with no closure) so that it is compiled with AVX too.
+        #[inline(always)]
         fn tri_ray(&self, l: usize) -> TriRay {
-            let lane =
-                |v: &[F8; 3]| Vec3::new(v[0].to_array()[l], v[1].to_array()[l], v[2].to_array()[l]);
-            TriRay::new(lane(&self.o), lane(&self.d))
+            let (o, d) = (&self.o, &self.d);
+            let [ox, oy, oz] = [o[0].to_array(), o[1].to_array(), o[2].to_array()];
+            let [dx, dy, dz] = [d[0].to_array(), d[1].to_array(), d[2].to_array()];
+            TriRay::new(
+                Vec3::new(ox[l], oy[l], oz[l]),
+                Vec3::new(dx[l], dy[l], dz[l]),
+            )
         }
     }
 
