@@ -186,9 +186,12 @@ impl RayGenerator {
                     dy.mul(recip).to_array(),
                     dz.mul(recip).to_array(),
                 );
-                let eight: [Ray; 8] = std::array::from_fn(|i| {
-                    Ray::new(self.position, Vec3::new(dx[i], dy[i], dz[i]))
-                });
+                // A plain loop, not `array::from_fn`: its closure could be left out of line,
+                // without AVX.
+                let mut eight = [Ray::new(self.position, Vec3::ZERO); 8];
+                for (i, r) in eight.iter_mut().enumerate() {
+                    r.dir = Vec3::new(dx[i], dy[i], dz[i]);
+                }
                 out.extend_from_slice(&eight);
             }
             rest = chunks.remainder();
