@@ -53,12 +53,13 @@ impl Scene {
         t_min: f32,
         best: &mut [Best; LANES],
     ) {
+        // The rays in lanes once, for the top level's packet and every instance's.
+        let world = F8::transpose_rays(rays);
         if let [only] = self.placed.as_slice() {
-            self.placed_packet(only, rays, lanes, t_min, best);
+            self.placed_packet(only, rays, &world, lanes, t_min, best);
             return;
         }
-        let (o8, d8) = F8::transpose_rays(rays);
-        let Some(packet) = BoxRay8::from_lanes(o8, d8, lanes) else {
+        let Some(packet) = BoxRay8::from_lanes(world.0, world.1, lanes) else {
             for l in each(lanes) {
                 self.top_from(crate::bvh::wide::ROOT, &rays[l], t_min, &mut best[l]);
             }
@@ -75,7 +76,7 @@ impl Scene {
             #[inline(always)]
             |best, first, count, lanes, t_max| {
                 for p in self.placed.get(first..first + count).unwrap_or_default() {
-                    self.placed_packet(p, rays, lanes, t_min, best);
+                    self.placed_packet(p, rays, &world, lanes, t_min, best);
                 }
                 *t_max = std::array::from_fn(|l| best[l].t);
                 0
@@ -111,13 +112,15 @@ impl Scene {
         );
     }
 
-    /// One instance for the lanes `lanes`: a mesh by a packet walk of its tree, anything else
-    /// (and a mesh whose object-space rays make no packet) ray by ray.
+    /// One instance for the lanes `lanes` of `rays` (`world`: the same rays in lanes): a mesh
+    /// by a packet walk of its tree, anything else (and a mesh whose object-space rays make
+    /// no packet) ray by ray.
     #[inline(always)]
     fn placed_packet(
         &self,
         p: &Placed,
         rays: &[Ray; LANES],
+        world: &([F8; 3], [F8; 3]),
         lanes: u32,
         t_min: f32,
         best: &mut [Best; LANES],
@@ -134,8 +137,7 @@ impl Scene {
         };
         // The object-space rays exactly as `intersect_placed` computes them, made in lanes
         // (the packet's constants) and kept per lane for the single walks and leaf tests.
-        let (wo, wd) = F8::transpose_rays(rays);
-        let (o8, d8) = object_lanes(&p.object_from_world, &wo, &wd);
+        let (o8, d8) = object_lanes(&p.object_from_world, &world.0, &world.1);
         let (o, d) = (per_lane(&o8), per_lane(&d8));
         let Some(packet) = BoxRay8::from_lanes(o8, d8, lanes) else {
             for l in each(lanes) {
