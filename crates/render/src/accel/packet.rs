@@ -323,30 +323,21 @@ pub(super) mod avx {
         /// query of the packet uses.
         #[inline(always)]
         fn new(all: &[Ray], first: usize) -> WorldRays {
-            if let Some(eight) = all
+            let (o, d) = match all
                 .get(first..first + LANES)
                 .and_then(|r| <&[Ray; LANES]>::try_from(r).ok())
             {
-                let (o, d) = F8::transpose_rays(eight);
-                return WorldRays { o, d };
-            }
-            let rays: [Ray; LANES] = std::array::from_fn(|l| {
-                all.get(first + l)
-                    .copied()
-                    .unwrap_or(Ray::new(Vec3::ZERO, Vec3::Z))
-            });
-            let mut o = [[0.0f32; LANES]; 3];
-            let mut d = [[0.0f32; LANES]; 3];
-            for (l, r) in rays.iter().enumerate() {
-                for a in 0..3 {
-                    o[a][l] = r.origin[a];
-                    d[a][l] = r.dir[a];
+                Some(eight) => F8::transpose_rays(eight),
+                None => {
+                    // A short packet: its rays padded (a plain loop: no closure in AVX code).
+                    let mut padded = [Ray::new(Vec3::ZERO, Vec3::Z); LANES];
+                    for (slot, r) in padded.iter_mut().zip(all.get(first..).unwrap_or_default()) {
+                        *slot = *r;
+                    }
+                    F8::transpose_rays(&padded)
                 }
-            }
-            WorldRays {
-                o: o.map(|v| F8::from_array(&v)),
-                d: d.map(|v| F8::from_array(&v)),
-            }
+            };
+            WorldRays { o, d }
         }
     }
 
