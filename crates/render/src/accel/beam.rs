@@ -262,11 +262,13 @@ impl Beam {
         self.rays.push(ray);
     }
 
-    /// Adds the rays `add` appends to the list it is given (as [`Beam::push`] does one).
+    /// The ray list, to append rays to (as [`Beam::push`] adds one; the beam is unused until
+    /// [`Scene::prepare_beam`]). No closure to hand rays through: one left out of line in
+    /// the AVX frame loop would be compiled without AVX.
     #[inline(always)]
-    pub fn extend_with(&mut self, add: impl FnOnce(&mut Vec<Ray>)) {
+    pub fn rays_to_add(&mut self) -> &mut Vec<Ray> {
         self.used = false;
-        add(&mut self.rays);
+        &mut self.rays
     }
 
     /// Replaces the rays.

@@ -195,7 +195,8 @@ impl FrameJob<'_> {
                         }
                         pixels.push((x, y, idx, beam.rays().len()));
                         self.sampler.pixel_samples(x, y, &mut offsets);
-                        beam.extend_with(|rays| self.view.pixel_rays::<AVX>(x, y, &offsets, rays));
+                        self.view
+                            .pixel_rays::<AVX>(x, y, &offsets, beam.rays_to_add());
                         if OVERLAY {
                             for o in &offsets {
                                 positions.push(Vec2::new(x as f32 + o.x, y as f32 + o.y));
