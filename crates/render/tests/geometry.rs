@@ -996,6 +996,32 @@ fn shared_mesh_is_stored_once_and_degenerates_are_dropped() {
 }
 
 #[test]
+fn hits_name_the_mesh_triangle_when_earlier_ones_were_dropped() {
+    // Unusable triangles before and between the square's two halves: the kept ones keep
+    // their own indices in hits, and the walk reads their corners, not a neighbour's.
+    let mut mesh = square_mesh();
+    mesh.positions.push(Vec3::new(f32::NAN, 0.0, 0.0));
+    let [lower, upper] = [mesh.triangles[0], mesh.triangles[1]];
+    mesh.triangles = vec![[0, 1, 1], lower, [0, 1, 4], [0, 7, 1], upper];
+    let s = Scene::build(desc(
+        vec![mesh],
+        vec![inst(Shape::Mesh(MeshId(0)), Affine3A::IDENTITY)],
+    ))
+    .unwrap();
+    assert_eq!(s.stats().degenerate_triangles, 3);
+    assert_eq!(s.stats().triangles_unique, 2);
+    // (0.5, −0.5) lies in the lower right half (0, 1, 2); (−0.5, 0.5) in the upper left one.
+    let h = s
+        .intersect(&ray([0.5, -0.5, 1.0], [0.0, 0.0, -1.0]), 0.0, INF)
+        .unwrap();
+    assert_eq!((h.t, h.prim), (1.0, 1));
+    let h = s
+        .intersect(&ray([-0.5, 0.5, 1.0], [0.0, 0.0, -1.0]), 0.0, INF)
+        .unwrap();
+    assert_eq!((h.t, h.prim), (1.0, 4));
+}
+
+#[test]
 fn build_errors_say_what_is_wrong() {
     assert_eq!(
         Scene::build(desc(vec![], vec![])).unwrap_err(),

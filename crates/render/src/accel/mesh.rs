@@ -14,49 +14,48 @@ use crate::scene::Mesh;
 /// Builds a mesh's BVH, dropping triangles with an index out of range, a non-finite vertex,
 /// or zero area (their cross product is exactly zero: they can never be hit).
 pub(super) fn build_mesh(mesh: &Mesh) -> MeshAccel {
-    // In parallel, order kept: one thread's pass over a million triangles was a few percent
-    // of the build. An indexed map writes the result in place (a `filter_map` collects pieces
-    // and copies them together); the rare unusable triangles are marked with a NaN vertex,
-    // counted, and removed afterwards only when there are some.
-    let bad = std::sync::atomic::AtomicUsize::new(0);
-    let mut tris: Vec<([Vec3; 3], u32)> = huge_vec(mesh.triangles.len());
-    mesh.triangles
+    // The corners are read from the mesh's own arrays wherever they are needed (the boxes,
+    // the packets): a copy of every triangle's corners was 40 bytes a triangle of fresh
+    // memory, written once and read twice, and the kernel's preparation of fresh pages was
+    // a sixth of a one-core build of a million triangles. The usable triangles are found in
+    // parallel; the rare unusable ones are counted, and only when there are some are the
+    // usable ones listed.
+    let usable = |i: usize| corners(mesh, i).is_some_and(can_be_hit);
+    let dropped = mesh
+        .triangles
         .par_iter()
         .enumerate()
         .with_min_len(1 << 12)
-        .map(|(i, idx)| {
-            let usable = |[a, b, c]: [Vec3; 3]| {
-                if !(a.is_finite() && b.is_finite() && c.is_finite()) {
-                    return false;
-                }
-                let n = (b - a).cross(c - a);
-                n != Vec3::ZERO && n.is_finite()
-            };
-            match idx.map(|k| mesh.positions.get(k as usize).copied()) {
-                [Some(a), Some(b), Some(c)] if usable([a, b, c]) => ([a, b, c], i as u32),
-                _ => {
-                    bad.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    ([Vec3::NAN; 3], i as u32)
-                }
-            }
-        })
-        .collect_into_vec(&mut tris);
-    let dropped = bad.into_inner();
-    if dropped > 0 {
-        // Usable triangles have finite vertices.
-        tris.retain(|t| !t.0[0].x.is_nan());
-    }
+        .filter(|&(i, _)| !usable(i))
+        .count();
+    let kept: Vec<u32> = if dropped > 0 {
+        (0..mesh.triangles.len())
+            .filter(|&i| usable(i))
+            .map(|i| i as u32)
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let count = mesh.triangles.len() - dropped;
+    // The mesh triangle of reference `r`.
+    let triangle = |r: usize| -> usize {
+        if dropped > 0 {
+            kept.get(r).map_or(usize::MAX, |&i| i as usize)
+        } else {
+            r
+        }
+    };
     let bin = Bvh::build_with(
-        tris.len(),
-        |i| Aabb::from_points(tris[i].0),
+        count,
+        |r| corners(mesh, triangle(r)).map_or(Aabb::EMPTY, Aabb::from_points),
         BuildParams::TRIANGLES,
     );
     // Each leaf (≤ max_leaf = 8 triangles) becomes packets of four, the last one padded,
-    // gathered through the build's order (no reordered copy of the triangles). The collapse
-    // only numbers the packets, as runs of the build order; they are filled afterwards in
-    // parallel: the gather reads the triangles in an order unrelated to their own, and done
-    // inside the collapse it was most of that step (on teapot.iv's 65 280 triangles about
-    // 3 ms of a 17 ms build on two cores, on one thread while the other waited).
+    // gathered through the build's order. The collapse only numbers the packets, as runs of
+    // the build order; they are filled afterwards in parallel: the gather reads the
+    // triangles in an order unrelated to their own, and done inside the collapse it was most
+    // of that step (on teapot.iv's 65 280 triangles about 3 ms of a 17 ms build on two
+    // cores, on one thread while the other waited).
     let (bvh, runs) = Bvh8::from_binary_runs(&bin, |first, count, runs: &mut Vec<(u32, u32)>| {
         for at in (first..first + count).step_by(4) {
             runs.push((at as u32, (first + count - at).min(4) as u32));
@@ -73,8 +72,9 @@ pub(super) fn build_mesh(mesh: &Mesh) -> MeshAccel {
                 .order
                 .get(at as usize..(at + n) as usize)
                 .unwrap_or_default();
-            for (slot, &i) in four.iter_mut().zip(order) {
-                *slot = tris[i as usize];
+            for (slot, &r) in four.iter_mut().zip(order) {
+                let i = triangle(r as usize);
+                *slot = (corners(mesh, i).unwrap_or([Vec3::NAN; 3]), i as u32);
             }
             Tri4::new(&four[..order.len()])
         })
@@ -82,10 +82,29 @@ pub(super) fn build_mesh(mesh: &Mesh) -> MeshAccel {
     MeshAccel {
         bvh,
         packets,
-        triangles: tris.len(),
+        triangles: count,
         dropped,
         depth: bin.depth,
     }
+}
+
+/// The corners of mesh triangle `i`, or `None` when an index is out of range.
+#[inline(always)]
+fn corners(mesh: &Mesh, i: usize) -> Option<[Vec3; 3]> {
+    let [a, b, c] = *mesh.triangles.get(i)?;
+    let at = |k: u32| mesh.positions.get(k as usize).copied();
+    Some([at(a)?, at(b)?, at(c)?])
+}
+
+/// Whether a triangle with these corners can be hit: finite corners and a non-zero area
+/// (an exactly zero cross product).
+#[inline(always)]
+fn can_be_hit([a, b, c]: [Vec3; 3]) -> bool {
+    if !(a.is_finite() && b.is_finite() && c.is_finite()) {
+        return false;
+    }
+    let n = (b - a).cross(c - a);
+    n != Vec3::ZERO && n.is_finite()
 }
 
 /// Closest hit in one mesh instance (object-space ray `o + t·d`), offered to `best`. The ray
