@@ -23,10 +23,7 @@ impl Scene {
         beam.used = false;
         beam.cands.clear();
         beam.mesh_leaves.clear();
-        if beam.rays.is_empty() || !beam.rays.iter().all(valid) {
-            return;
-        }
-        let Some(bundle) = BeamRay::new(&beam.rays) else {
+        let Some(bundle) = world_bundle::<AVX>(&beam.rays) else {
             return;
         };
         let bundle = bundle.with_far(beam.t_far.unwrap_or(f32::INFINITY));
@@ -226,6 +223,20 @@ pub(super) struct Cand {
 pub(super) const NO_LEAVES: (u32, u32) = (u32::MAX, u32::MAX);
 
 /// Stable insertion sort by a key: the lists are a few dozen entries, often nearly sorted.
+/// The bundle of a beam's world rays, or `None` when it is empty, when some ray is not
+/// valid for the traversal, or when no axis constrains it.
+#[inline(always)]
+fn world_bundle<const AVX: bool>(rays: &[Ray]) -> Option<BeamRay> {
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        return BeamRay::of_valid_avx(rays).ok().flatten();
+    }
+    if rays.is_empty() || !rays.iter().all(valid) {
+        return None;
+    }
+    BeamRay::new(rays)
+}
+
 pub(super) fn sort_by_near<T: Copy>(v: &mut [T], key: impl Fn(&T) -> f32) {
     for i in 1..v.len() {
         let mut j = i;

@@ -3,7 +3,7 @@
 //! test covers four of them. Leaves are ranges of items the caller owns: triangle packets for a
 //! mesh (`triangle::intersect4`), instances for the scene.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 use rayon::prelude::*;
 
@@ -585,6 +585,51 @@ pub(crate) struct BeamRay {
     t_far: f32,
 }
 
+/// Folds eight rays into the running lane bounds of [`BeamRay::of_valid_avx`] (origins'
+/// coordinates in entries 0 to 2, directions' in 3 to 5); false when one of them is not
+/// valid for the traversal (`x·0` is 0 exactly when `x` is finite, and a direction needs a
+/// non-zero component), as `accel::valid` decides.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn bound_eight(
+    eight: &[crate::ray::Ray; 8],
+    lo: &mut [crate::simd::avx::F8; 6],
+    hi: &mut [crate::simd::avx::F8; 6],
+) -> bool {
+    use crate::simd::avx::F8;
+    let zero = F8::splat(0.0);
+    let (o, d) = F8::transpose_rays(eight);
+    let finite = (o[0].mul(zero).add(d[0].mul(zero)).eq(zero))
+        .and(o[1].mul(zero).add(d[1].mul(zero)).eq(zero))
+        .and(o[2].mul(zero).add(d[2].mul(zero)).eq(zero));
+    let moving = d[0].ne(zero).or(d[1].ne(zero)).or(d[2].ne(zero));
+    for a in 0..3 {
+        lo[a] = o[a].min_keep(lo[a]);
+        hi[a] = o[a].max_keep(hi[a]);
+        lo[a + 3] = d[a].min_keep(lo[a + 3]);
+        hi[a + 3] = d[a].max_keep(hi[a + 3]);
+    }
+    finite.and(moving).bits() == 0xff
+}
+
+/// The componentwise smallest and largest origins and directions of a bundle's rays.
+#[derive(Clone, Copy, Debug)]
+struct RayBounds {
+    o_lo: Vec3A,
+    o_hi: Vec3A,
+    d_lo: Vec3A,
+    d_hi: Vec3A,
+}
+
+impl RayBounds {
+    const EMPTY: RayBounds = RayBounds {
+        o_lo: Vec3A::INFINITY,
+        o_hi: Vec3A::NEG_INFINITY,
+        d_lo: Vec3A::INFINITY,
+        d_hi: Vec3A::NEG_INFINITY,
+    };
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct BeamAxis {
     /// Rows of `WideNode::b` with the near and the far planes (as in [`BoxRay4`]).
@@ -603,18 +648,68 @@ impl BeamRay {
     /// used) the smallest and largest reciprocals are those of the largest and smallest
     /// direction components; two divisions an axis instead of one a ray.
     pub fn new(rays: &[crate::ray::Ray]) -> Option<BeamRay> {
-        use glam::Vec3A;
-        let mut o_lo = Vec3A::INFINITY;
-        let mut o_hi = Vec3A::NEG_INFINITY;
-        let mut d_lo = Vec3A::INFINITY;
-        let mut d_hi = Vec3A::NEG_INFINITY;
+        let mut b = RayBounds::EMPTY;
         for r in rays {
             let (o, d) = (Vec3A::from(r.origin), Vec3A::from(r.dir));
-            o_lo = o_lo.min(o);
-            o_hi = o_hi.max(o);
-            d_lo = d_lo.min(d);
-            d_hi = d_hi.max(d);
+            b.o_lo = b.o_lo.min(o);
+            b.o_hi = b.o_hi.max(o);
+            b.d_lo = b.d_lo.min(d);
+            b.d_hi = b.d_hi.max(d);
         }
+        BeamRay::from_bounds(&b)
+    }
+
+    /// [`BeamRay::new`] of `rays` if every one is valid for the traversal (finite origin,
+    /// finite non-zero direction, as `accel::valid` decides), else `Err(())`: the check and
+    /// the bounds in one pass, eight rays at a time in AVX lanes. The bounds are those
+    /// `new` finds but for the sign of a zero end (min and max of +0 and −0 depend on the
+    /// order), which no comparison of the bundle's tests tells apart.
+    ///
+    /// Only call it from code compiled with AVX (see [`crate::simd::avx`]).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    #[allow(clippy::result_unit_err)]
+    pub fn of_valid_avx(rays: &[crate::ray::Ray]) -> Result<Option<BeamRay>, ()> {
+        use crate::simd::avx::F8;
+        let Some(&first) = rays.first() else {
+            return Ok(None);
+        };
+        let mut lo = [F8::splat(f32::INFINITY); 6];
+        let mut hi = [F8::splat(f32::NEG_INFINITY); 6];
+        let mut chunks = rays.chunks_exact(8);
+        for eight in &mut chunks {
+            let eight = <&[crate::ray::Ray; 8]>::try_from(eight).map_err(|_| ())?;
+            if !bound_eight(eight, &mut lo, &mut hi) {
+                return Err(());
+            }
+        }
+        let rest = chunks.remainder();
+        if !rest.is_empty() {
+            // The last few rays, padded with copies of the first (which change no bound).
+            let mut pad = [first; 8];
+            pad[..rest.len()].copy_from_slice(rest);
+            if !bound_eight(&pad, &mut lo, &mut hi) {
+                return Err(());
+            }
+        }
+        let b = RayBounds {
+            o_lo: Vec3A::new(lo[0].hmin(), lo[1].hmin(), lo[2].hmin()),
+            o_hi: Vec3A::new(hi[0].hmax(), hi[1].hmax(), hi[2].hmax()),
+            d_lo: Vec3A::new(lo[3].hmin(), lo[4].hmin(), lo[5].hmin()),
+            d_hi: Vec3A::new(hi[3].hmax(), hi[4].hmax(), hi[5].hmax()),
+        };
+        Ok(BeamRay::from_bounds(&b))
+    }
+
+    /// The bundle of rays whose origins and directions lie in `b` (see [`BeamRay::new`]).
+    #[inline(always)]
+    fn from_bounds(b: &RayBounds) -> Option<BeamRay> {
+        let RayBounds {
+            o_lo,
+            o_hi,
+            d_lo,
+            d_hi,
+        } = *b;
         let (i_lo, i_hi) = (Vec3A::ONE / d_hi, Vec3A::ONE / d_lo);
         let mut axes = [BeamAxis::default(); 3];
         let mut len = 0;
@@ -892,6 +987,69 @@ mod tests {
                 let (o, d) = (Vec3::new(x, 0.0, 5.0), Vec3::new(dx, 0.0, -1.0));
                 assert!(reached(&b, o, d, 0.0, f32::INFINITY), "x {x} dx {dx}");
             }
+        }
+    }
+
+    /// The lane pass of `of_valid_avx` against `BeamRay::new` and `accel::valid`'s rule.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn lane_bundles_match() {
+        let fields = |b: &BeamRay| {
+            let axes: Vec<_> = b.axes[..b.len]
+                .iter()
+                .map(|a| (a.near_row, a.far_row, a.org, a.inv, a.inv_far))
+                .collect();
+            (axes, b.t_far)
+        };
+        let mut next = uniforms(0x9e37_79b9_7f4a_7c15);
+        for n in 1..=27 {
+            for case in 0..20 {
+                let signs = Vec3::new(1.0, if case % 3 == 0 { 1.0 } else { -1.0 }, -1.0);
+                let mut rays: Vec<crate::ray::Ray> = (0..n)
+                    .map(|_| {
+                        let o = Vec3::new(next(), next(), next()) * 20.0 - 10.0;
+                        let d = (Vec3::new(next(), next(), next()) + 1e-3) * signs;
+                        crate::ray::Ray::new(o, d)
+                    })
+                    .collect();
+                if case % 4 == 1 {
+                    // One ray with a zero component: its axis constrains nothing.
+                    rays[(case * 7) % n].dir.x = 0.0;
+                }
+                let lanes = BeamRay::of_valid_avx(&rays).expect("valid rays");
+                match (lanes, BeamRay::new(&rays)) {
+                    (Some(a), Some(b)) => {
+                        assert_eq!(fields(&a), fields(&b), "{n} rays, case {case}")
+                    }
+                    (a, b) => assert_eq!(a.is_none(), b.is_none(), "{n} rays, case {case}"),
+                }
+                // Any one unusable ray, wherever it sits (a full group of eight or the
+                // padded rest), makes the whole bundle unusable.
+                let k = (case * 5 + n) % n;
+                for bad in [
+                    crate::ray::Ray::new(Vec3::new(f32::NAN, 0.0, 0.0), Vec3::Z),
+                    crate::ray::Ray::new(Vec3::new(0.0, f32::INFINITY, 0.0), Vec3::Z),
+                    crate::ray::Ray::new(Vec3::ZERO, Vec3::new(0.0, 0.0, f32::NEG_INFINITY)),
+                    crate::ray::Ray::new(Vec3::ONE, Vec3::ZERO),
+                ] {
+                    let mut with = rays.clone();
+                    with[k] = bad;
+                    assert!(
+                        BeamRay::of_valid_avx(&with).is_err(),
+                        "{n} rays, bad at {k}"
+                    );
+                }
+            }
+        }
+        assert!(matches!(BeamRay::of_valid_avx(&[]), Ok(None)));
+    }
+
+    #[test]
+    fn lane_bundles_are_the_scalar_bundles() {
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::wide_simd() {
+            // SAFETY: the CPU has AVX.
+            unsafe { lane_bundles_match() }
         }
     }
 
