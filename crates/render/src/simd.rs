@@ -255,6 +255,13 @@ pub(crate) fn wide_simd() -> bool {
     std::is_x86_feature_detected!("avx")
 }
 
+/// Whether the CPU has AVX2 (256-bit integer operations), detected at run time: the
+/// samplers' hash uses it.
+#[cfg(target_arch = "x86_64")]
+pub(crate) fn avx2() -> bool {
+    std::is_x86_feature_detected!("avx2")
+}
+
 /// Eight f32 lanes with AVX, for the 8-wide node test. Only to be executed after
 /// [`wide_simd`]: the methods are inlined into code compiled with
 /// `#[target_feature(enable = "avx")]`, and executing them without AVX would fault.

@@ -138,7 +138,13 @@ impl Sampler {
             }
             SamplerKind::Jittered if self.k > 0 => {
                 let inv = 1.0 / self.k as f32;
-                for (s, (i, j)) in (0..n).zip(strata(self.k)) {
+                let mut from = 0;
+                #[cfg(target_arch = "x86_64")]
+                if n >= 8 && crate::simd::avx2() {
+                    // SAFETY: the CPU has AVX2.
+                    from = unsafe { lanes::jittered(self.seed, x, y, n, self.k, inv, out) };
+                }
+                for (s, (i, j)) in (from..n).zip(strata_from(self.k, from)) {
                     let u = self.uniform(x, y, s, DIM_X);
                     let v = self.uniform(x, y, s, DIM_Y);
                     out.push(Vec2::new(
@@ -189,8 +195,13 @@ impl Sampler {
 /// The column and row `(s mod k, s div k)` of samples s = 0, 1, … on a grid `k` wide,
 /// counted without a division a sample (two a sample were 3 % of a 16-spp frame).
 fn strata(k: u32) -> impl Iterator<Item = (u32, u32)> {
+    strata_from(k, 0)
+}
+
+/// [`strata`] from sample `start` on.
+fn strata_from(k: u32, start: u32) -> impl Iterator<Item = (u32, u32)> {
     let k = k.max(1);
-    (0u32..).scan((0u32, 0u32), move |at, _| {
+    (0u32..).scan((start % k, start / k), move |at, _| {
         let here = *at;
         at.0 += 1;
         if at.0 == k {
@@ -259,9 +270,141 @@ const GOLDEN: u64 = 0x9e37_79b9_7f4a_7c15;
 /// A 64-bit hash of `(seed, x, y, sample, dim)`: three chained finaliser rounds, each
 /// absorbing 64 bits of input.
 pub fn hash(seed: u64, x: u32, y: u32, sample: u32, dim: u32) -> u64 {
+    mix64(pixel_key(seed, x, y) ^ ((u64::from(sample) << 32) | u64::from(dim)))
+}
+
+/// The part of [`hash`] that depends on the seed and the pixel only: the first two rounds,
+/// with the third round's increment added.
+fn pixel_key(seed: u64, x: u32, y: u32) -> u64 {
     let h = mix64(seed.wrapping_add(GOLDEN));
-    let h = mix64(h.wrapping_add(GOLDEN) ^ ((u64::from(x) << 32) | u64::from(y)));
-    mix64(h.wrapping_add(GOLDEN) ^ ((u64::from(sample) << 32) | u64::from(dim)))
+    mix64(h.wrapping_add(GOLDEN) ^ ((u64::from(x) << 32) | u64::from(y))).wrapping_add(GOLDEN)
+}
+
+/// A square jittered grid's samples eight at a time with AVX2: the hash rounds on four
+/// 64-bit lanes (AVX2 multiplies 32-bit halves, so each 64-bit product is put together from
+/// three of them, exact modulo 2⁶⁴ as `wrapping_mul`), the strata on eight f32 lanes with
+/// the scalar code's operations in its order. The same samples bit for bit.
+#[cfg(target_arch = "x86_64")]
+mod lanes {
+    use super::{pixel_key, DIM_X, DIM_Y, ONE_MINUS_ULP};
+    use glam::Vec2;
+    use std::arch::x86_64::*;
+
+    /// Appends the first `n` rounded down to a multiple of eight of pixel `(x, y)`'s samples
+    /// of a grid `k` wide (`inv` = 1/k) to `out`, as `pixel_samples` makes them; returns
+    /// how many.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn jittered(
+        seed: u64,
+        x: u32,
+        y: u32,
+        n: u32,
+        k: u32,
+        inv: f32,
+        out: &mut Vec<Vec2>,
+    ) -> u32 {
+        let key = _mm256_set1_epi64x(pixel_key(seed, x, y) as i64);
+        let groups = n / 8;
+        out.reserve(8 * groups as usize);
+        for g in 0..groups {
+            let s0 = 8 * g;
+            let u = uniforms(key, s0, DIM_X);
+            let v = uniforms(key, s0, DIM_Y);
+            // Column and row of each sample: s div k by one division (exact: s < 2^16 and
+            // k ≤ 256 keep the quotient's rounding far from the next integer), s mod k
+            // from it; all small integers, exact in f32.
+            let fs = _mm256_cvtepi32_ps(_mm256_add_epi32(
+                _mm256_set1_epi32(s0 as i32),
+                _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+            ));
+            let fk = _mm256_set1_ps(k as f32);
+            let row = _mm256_floor_ps(_mm256_div_ps(fs, fk));
+            let col = _mm256_sub_ps(fs, _mm256_mul_ps(row, fk));
+            let px = stratum(col, u, inv, fk);
+            let py = stratum(row, v, inv, fk);
+            // (x, y) pairs in sample order.
+            let lo = _mm256_unpacklo_ps(px, py);
+            let hi = _mm256_unpackhi_ps(px, py);
+            let first = _mm256_permute2f128_ps::<0x20>(lo, hi);
+            let second = _mm256_permute2f128_ps::<0x31>(lo, hi);
+            let mut pairs = [0.0f32; 16];
+            _mm256_storeu_ps(pairs.as_mut_ptr(), first);
+            _mm256_storeu_ps(pairs.as_mut_ptr().add(8), second);
+            for p in pairs.chunks_exact(2) {
+                out.push(Vec2::new(p[0], p[1]));
+            }
+        }
+        8 * groups
+    }
+
+    /// `stratum` of eight lanes: cell index `i` (as f32), position `u` in it, `inv` = 1/k.
+    #[inline(always)]
+    pub(super) unsafe fn stratum(i: __m256, u: __m256, inv: f32, fk: __m256) -> __m256 {
+        let inv = _mm256_set1_ps(inv);
+        let next = _mm256_add_ps(i, _mm256_set1_ps(1.0));
+        let p = _mm256_mul_ps(_mm256_add_ps(i, u), inv);
+        let upper = _mm256_mul_ps(next, inv);
+        let keep = _mm256_or_ps(
+            _mm256_cmp_ps::<_CMP_LT_OQ>(p, upper),
+            _mm256_cmp_ps::<_CMP_EQ_OQ>(next, fk),
+        );
+        let clamped = _mm256_min_ps(p, _mm256_set1_ps(ONE_MINUS_ULP));
+        // The float just below `upper` (positive: at least 1/k).
+        let below = _mm256_castsi256_ps(_mm256_sub_epi32(
+            _mm256_castps_si256(upper),
+            _mm256_set1_epi32(1),
+        ));
+        _mm256_blendv_ps(below, clamped, keep)
+    }
+
+    /// `uniform` of samples `s0..s0 + 8` in dimension `dim`, pixel key `key`, as f32 lanes.
+    #[inline(always)]
+    unsafe fn uniforms(key: __m256i, s0: u32, dim: u32) -> __m256 {
+        let first = ((u64::from(s0) << 32) | u64::from(dim)) as i64;
+        let step = 1i64 << 32;
+        let a = _mm256_add_epi64(
+            _mm256_set1_epi64x(first),
+            _mm256_setr_epi64x(0, step, 2 * step, 3 * step),
+        );
+        let b = _mm256_add_epi64(a, _mm256_set1_epi64x(4 * step));
+        let ha = _mm256_srli_epi64::<40>(mix64(_mm256_xor_si256(key, a)));
+        let hb = _mm256_srli_epi64::<40>(mix64(_mm256_xor_si256(key, b)));
+        // The eight 24-bit values (each in its lane's low half) into eight 32-bit lanes.
+        let pick = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
+        let ha = _mm256_permutevar8x32_epi32(ha, pick);
+        let hb = _mm256_permutevar8x32_epi32(hb, pick);
+        let h = _mm256_permute2x128_si256::<0x20>(ha, hb);
+        _mm256_mul_ps(
+            _mm256_cvtepi32_ps(h),
+            _mm256_set1_ps(1.0 / (1u32 << 24) as f32),
+        )
+    }
+
+    /// `super::mix64` on four lanes.
+    #[inline(always)]
+    unsafe fn mix64(z: __m256i) -> __m256i {
+        let z = _mm256_xor_si256(z, _mm256_srli_epi64::<30>(z));
+        let z = mul(z, 0xbf58_476d_1ce4_e5b9);
+        let z = _mm256_xor_si256(z, _mm256_srli_epi64::<27>(z));
+        let z = mul(z, 0x94d0_49bb_1331_11eb);
+        _mm256_xor_si256(z, _mm256_srli_epi64::<31>(z))
+    }
+
+    /// `z.wrapping_mul(c)` on four lanes: lo·lo + ((hi·lo + lo·hi) << 32) modulo 2⁶⁴.
+    #[inline(always)]
+    unsafe fn mul(z: __m256i, c: u64) -> __m256i {
+        let c_lo = _mm256_set1_epi64x((c & 0xffff_ffff) as i64);
+        let c_hi = _mm256_set1_epi64x((c >> 32) as i64);
+        let lo = _mm256_mul_epu32(z, c_lo);
+        let cross = _mm256_add_epi64(
+            _mm256_mul_epu32(_mm256_srli_epi64::<32>(z), c_lo),
+            _mm256_mul_epu32(z, c_hi),
+        );
+        _mm256_add_epi64(lo, _mm256_slli_epi64::<32>(cross))
+    }
 }
 
 /// A uniform number in [0, 1) from [`hash`]: its top 24 bits, so every value is an exact
@@ -278,6 +421,73 @@ mod tests {
         let mut v = Vec::new();
         s.pixel_samples(x, y, &mut v);
         v
+    }
+
+    #[test]
+    fn jittered_grids_in_lanes_are_the_scalar_samples() {
+        // On a CPU with AVX2 `pixel_samples` places square grids' samples eight at a time
+        // (the rest one by one); each must be the scalar formula's, bit for bit: grids
+        // whose counts are and are not multiples of eight, seeds with high bits set.
+        for k in [3u32, 4, 5, 7, 8, 11, 16, 33] {
+            for seed in [0u64, 7, u64::MAX - 12, 0x8000_0000_0000_0001] {
+                let s = Sampler::new(SamplerKind::Jittered, k * k, seed).unwrap();
+                for (x, y) in [(0, 0), (1, 0), (4095, 17), (u32::MAX, 3)] {
+                    let inv = 1.0 / k as f32;
+                    let want: Vec<[u32; 2]> = (0..k * k)
+                        .map(|i| {
+                            let u = uniform(seed, x, y, i, DIM_X);
+                            let v = uniform(seed, x, y, i, DIM_Y);
+                            [
+                                stratum(i % k, u, inv, k).to_bits(),
+                                stratum(i / k, v, inv, k).to_bits(),
+                            ]
+                        })
+                        .collect();
+                    let got: Vec<[u32; 2]> = samples(&s, x, y)
+                        .iter()
+                        .map(|p| [p.x.to_bits(), p.y.to_bits()])
+                        .collect();
+                    assert_eq!(got, want, "k {k} seed {seed} pixel ({x}, {y})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lane_strata_keep_below_the_upper_edge_as_the_scalar_ones() {
+        // u just below 1 makes (i + u)/k round onto the cell's upper edge: the lanes must
+        // step below it (or clamp in the last cell) exactly as `stratum` does.
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::avx2() {
+            use std::arch::x86_64::*;
+            let top = 1.0 - f32::EPSILON / 2.0;
+            for k in [2u32, 3, 5, 6, 7, 9, 10, 100, 256] {
+                let inv = 1.0 / k as f32;
+                for u in [0.0, 0.5, top, 1.0 - f32::EPSILON] {
+                    for i0 in (0..k).step_by(8) {
+                        let cells: Vec<u32> = (i0..i0 + 8).map(|i| i.min(k - 1)).collect();
+                        let want: Vec<u32> = cells
+                            .iter()
+                            .map(|&i| stratum(i, u, inv, k).to_bits())
+                            .collect();
+                        let mut got = [0.0f32; 8];
+                        // SAFETY: the CPU has AVX2; the store writes the 32 bytes of `got`.
+                        unsafe {
+                            let f: Vec<f32> = cells.iter().map(|&i| i as f32).collect();
+                            let r = lanes::stratum(
+                                _mm256_loadu_ps(f.as_ptr()),
+                                _mm256_set1_ps(u),
+                                inv,
+                                _mm256_set1_ps(k as f32),
+                            );
+                            _mm256_storeu_ps(got.as_mut_ptr(), r);
+                        }
+                        let got: Vec<u32> = got.iter().map(|v| v.to_bits()).collect();
+                        assert_eq!(got, want, "k {k} u {u} cells {cells:?}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
