@@ -177,7 +177,13 @@ impl Sampler {
                 }
             }
             SamplerKind::Random => {
-                for s in 0..n {
+                let mut from = 0;
+                #[cfg(target_arch = "x86_64")]
+                if n >= 8 && crate::simd::avx2() {
+                    // SAFETY: the CPU has AVX2.
+                    from = unsafe { lanes::random(self.seed, x, y, n, out) };
+                }
+                for s in from..n {
                     out.push(Vec2::new(
                         self.uniform(x, y, s, DIM_X),
                         self.uniform(x, y, s, DIM_Y),
@@ -280,7 +286,7 @@ fn pixel_key(seed: u64, x: u32, y: u32) -> u64 {
     mix64(h.wrapping_add(GOLDEN) ^ ((u64::from(x) << 32) | u64::from(y))).wrapping_add(GOLDEN)
 }
 
-/// A square jittered grid's samples eight at a time with AVX2: the hash rounds on four
+/// Square jittered grids' and random samples eight at a time with AVX2: the hash rounds on four
 /// 64-bit lanes (AVX2 multiplies 32-bit halves, so each 64-bit product is put together from
 /// three of them, exact modulo 2⁶⁴ as `wrapping_mul`), the strata on eight f32 lanes with
 /// the scalar code's operations in its order. The same samples bit for bit.
@@ -323,21 +329,45 @@ mod lanes {
             let fk = _mm256_set1_ps(k as f32);
             let row = _mm256_floor_ps(_mm256_div_ps(fs, fk));
             let col = _mm256_sub_ps(fs, _mm256_mul_ps(row, fk));
-            let px = stratum(col, u, inv, fk);
-            let py = stratum(row, v, inv, fk);
-            // (x, y) pairs in sample order.
-            let lo = _mm256_unpacklo_ps(px, py);
-            let hi = _mm256_unpackhi_ps(px, py);
-            let first = _mm256_permute2f128_ps::<0x20>(lo, hi);
-            let second = _mm256_permute2f128_ps::<0x31>(lo, hi);
-            let mut pairs = [0.0f32; 16];
-            _mm256_storeu_ps(pairs.as_mut_ptr(), first);
-            _mm256_storeu_ps(pairs.as_mut_ptr().add(8), second);
-            for p in pairs.chunks_exact(2) {
-                out.push(Vec2::new(p[0], p[1]));
-            }
+            push_pairs(stratum(col, u, inv, fk), stratum(row, v, inv, fk), out);
         }
         8 * groups
+    }
+
+    /// As [`jittered`] for independent uniform positions (`SamplerKind::Random`).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn random(seed: u64, x: u32, y: u32, n: u32, out: &mut Vec<Vec2>) -> u32 {
+        let key = _mm256_set1_epi64x(pixel_key(seed, x, y) as i64);
+        let groups = n / 8;
+        out.reserve(8 * groups as usize);
+        for g in 0..groups {
+            push_pairs(
+                uniforms(key, 8 * g, DIM_X),
+                uniforms(key, 8 * g, DIM_Y),
+                out,
+            );
+        }
+        8 * groups
+    }
+
+    /// Appends eight samples, their x and y in lanes, to `out` in lane order.
+    #[inline(always)]
+    unsafe fn push_pairs(px: __m256, py: __m256, out: &mut Vec<Vec2>) {
+        let lo = _mm256_unpacklo_ps(px, py);
+        let hi = _mm256_unpackhi_ps(px, py);
+        let mut pairs = [0.0f32; 16];
+        // SAFETY: each store writes 32 bytes inside `pairs`.
+        _mm256_storeu_ps(pairs.as_mut_ptr(), _mm256_permute2f128_ps::<0x20>(lo, hi));
+        _mm256_storeu_ps(
+            pairs.as_mut_ptr().add(8),
+            _mm256_permute2f128_ps::<0x31>(lo, hi),
+        );
+        for p in pairs.chunks_exact(2) {
+            out.push(Vec2::new(p[0], p[1]));
+        }
     }
 
     /// `stratum` of eight lanes: cell index `i` (as f32), position `u` in it, `inv` = 1/k.
@@ -448,6 +478,30 @@ mod tests {
                         .map(|p| [p.x.to_bits(), p.y.to_bits()])
                         .collect();
                     assert_eq!(got, want, "k {k} seed {seed} pixel ({x}, {y})");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn random_samples_in_lanes_are_the_scalar_samples() {
+        for n in [1u32, 7, 8, 9, 16, 31, 64] {
+            for seed in [0u64, u64::MAX - 3] {
+                let s = Sampler::new(SamplerKind::Random, n, seed).unwrap();
+                for (x, y) in [(0, 0), (9, 4000), (u32::MAX, 1)] {
+                    let want: Vec<[u32; 2]> = (0..n)
+                        .map(|i| {
+                            [
+                                uniform(seed, x, y, i, DIM_X).to_bits(),
+                                uniform(seed, x, y, i, DIM_Y).to_bits(),
+                            ]
+                        })
+                        .collect();
+                    let got: Vec<[u32; 2]> = samples(&s, x, y)
+                        .iter()
+                        .map(|p| [p.x.to_bits(), p.y.to_bits()])
+                        .collect();
+                    assert_eq!(got, want, "n {n} seed {seed} pixel ({x}, {y})");
                 }
             }
         }
