@@ -415,27 +415,29 @@ impl<'a> Tracer<'a> {
         let mut it = self.scene.interaction(ray, &hit);
         let secondary = kind != RayKind::Primary;
         let mut shadows = Vec::new();
-        let mut c = self.ctx.local_base(&it);
-        self.ctx.light_terms(&it, ray, secondary, |light, ls| {
-            let behind = lit_from_behind(&it, ray, &ls);
-            let (s, blocker) = if behind {
-                (0.0, None)
-            } else {
-                let (sray, t_max, filter) = self.shadow_ray(&it, &ls);
-                self.transmittance(&sray, t_max, filter, counts, tree.is_some())
-            };
-            if tree.is_some() {
-                shadows.push(ShadowRecord {
-                    light,
-                    to_light: ls.to_light,
-                    distance: ls.distance,
-                    transmittance: s,
-                    blocker,
-                    behind,
-                });
-            }
-            c += s * ls.color;
-        });
+        let surface = self.ctx.surface_of(it.instance);
+        let mut c = self.ctx.local_base_of(surface.material, &it);
+        self.ctx
+            .light_terms_of(&surface, &it, ray, secondary, |light, ls| {
+                let behind = lit_from_behind(&it, ray, &ls);
+                let (s, blocker) = if behind {
+                    (0.0, None)
+                } else {
+                    let (sray, t_max, filter) = self.shadow_ray(&it, &ls);
+                    self.transmittance(&sray, t_max, filter, counts, tree.is_some())
+                };
+                if tree.is_some() {
+                    shadows.push(ShadowRecord {
+                        light,
+                        to_light: ls.to_light,
+                        distance: ls.distance,
+                        transmittance: s,
+                        blocker,
+                        behind,
+                    });
+                }
+                c += s * ls.color;
+            });
         let dist = hit.t * ray.dir.length();
         let local = self.apply_texture(&mut it, ray, dist, cone, saturate(c));
         if let (Some(t), Some(k)) = (tree.as_deref_mut(), node) {
@@ -614,28 +616,25 @@ impl<'a> Tracer<'a> {
             };
             let it = self.scene.interaction_inline(ray, &hit);
             let first = scratch.lights.len() as u32;
-            let set = self
-                .scene
-                .desc()
-                .instances
-                .get(hit.instance as usize)
-                .map_or(0, |inst| inst.lights.0);
+            let surface = self.ctx.surface_of(it.instance);
+            let set = surface.light_set;
             let lights = &mut scratch.lights;
-            self.ctx.light_terms(&it, ray, false, |light, sample| {
-                // A light behind the surface gets S = 0 and no shadow ray.
-                let shadow =
-                    (!lit_from_behind(&it, ray, &sample)).then(|| self.shadow_ray(&it, &sample));
-                lights.push(LightTerm {
-                    key: light_key(set, light),
-                    sample,
-                    transmittance: if shadow.is_some() { 1.0 } else { 0.0 },
-                    shadow,
+            self.ctx
+                .light_terms_of(&surface, &it, ray, false, |light, sample| {
+                    // A light behind the surface gets S = 0 and no shadow ray.
+                    let shadow = (!lit_from_behind(&it, ray, &sample))
+                        .then(|| self.shadow_ray(&it, &sample));
+                    lights.push(LightTerm {
+                        key: light_key(set, light),
+                        sample,
+                        transmittance: if shadow.is_some() { 1.0 } else { 0.0 },
+                        shadow,
+                    });
                 });
-            });
             scratch.pending.push(Some(Pending {
                 hit,
                 it,
-                base: self.ctx.local_base(&it),
+                base: self.ctx.local_base_of(surface.material, &it),
                 lights: (first, scratch.lights.len() as u32),
             }));
         }

@@ -247,8 +247,9 @@ impl<'a> ShadeContext<'a> {
     /// H = normalize(L + V′) with V′ the camera's backward axis (SGI's non-local viewer),
     /// each channel clamped to [0, 1] (§4.12).
     fn phong(&self, it: &Interaction, ray: &Ray) -> Vec3 {
-        let mut c = self.local_base(it);
-        self.light_terms(it, ray, false, |_, light| c += light.color);
+        let surface = self.surface_of(it.instance);
+        let mut c = self.local_base_of(surface.material, it);
+        self.light_terms_of(&surface, it, ray, false, |_, light| c += light.color);
         saturate(c)
     }
 
@@ -327,7 +328,12 @@ impl<'a> ShadeContext<'a> {
     /// light terms are added in order before clamping. Unlit (BASE_COLOR) materials: their
     /// diffuse colour, and no light terms.
     pub fn local_base(&self, it: &Interaction) -> Vec3 {
-        let material = self.material(it.instance);
+        self.local_base_of(self.material(it.instance), it)
+    }
+
+    /// [`ShadeContext::local_base`] with the hit's material already looked up.
+    #[inline(always)]
+    pub(crate) fn local_base_of(&self, material: &Material, it: &Interaction) -> Vec3 {
         if material.lighting == Lighting::BaseColor {
             return Vec3::new(it.color[0], it.color[1], it.color[2]);
         }
@@ -348,14 +354,44 @@ impl<'a> ShadeContext<'a> {
         it: &Interaction,
         ray: &Ray,
         secondary: bool,
+        each: impl FnMut(u32, LightSample),
+    ) {
+        self.light_terms_of(&self.surface_of(it.instance), it, ray, secondary, each);
+    }
+
+    /// What shading reads of instance `instance`, looked up once for all of a hit's terms.
+    #[inline(always)]
+    pub(crate) fn surface_of(&self, instance: u32) -> SurfaceOf<'_> {
+        let inst = self.desc.instances.get(instance as usize);
+        SurfaceOf {
+            material: inst
+                .and_then(|i| self.desc.materials.get(i.material.0 as usize))
+                .unwrap_or(&self.fallback_material),
+            sidedness: inst.map_or(Sidedness::AsIs, |i| i.sidedness),
+            light_set: inst.map_or(0, |i| i.lights.0),
+            lights: inst
+                .and_then(|i| self.light_sets.get(i.lights.0 as usize))
+                .map_or(&[], Vec::as_slice),
+        }
+    }
+
+    /// [`ShadeContext::light_terms`] with the hit's instance already looked up
+    /// ([`ShadeContext::surface_of`]).
+    #[inline(always)]
+    pub(crate) fn light_terms_of(
+        &self,
+        surface: &SurfaceOf<'_>,
+        it: &Interaction,
+        ray: &Ray,
+        secondary: bool,
         mut each: impl FnMut(u32, LightSample),
     ) {
-        let material = self.material(it.instance);
+        let material = surface.material;
         if material.lighting == Lighting::BaseColor {
             return;
         }
         let kd = Vec3::new(it.color[0], it.color[1], it.color[2]);
-        let n = self.oriented_normal(it, ray);
+        let n = orient_normal(it, ray, surface.sidedness);
         let terms = PhongTerms {
             kd,
             ks: material.specular,
@@ -374,12 +410,7 @@ impl<'a> ShadeContext<'a> {
                 each(0, l);
             }
         }
-        let set = self
-            .desc
-            .instances
-            .get(it.instance as usize)
-            .and_then(|inst| self.light_sets.get(inst.lights.0 as usize));
-        for (k, light) in set.into_iter().flatten().enumerate() {
+        for (k, light) in surface.lights.iter().enumerate() {
             if let Some(l) = terms.light(light, it.p, n) {
                 each(u32::try_from(k + 1).unwrap_or(u32::MAX), l);
             }
@@ -598,6 +629,17 @@ impl PhongTerms {
         let [q, l, c] = self.attenuation.to_array();
         1.0 / (c + l * d + q * d * d).max(1e-6)
     }
+}
+
+/// What shading reads of a hit's instance ([`ShadeContext::surface_of`]).
+#[derive(Clone, Copy)]
+pub(crate) struct SurfaceOf<'s> {
+    /// The instance's material (the default one for a malformed description).
+    pub material: &'s Material,
+    sidedness: Sidedness,
+    /// The instance's light set: its index, and its lights.
+    pub light_set: u32,
+    lights: &'s [FrameLight],
 }
 
 /// Unit vector from `p` towards `light_pos`, and the distance.
