@@ -447,6 +447,14 @@ pub fn uniform(seed: u64, x: u32, y: u32, sample: u32, dim: u32) -> f32 {
 mod tests {
     use super::*;
 
+    /// A pixel's samples as bit patterns, for comparisons that tell −0 from +0.
+    fn sample_bits(s: &Sampler, x: u32, y: u32) -> Vec<[u32; 2]> {
+        samples(s, x, y)
+            .iter()
+            .map(|p| [p.x.to_bits(), p.y.to_bits()])
+            .collect()
+    }
+
     fn samples(s: &Sampler, x: u32, y: u32) -> Vec<Vec2> {
         let mut v = Vec::new();
         s.pixel_samples(x, y, &mut v);
@@ -473,10 +481,7 @@ mod tests {
                             ]
                         })
                         .collect();
-                    let got: Vec<[u32; 2]> = samples(&s, x, y)
-                        .iter()
-                        .map(|p| [p.x.to_bits(), p.y.to_bits()])
-                        .collect();
+                    let got = sample_bits(&s, x, y);
                     assert_eq!(got, want, "k {k} seed {seed} pixel ({x}, {y})");
                 }
             }
@@ -497,10 +502,7 @@ mod tests {
                             ]
                         })
                         .collect();
-                    let got: Vec<[u32; 2]> = samples(&s, x, y)
-                        .iter()
-                        .map(|p| [p.x.to_bits(), p.y.to_bits()])
-                        .collect();
+                    let got = sample_bits(&s, x, y);
                     assert_eq!(got, want, "n {n} seed {seed} pixel ({x}, {y})");
                 }
             }
