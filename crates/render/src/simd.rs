@@ -431,6 +431,29 @@ pub(crate) mod avx {
         }
     }
 
+    /// Eight world-space rays in lanes (`o[axis]`, `d[axis]`) through `m` into an instance's
+    /// object space, lane by lane exactly as `Affine3A::transform_point3` and
+    /// `transform_vector3` compute one ray: ((X·x + Y·y) + Z·z) + T, component by component.
+    #[inline(always)]
+    pub(crate) fn object_lanes(m: &glam::Affine3A, o: &[F8; 3], d: &[F8; 3]) -> ([F8; 3], [F8; 3]) {
+        let axes = [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis];
+        #[inline(always)]
+        fn lin(axes: &[glam::Vec3A; 3], c: usize, v: &[F8; 3]) -> F8 {
+            v[0].mul(F8::splat(axes[0][c]))
+                .add(v[1].mul(F8::splat(axes[1][c])))
+                .add(v[2].mul(F8::splat(axes[2][c])))
+        }
+        let t = m.translation;
+        (
+            [
+                lin(&axes, 0, o).add(F8::splat(t.x)),
+                lin(&axes, 1, o).add(F8::splat(t.y)),
+                lin(&axes, 2, o).add(F8::splat(t.z)),
+            ],
+            [lin(&axes, 0, d), lin(&axes, 1, d), lin(&axes, 2, d)],
+        )
+    }
+
     /// Four f64 lanes with AVX, for the double-precision shape tests of a packet's rays.
     /// Each operation is the IEEE operation of the scalar f64 code, lane by lane. Also used
     /// as its own comparison mask (all bits set in a true lane).

@@ -51,16 +51,8 @@ impl Scene {
                 continue;
             };
             let Kind::Mesh(m) = p.kind else { continue };
-            // The object-space rays exactly as `intersect_placed` computes them.
-            let object = beam.rays.iter().map(|r| {
-                Ray::new(
-                    p.object_from_world.transform_point3(r.origin),
-                    p.object_from_world.transform_vector3(r.dir),
-                )
-            });
-            beam.object.clear();
-            beam.object.extend(object);
-            let Some(b) = BeamRay::new(&beam.object) else {
+            let Some(b) = object_bundle::<AVX>(&beam.rays, &p.object_from_world, &mut beam.object)
+            else {
                 continue;
             };
             // t is the same in object space (directions are not renormalised).
@@ -235,6 +227,29 @@ fn world_bundle<const AVX: bool>(rays: &[Ray]) -> Option<BeamRay> {
         return None;
     }
     BeamRay::new(rays)
+}
+
+/// The bundle of a beam's (valid) rays in an instance's object space, `m` its
+/// `object_from_world`: the object-space rays exactly as `intersect_placed` computes them,
+/// in AVX lanes where every one is finite, else in `scratch`.
+#[inline(always)]
+fn object_bundle<const AVX: bool>(
+    rays: &[Ray],
+    m: &glam::Affine3A,
+    scratch: &mut Vec<Ray>,
+) -> Option<BeamRay> {
+    #[cfg(target_arch = "x86_64")]
+    if AVX {
+        if let Ok(b) = BeamRay::of_mapped_avx(rays, m) {
+            return b;
+        }
+    }
+    scratch.clear();
+    scratch.extend(
+        rays.iter()
+            .map(|r| Ray::new(m.transform_point3(r.origin), m.transform_vector3(r.dir))),
+    );
+    BeamRay::new(scratch)
 }
 
 pub(super) fn sort_by_near<T: Copy>(v: &mut [T], key: impl Fn(&T) -> f32) {

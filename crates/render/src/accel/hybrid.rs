@@ -13,7 +13,6 @@
 
 use glam::Vec3;
 
-use super::packet::avx::object_lanes;
 use super::MeshAccel;
 use super::{
     lazy_tri_ray, mesh_closest, mesh_closest_from, offer_packet, Best, Filter, Kind, Placed, Scene,
@@ -22,7 +21,7 @@ use crate::bvh::packet::{each, BoxRay8, LANES};
 use crate::bvh::wide::BoxRay4;
 use crate::geometry::triangle::TriRay4;
 use crate::ray::Ray;
-use crate::simd::avx::F8;
+use crate::simd::avx::{object_lanes, F8};
 
 /// Lanes back to one vector a lane (for the lanes' own walks and leaf tests). A function, not
 /// a closure: one left out of line would be compiled without AVX.

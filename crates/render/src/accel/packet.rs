@@ -191,7 +191,7 @@ pub(super) mod avx {
     use crate::geometry::shapes::LaneRays;
     use crate::geometry::triangle::{self, Tri4, TriRay};
     use crate::ray::Ray;
-    use crate::simd::avx::{F8, M8};
+    use crate::simd::avx::{object_lanes, F8, M8};
 
     /// The walk of `Scene::walk_beam` for the lanes `lanes` of a packet at once.
     #[inline(always)]
@@ -394,29 +394,6 @@ pub(super) mod avx {
             changed |= u32::from(best[l].offer(t[l], p.index, part[l], 0.0, 0.0)) << l;
         }
         changed
-    }
-
-    /// Eight world-space rays in lanes (`o[axis]`, `d[axis]`) through `m` into an instance's
-    /// object space, lane by lane exactly as `Affine3A::transform_point3` and
-    /// `transform_vector3` compute one ray: ((X·x + Y·y) + Z·z) + T, component by component.
-    #[inline(always)]
-    pub(crate) fn object_lanes(m: &glam::Affine3A, o: &[F8; 3], d: &[F8; 3]) -> ([F8; 3], [F8; 3]) {
-        let axes = [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis];
-        #[inline(always)]
-        fn lin(axes: &[glam::Vec3A; 3], c: usize, v: &[F8; 3]) -> F8 {
-            v[0].mul(F8::splat(axes[0][c]))
-                .add(v[1].mul(F8::splat(axes[1][c])))
-                .add(v[2].mul(F8::splat(axes[2][c])))
-        }
-        let t = m.translation;
-        (
-            [
-                lin(&axes, 0, o).add(F8::splat(t.x)),
-                lin(&axes, 1, o).add(F8::splat(t.y)),
-                lin(&axes, 2, o).add(F8::splat(t.z)),
-            ],
-            [lin(&axes, 0, d), lin(&axes, 1, d), lin(&axes, 2, d)],
-        )
     }
 
     /// The lanes' rays in one mesh instance's object space, prepared for the watertight test

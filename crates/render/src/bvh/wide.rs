@@ -585,31 +585,41 @@ pub(crate) struct BeamRay {
     t_far: f32,
 }
 
-/// Folds eight rays into the running lane bounds of [`BeamRay::of_valid_avx`] (origins'
-/// coordinates in entries 0 to 2, directions' in 3 to 5); false when one of them is not
-/// valid for the traversal (`x·0` is 0 exactly when `x` is finite, and a direction needs a
-/// non-zero component), as `accel::valid` decides.
+/// Folds eight rays, mapped through `m` if given, into the running lane bounds of
+/// [`BeamRay::of_lanes_avx`] (origins' coordinates in entries 0 to 2, directions' in 3 to
+/// 5). False when one of them is unusable: without `m`, not valid for the traversal (`x·0`
+/// is 0 exactly when `x` is finite, and a direction needs a non-zero component, as
+/// `accel::valid` decides); with `m`, a mapped coordinate that is not finite.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn bound_eight(
     eight: &[crate::ray::Ray; 8],
+    m: Option<&glam::Affine3A>,
     lo: &mut [crate::simd::avx::F8; 6],
     hi: &mut [crate::simd::avx::F8; 6],
 ) -> bool {
-    use crate::simd::avx::F8;
+    use crate::simd::avx::{object_lanes, F8};
     let zero = F8::splat(0.0);
     let (o, d) = F8::transpose_rays(eight);
+    let (o, d) = match m {
+        Some(m) => object_lanes(m, &o, &d),
+        None => (o, d),
+    };
     let finite = (o[0].mul(zero).add(d[0].mul(zero)).eq(zero))
         .and(o[1].mul(zero).add(d[1].mul(zero)).eq(zero))
         .and(o[2].mul(zero).add(d[2].mul(zero)).eq(zero));
-    let moving = d[0].ne(zero).or(d[1].ne(zero)).or(d[2].ne(zero));
+    let usable = if m.is_some() {
+        finite
+    } else {
+        finite.and(d[0].ne(zero).or(d[1].ne(zero)).or(d[2].ne(zero)))
+    };
     for a in 0..3 {
         lo[a] = o[a].min_keep(lo[a]);
         hi[a] = o[a].max_keep(hi[a]);
         lo[a + 3] = d[a].min_keep(lo[a + 3]);
         hi[a + 3] = d[a].max_keep(hi[a + 3]);
     }
-    finite.and(moving).bits() == 0xff
+    usable.bits() == 0xff
 }
 
 /// The componentwise smallest and largest origins and directions of a bundle's rays.
@@ -670,6 +680,33 @@ impl BeamRay {
     #[inline(always)]
     #[allow(clippy::result_unit_err)]
     pub fn of_valid_avx(rays: &[crate::ray::Ray]) -> Result<Option<BeamRay>, ()> {
+        BeamRay::of_lanes_avx(rays, None)
+    }
+
+    /// [`BeamRay::new`] of `rays` mapped through `m` (as `Affine3A::transform_point3` and
+    /// `transform_vector3` map each one) if every mapped origin and direction is finite,
+    /// else `Err(())` (then `new` of the mapped rays decides). The rays themselves must be
+    /// valid ([`BeamRay::of_valid_avx`]). Bounds as in `of_valid_avx`.
+    ///
+    /// Only call it from code compiled with AVX (see [`crate::simd::avx`]).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    #[allow(clippy::result_unit_err)]
+    pub fn of_mapped_avx(
+        rays: &[crate::ray::Ray],
+        m: &glam::Affine3A,
+    ) -> Result<Option<BeamRay>, ()> {
+        BeamRay::of_lanes_avx(rays, Some(m))
+    }
+
+    /// [`BeamRay::of_valid_avx`] (`m` = `None`: the rays must be valid for the traversal) or
+    /// [`BeamRay::of_mapped_avx`] (the mapped rays must be finite).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn of_lanes_avx(
+        rays: &[crate::ray::Ray],
+        m: Option<&glam::Affine3A>,
+    ) -> Result<Option<BeamRay>, ()> {
         use crate::simd::avx::F8;
         let Some(&first) = rays.first() else {
             return Ok(None);
@@ -679,7 +716,7 @@ impl BeamRay {
         let mut chunks = rays.chunks_exact(8);
         for eight in &mut chunks {
             let eight = <&[crate::ray::Ray; 8]>::try_from(eight).map_err(|_| ())?;
-            if !bound_eight(eight, &mut lo, &mut hi) {
+            if !bound_eight(eight, m, &mut lo, &mut hi) {
                 return Err(());
             }
         }
@@ -688,7 +725,7 @@ impl BeamRay {
             // The last few rays, padded with copies of the first (which change no bound).
             let mut pad = [first; 8];
             pad[..rest.len()].copy_from_slice(rest);
-            if !bound_eight(&pad, &mut lo, &mut hi) {
+            if !bound_eight(&pad, m, &mut lo, &mut hi) {
                 return Err(());
             }
         }
@@ -1023,6 +1060,36 @@ mod tests {
                     }
                     (a, b) => assert_eq!(a.is_none(), b.is_none(), "{n} rays, case {case}"),
                 }
+                // The same rays in an instance's object space (a sheared, scaled, turned
+                // and moved one), against `new` of the rays mapped one by one.
+                let m = glam::Affine3A::from_cols(
+                    Vec3A::new(0.5, 0.1, -0.2),
+                    Vec3A::new(0.3, -2.0, 0.05),
+                    Vec3A::new(0.0, 0.4, 1.5),
+                    Vec3A::new(3.0, -1.0, 0.25 * case as f32),
+                );
+                let mapped: Vec<crate::ray::Ray> = rays
+                    .iter()
+                    .map(|r| {
+                        crate::ray::Ray::new(
+                            m.transform_point3(r.origin),
+                            m.transform_vector3(r.dir),
+                        )
+                    })
+                    .collect();
+                let lanes = BeamRay::of_mapped_avx(&rays, &m).expect("finite mapped rays");
+                match (lanes, BeamRay::new(&mapped)) {
+                    (Some(a), Some(b)) => assert_eq!(fields(&a), fields(&b), "{n} mapped, {case}"),
+                    (a, b) => assert_eq!(a.is_none(), b.is_none(), "{n} mapped, case {case}"),
+                }
+                // A map that overflows one ray's origin: the lanes leave it to `new`.
+                let mut far = rays.clone();
+                far[(case + 3) % n].origin.x = 3e38;
+                let huge = glam::Affine3A::from_scale(Vec3::splat(4.0));
+                assert!(
+                    BeamRay::of_mapped_avx(&far, &huge).is_err(),
+                    "{n} rays, case {case}"
+                );
                 // Any one unusable ray, wherever it sits (a full group of eight or the
                 // padded rest), makes the whole bundle unusable.
                 let k = (case * 5 + n) % n;
