@@ -214,7 +214,6 @@ pub(super) struct Cand {
 /// An empty range: no gathered leaves.
 pub(super) const NO_LEAVES: (u32, u32) = (u32::MAX, u32::MAX);
 
-/// Stable insertion sort by a key: the lists are a few dozen entries, often nearly sorted.
 /// The bundle of a beam's world rays, or `None` when it is empty, when some ray is not
 /// valid for the traversal, or when no axis constrains it.
 #[inline(always)]
@@ -252,6 +251,7 @@ fn object_bundle<const AVX: bool>(
     BeamRay::new(scratch)
 }
 
+/// Stable insertion sort by a key: the lists are a few dozen entries, often nearly sorted.
 pub(super) fn sort_by_near<T: Copy>(v: &mut [T], key: impl Fn(&T) -> f32) {
     for i in 1..v.len() {
         let mut j = i;
