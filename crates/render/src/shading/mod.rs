@@ -11,8 +11,8 @@ use glam::Vec3;
 use crate::frame::camera::{bounding_sphere, RayGenerator};
 use crate::ray::{Interaction, Ray};
 use crate::scene::{
-    Camera, Environment, FogKind, Light, LightKind, LightSetId, Lighting, Material, SceneDesc,
-    Sidedness,
+    Camera, Environment, FogKind, Instance, Light, LightKind, LightSetId, Lighting, Material,
+    SceneDesc, Sidedness,
 };
 use crate::shading::texture::{
     footprint_texels, sphere_map, texture_env, RayCone, TexGen, TextureMap,
@@ -170,10 +170,13 @@ impl<'a> ShadeContext<'a> {
 
     /// The material of an instance, or the default one when the description is malformed.
     pub fn material(&self, instance: u32) -> &Material {
-        self.desc
-            .instances
-            .get(instance as usize)
-            .and_then(|inst| self.desc.materials.get(inst.material.0 as usize))
+        self.material_of(self.desc.instances.get(instance as usize))
+    }
+
+    /// The material of instance `inst` as [`ShadeContext::material`] resolves it.
+    #[inline(always)]
+    fn material_of(&self, inst: Option<&Instance>) -> &Material {
+        inst.and_then(|i| self.desc.materials.get(i.material.0 as usize))
             .unwrap_or(&self.fallback_material)
     }
 
@@ -364,9 +367,7 @@ impl<'a> ShadeContext<'a> {
     pub(crate) fn surface_of(&self, instance: u32) -> SurfaceOf<'_> {
         let inst = self.desc.instances.get(instance as usize);
         SurfaceOf {
-            material: inst
-                .and_then(|i| self.desc.materials.get(i.material.0 as usize))
-                .unwrap_or(&self.fallback_material),
+            material: self.material_of(inst),
             sidedness: inst.map_or(Sidedness::AsIs, |i| i.sidedness),
             light_set: inst.map_or(0, |i| i.lights.0),
             lights: inst
