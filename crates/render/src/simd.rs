@@ -429,6 +429,61 @@ pub(crate) mod avx {
                 _mm_cvtss_f32(_mm_max_ss(m, _mm_shuffle_ps::<1>(m, m)))
             }
         }
+        /// Lanes that are NaN.
+        #[inline(always)]
+        pub fn is_nan(self) -> M8 {
+            M8(unsafe { _mm256_cmp_ps::<_CMP_UNORD_Q>(self.0, self.0) })
+        }
+        /// Every lane's sign flipped (as the scalar `-x`).
+        #[inline(always)]
+        pub fn neg(self) -> F8 {
+            F8(unsafe { _mm256_xor_ps(self.0, _mm256_set1_ps(-0.0)) })
+        }
+        /// The sign flipped where `m` is set (as the scalar `-x`: NaNs and zeros included).
+        #[inline(always)]
+        pub fn neg_where(self, m: M8) -> F8 {
+            F8(unsafe { _mm256_xor_ps(self.0, _mm256_and_ps(m.0, _mm256_set1_ps(-0.0))) })
+        }
+        /// Lane by lane, `f32::next_up` where `off > 0`, `f32::next_down` where `off < 0`,
+        /// and the lane unchanged elsewhere (zero or NaN `off`): the last step of
+        /// `Interaction::offset_origin`, bit for bit, infinities, zeros and NaNs included.
+        #[inline(always)]
+        pub fn next_away(self, off: F8) -> F8 {
+            let zero = F8::splat(0.0);
+            let up = off.gt(zero);
+            let down = off.lt(zero);
+            // Keep: no step, a NaN, or the infinity the step points to.
+            let keep = up
+                .or(down)
+                .not()
+                .or(self.is_nan())
+                .or(up.and(self.eq(F8::splat(f32::INFINITY))))
+                .or(down.and(self.eq(F8::splat(f32::NEG_INFINITY))));
+            // A nonzero finite lane moves one unit of its bit pattern: up by one where the
+            // step leads away from zero (up and positive, or down and negative).
+            let negative = self.lt(zero);
+            let away = up.and_not(negative).or(down.and(negative));
+            let delta =
+                F8::splat(f32::from_bits(u32::MAX)).select(F8::splat(f32::from_bits(1)), away);
+            let moved = unsafe {
+                let add = |a: __m128, b: __m128| {
+                    _mm_castsi128_ps(_mm_add_epi32(_mm_castps_si128(a), _mm_castps_si128(b)))
+                };
+                let lo = add(
+                    _mm256_castps256_ps128(self.0),
+                    _mm256_castps256_ps128(delta.0),
+                );
+                let hi = add(
+                    _mm256_extractf128_ps::<1>(self.0),
+                    _mm256_extractf128_ps::<1>(delta.0),
+                );
+                F8(_mm256_set_m128(hi, lo))
+            };
+            // ±0 steps to the smallest subnormal of the step's sign.
+            let tiny =
+                F8::splat(f32::from_bits(0x8000_0001)).select(F8::splat(f32::from_bits(1)), up);
+            moved.select(tiny, self.eq(zero)).select(self, keep)
+        }
     }
 
     /// Eight world-space rays in lanes (`o[axis]`, `d[axis]`) through `m` into an instance's
@@ -693,6 +748,89 @@ mod tests {
         assert!(a.abs().to_array()[7].is_sign_positive());
         let q = a.add(b).div(F8::splat(4.0)).to_array();
         assert_eq!(q[..4], [0.75, 1.0, 1.25, 1.5]);
+    }
+
+    /// `offset_origin`'s scalar step, as [`avx::F8::next_away`] must reproduce it.
+    fn away(po: f32, off: f32) -> f32 {
+        if off > 0.0 {
+            po.next_up()
+        } else if off < 0.0 {
+            po.next_down()
+        } else {
+            po
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    unsafe fn lanes_step_away() {
+        use avx::F8;
+        let values = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.0,
+            1.5e-3,
+            -7.25e4,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            f32::from_bits(1),
+            f32::from_bits(0x8000_0001),
+            f32::MAX,
+            f32::MIN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NAN,
+            f32::from_bits(0xffc0_0001),
+        ];
+        let offs = [
+            1e-7,
+            -1e-7,
+            0.0,
+            -0.0,
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            3.0,
+        ];
+        for (v, chunk) in values.iter().enumerate() {
+            let po = F8::splat(*chunk);
+            let got = po.next_away(F8::from_array(&offs)).to_array();
+            for (k, off) in offs.iter().enumerate() {
+                assert_eq!(
+                    got[k].to_bits(),
+                    away(*chunk, *off).to_bits(),
+                    "value {v} ({chunk:e}) offset {off}"
+                );
+            }
+        }
+        // Eight different values in one register, each stepped by its own offset.
+        let po: [f32; 8] = std::array::from_fn(|k| values[2 * k]);
+        let off: [f32; 8] = std::array::from_fn(|k| offs[(3 * k) % 8]);
+        let got = F8::from_array(&po)
+            .next_away(F8::from_array(&off))
+            .to_array();
+        for k in 0..8 {
+            assert_eq!(got[k].to_bits(), away(po[k], off[k]).to_bits(), "lane {k}");
+        }
+        let n = F8::from_array(&[1.0, -2.0, 0.0, -0.0, f32::NAN, 3.0, 4.0, 5.0]);
+        let m = n.gt(F8::splat(2.0)).or(n.is_nan()).or(n.eq(F8::splat(0.0)));
+        let flipped = n.neg_where(m).to_array();
+        for (k, x) in n.to_array().iter().enumerate() {
+            let want = if m.bits() & (1 << k) != 0 { -*x } else { *x };
+            assert_eq!(flipped[k].to_bits(), want.to_bits(), "lane {k}");
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn lanes_step_away_as_next_up_and_next_down() {
+        if wide_simd() {
+            // SAFETY: the CPU has AVX (checked just above).
+            unsafe { lanes_step_away() };
+        } else {
+            eprintln!("no AVX on this CPU: the lane step is not used, not checked");
+        }
     }
 
     #[test]

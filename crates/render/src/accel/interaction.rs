@@ -9,6 +9,26 @@ use crate::ray::{gamma, inverse_mapping_error, transformed_error, Hit, Interacti
 use crate::scene::Shape;
 use crate::shading::texture::{self, TexCoord};
 
+/// The world form of an analytic instance ([`Scene::world_shape`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum WorldForm {
+    Sphere {
+        radius: f32,
+    },
+    /// An axis-aligned box; its faces keep the object-space part numbers.
+    Box {
+        half: Vec3,
+    },
+}
+
+/// [`Scene::world_shape`]'s answer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct WorldShape {
+    pub centre: Vec3,
+    pub form: WorldForm,
+    pub convex: bool,
+}
+
 impl Scene {
     /// The largest curvature (1/world length) of the surface at a hit, for the spread of the
     /// ray cones it reflects: a sphere's or a cone's or cylinder's side 1/radius (under the
@@ -77,6 +97,37 @@ impl Scene {
     #[inline(always)]
     pub(crate) fn interaction_for_shading(&self, ray: &Ray, hit: &Hit) -> Interaction {
         self.interaction_with::<false>(ray, hit)
+    }
+
+    /// Instance `instance` as a world sphere or box, when its hits' interactions are the
+    /// `Fast::Sphere` or `Fast::Cuboid` arm of [`Scene::interaction`] (an analytic shape
+    /// found to be one at build time, a box's half-extents all positive and finite, with a
+    /// material in the description): the centre, the form, and whether the instance is
+    /// convex ([`Scene::leaves_convex`]). Texture and per-part colours are the caller's to
+    /// rule out. For the block's camera hits shaded in lanes.
+    #[inline(always)]
+    pub(crate) fn world_shape(&self, instance: u32) -> Option<WorldShape> {
+        let p = self.placed_of(instance)?;
+        let inst = self.desc.instances.get(instance as usize)?;
+        self.desc.materials.get(inst.material.0 as usize)?;
+        let (centre, form) = match (p.kind, p.fast) {
+            (Kind::Analytic(_), Fast::Sphere { centre, radius }) => {
+                (centre, WorldForm::Sphere { radius })
+            }
+            // A zero half-extent would make the clamp of the surface point choose between
+            // signed zeros, which f64 and f32 lanes need not choose alike.
+            (Kind::Analytic(_), Fast::Cuboid { centre, half })
+                if half.cmpgt(Vec3::ZERO).all() && half.is_finite() =>
+            {
+                (centre, WorldForm::Box { half })
+            }
+            _ => return None,
+        };
+        Some(WorldShape {
+            centre,
+            form,
+            convex: p.convex,
+        })
     }
 
     /// An object-space normal of instance `instance` in world space, unit length (zero for

@@ -30,6 +30,7 @@ pub(crate) use packet::{Query, LANES};
 
 mod beam;
 mod interaction;
+pub(crate) use interaction::{WorldForm, WorldShape};
 mod mesh;
 #[cfg(test)]
 mod tests;
@@ -258,6 +259,12 @@ pub(crate) struct Filter {
 impl Filter {
     /// Every instance.
     pub const ALL: Filter = Filter { skip: u32::MAX };
+
+    /// Every instance but `instance` ([`Scene::leaves_convex`]'s answer for a ray leaving
+    /// a convex instance outward).
+    pub(crate) fn all_but(instance: u32) -> Filter {
+        Filter { skip: instance }
+    }
 
     #[inline(always)]
     fn rejects(&self, p: &Placed) -> bool {
@@ -904,7 +911,7 @@ impl Scene {
     #[inline]
     pub(crate) fn leaves_convex(&self, it: &Interaction, dir: Vec3) -> Filter {
         match self.placed_of(it.instance) {
-            Some(p) if p.convex && dir.dot(it.n_geom) > 0.0 => Filter { skip: it.instance },
+            Some(p) if p.convex && dir.dot(it.n_geom) > 0.0 => Filter::all_but(it.instance),
             _ => Filter::ALL,
         }
     }

@@ -26,6 +26,9 @@
 
 use glam::Vec3;
 
+#[cfg(target_arch = "x86_64")]
+mod lanes;
+
 use crate::accel::{Beam, Filter, Query, Scene, ShadowCache, LANES};
 use crate::frame::camera::RayGenerator;
 use crate::frame::film::{RenderError, RenderSettings};
@@ -143,7 +146,7 @@ pub struct PixelTrace {
 const TRANSPARENT_BUNDLE: usize = 16;
 
 /// One camera-ray hit of a block, waiting for its shadow rays.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct Pending {
     hit: Hit,
     it: Interaction,
@@ -154,12 +157,13 @@ struct Pending {
 }
 
 /// A light term of a pending hit and its shadow ray.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct LightTerm {
     /// Identifies the light (its set and its index in it; the headlight is the same light
     /// in every set): shadow rays are bundled per light.
     key: u32,
-    sample: LightSample,
+    /// The light's unshadowed term ([`LightSample::color`]).
+    color: Vec3,
     /// The shadow ray, its t_max and the instances it tests ([`Tracer::shadow_ray`]);
     /// `None` when the light is behind the surface as the ray sees it
     /// ([`lit_from_behind`]): no shadow ray, S = 0.
@@ -208,6 +212,8 @@ pub(crate) struct Tracer<'a> {
     textured: bool,
     /// The camera rays' footprint.
     cone: RayCone,
+    /// Some instance's camera hits can be shaded in lanes (`lanes.rs`).
+    lane_hits: bool,
 }
 
 /// Whether the light of `sample` lies on the other side of the surface than the one `ray`
@@ -259,7 +265,7 @@ impl<'a> Tracer<'a> {
         ctx: &'a ShadeContext<'a>,
         settings: &RenderSettings,
     ) -> Tracer<'a> {
-        Tracer {
+        let mut tracer = Tracer {
             scene,
             ctx,
             background: settings.background,
@@ -273,7 +279,10 @@ impl<'a> Tracer<'a> {
             single_shadows: !scene.has_transparency() && scene.stats().mesh_instances > 0,
             textured: !scene.desc().textures.is_empty(),
             cone: RayCone::for_view(ctx.view(), settings.spp),
-        }
+            lane_hits: false,
+        };
+        tracer.lane_hits = tracer.any_lane_input();
+        tracer
     }
 
     /// Applies the hit's texture, if its material has one, to the local colour: returns the
@@ -608,35 +617,38 @@ impl<'a> Tracer<'a> {
         scratch.lights.clear();
         self.scene
             .intersect_beam_all::<AVX>(beam, 0.0, f32::INFINITY, &mut scratch.hits);
-        for (i, ray) in beam.rays().iter().enumerate() {
+        let rays = beam.rays();
+        let mut start = 0;
+        // Runs of eight camera hits are shaded in lanes up to their shadow rays, where some
+        // hit a surface the lanes take; the rest one by one.
+        #[cfg(target_arch = "x86_64")]
+        if AVX && self.lane_hits {
+            while let (Some(eight), Some(hits)) = (
+                rays.get(start..start + 8)
+                    .and_then(|r| <&[Ray; 8]>::try_from(r).ok()),
+                scratch
+                    .hits
+                    .get(start..start + 8)
+                    .and_then(|h| <&[Option<Hit>; 8]>::try_from(h).ok()),
+            ) {
+                counts.primary += 8;
+                if !self.camera_hits_in_lanes(
+                    eight,
+                    hits,
+                    &mut scratch.pending,
+                    &mut scratch.lights,
+                ) {
+                    for (ray, hit) in eight.iter().zip(hits) {
+                        self.push_camera_hit(ray, *hit, &mut scratch.pending, &mut scratch.lights);
+                    }
+                }
+                start += 8;
+            }
+        }
+        for (i, ray) in rays.iter().enumerate().skip(start) {
             counts.primary += 1;
-            let Some(hit) = scratch.hits.get(i).copied().flatten() else {
-                scratch.pending.push(None);
-                continue;
-            };
-            let it = self.scene.interaction_inline(ray, &hit);
-            let first = scratch.lights.len() as u32;
-            let surface = self.ctx.surface_of(it.instance);
-            let set = surface.light_set;
-            let lights = &mut scratch.lights;
-            self.ctx
-                .light_terms_of(&surface, &it, ray, false, |light, sample| {
-                    // A light behind the surface gets S = 0 and no shadow ray.
-                    let shadow = (!lit_from_behind(&it, ray, &sample))
-                        .then(|| self.shadow_ray(&it, &sample));
-                    lights.push(LightTerm {
-                        key: light_key(set, light),
-                        sample,
-                        transmittance: if shadow.is_some() { 1.0 } else { 0.0 },
-                        shadow,
-                    });
-                });
-            scratch.pending.push(Some(Pending {
-                hit,
-                it,
-                base: self.ctx.local_base_of(surface.material, &it),
-                lights: (first, scratch.lights.len() as u32),
-            }));
+            let hit = scratch.hits.get(i).copied().flatten();
+            self.push_camera_hit(ray, hit, &mut scratch.pending, &mut scratch.lights);
         }
         self.shadows::<AVX>(scratch, counts);
         for (i, ray) in beam.rays().iter().enumerate() {
@@ -651,7 +663,7 @@ impl<'a> Tracer<'a> {
                 .get(p.lights.0 as usize..p.lights.1 as usize)
                 .unwrap_or_default()
             {
-                c += l.transmittance * l.sample.color;
+                c += l.transmittance * l.color;
             }
             let mut local = saturate(c);
             if self.textured {
@@ -679,6 +691,46 @@ impl<'a> Tracer<'a> {
                 *o = color;
             }
         }
+    }
+
+    /// Pushes the pending record of camera ray `ray` on `pending`: `None` for a miss, else
+    /// its hit `hit`'s record, with its light terms pushed on `lights` with their shadow
+    /// rays (traced later, bundled per light). The record is made where it is pushed:
+    /// returned through a call, it was copied twice (teapot.iv +7 % instructions).
+    #[inline(always)]
+    fn push_camera_hit(
+        &self,
+        ray: &Ray,
+        hit: Option<Hit>,
+        pending: &mut Vec<Option<Pending>>,
+        lights: &mut Vec<LightTerm>,
+    ) {
+        let Some(hit) = hit else {
+            pending.push(None);
+            return;
+        };
+        let it = self.scene.interaction_inline(ray, &hit);
+        let first = lights.len() as u32;
+        let surface = self.ctx.surface_of(it.instance);
+        let set = surface.light_set;
+        self.ctx
+            .light_terms_of(&surface, &it, ray, false, |light, sample| {
+                // A light behind the surface gets S = 0 and no shadow ray.
+                let shadow =
+                    (!lit_from_behind(&it, ray, &sample)).then(|| self.shadow_ray(&it, &sample));
+                lights.push(LightTerm {
+                    key: light_key(set, light),
+                    color: sample.color,
+                    transmittance: if shadow.is_some() { 1.0 } else { 0.0 },
+                    shadow,
+                });
+            });
+        pending.push(Some(Pending {
+            hit,
+            it,
+            base: self.ctx.local_base_of(surface.material, &it),
+            lights: (first, lights.len() as u32),
+        }));
     }
 
     /// Traces the shadow rays gathered in `scratch.lights`, one bundle per light.

@@ -248,6 +248,12 @@ const FACES: [(usize, f64); 6] = [
     (1, -1.0),
 ];
 
+/// The axis and sign (±1) of Cuboid face `prim`; numbers past 5 are face 5 (−y).
+#[inline(always)]
+pub(crate) fn cuboid_face(prim: u32) -> (usize, f64) {
+    FACES[(prim as usize).min(5)]
+}
+
 const fn face_of(axis: usize, positive: bool) -> u32 {
     match (axis, positive) {
         (2, true) => 0,
@@ -267,7 +273,7 @@ const fn slab_faces(axis: usize, positive: bool) -> (u32, u32) {
 
 #[inline(always)]
 fn cuboid_surface(p: DVec3, half: DVec3, prim: u32) -> (DVec3, DVec3, [f64; 2]) {
-    let (axis, sign) = FACES[(prim as usize).min(5)];
+    let (axis, sign) = cuboid_face(prim);
     let mut q = p.clamp(-half, half);
     q[axis] = sign * half[axis];
     let mut n = DVec3::ZERO;

@@ -4,9 +4,12 @@
 //! Everything here works on one [`Interaction`]; compositing transparent layers is the
 //! integrator's job, since it needs to trace the continuing ray.
 
+mod lanes;
 pub mod texture;
 
 use glam::Vec3;
+
+pub(crate) use lanes::{LaneLightKind, LaneLights, LaneSurface, LANE_LIGHTS};
 
 use crate::frame::camera::{bounding_sphere, RayGenerator};
 use crate::ray::{Interaction, Ray};
@@ -83,6 +86,9 @@ pub struct ShadeContext<'a> {
     headlight: Option<FrameLight>,
     /// [`SceneDesc::light_sets`] with the per-frame parts of each light computed once.
     light_sets: Vec<Vec<FrameLight>>,
+    /// Each light set with the headlight as the block's lanes see them (`None` where one of
+    /// its lights is no lane light).
+    lane_light_sets: Vec<Option<LaneLights>>,
     fog: Option<Fog>,
     /// Distances (along the ray) of the near and far side of the scene's bounding sphere.
     depth_near: f32,
@@ -131,6 +137,10 @@ impl<'a> ShadeContext<'a> {
             .light_sets
             .iter()
             .map(|set| set.iter().map(|&l| FrameLight::new(l, v_prime)).collect())
+            .collect::<Vec<Vec<FrameLight>>>();
+        let lane_light_sets = light_sets
+            .iter()
+            .map(|set| LaneLights::of(headlight.as_ref(), set))
             .collect();
 
         let (centre, radius) = bounding_sphere(bounds.0, bounds.1);
@@ -151,6 +161,7 @@ impl<'a> ShadeContext<'a> {
             model,
             headlight,
             light_sets,
+            lane_light_sets,
             fog,
             depth_near,
             depth_far,
@@ -223,9 +234,7 @@ impl<'a> ShadeContext<'a> {
             {
                 saturate(kd)
             }
-            Shading::Ambient => {
-                saturate(material.emissive + material.ambient * self.desc.environment.ambient)
-            }
+            Shading::Ambient => saturate(self.lit_base(material)),
             Shading::Phong | Shading::Raytrace => self.phong(it, ray),
         };
         let (color, transparency) = match material.texture {
@@ -340,6 +349,12 @@ impl<'a> ShadeContext<'a> {
         if material.lighting == Lighting::BaseColor {
             return Vec3::new(it.color[0], it.color[1], it.color[2]);
         }
+        self.lit_base(material)
+    }
+
+    /// Emissive + ambient of a lit material: Ke + Ka∘A_global.
+    #[inline(always)]
+    fn lit_base(&self, material: &Material) -> Vec3 {
         material.emissive + material.ambient * self.desc.environment.ambient
     }
 
@@ -478,9 +493,7 @@ impl<'a> ShadeContext<'a> {
             (_, None) | (Shading::Flat | Shading::Depth, _) => saturate(kd),
             (_, Some(_)) if !lit => saturate(kd),
             (Shading::Normal, Some(n)) => saturate(0.5 * (n + Vec3::ONE)),
-            (Shading::Ambient, Some(_)) => {
-                saturate(material.emissive + material.ambient * self.desc.environment.ambient)
-            }
+            (Shading::Ambient, Some(_)) => saturate(self.lit_base(material)),
             (Shading::Phong | Shading::Raytrace, Some(n)) => {
                 let terms = PhongTerms {
                     kd,
@@ -491,7 +504,7 @@ impl<'a> ShadeContext<'a> {
                     v_prime: self.view.backward(),
                     camera_view: true,
                 };
-                let mut c = material.emissive + material.ambient * self.desc.environment.ambient;
+                let mut c = self.lit_base(material);
                 let set = self.light_sets.get(lights.0 as usize);
                 for light in self.headlight.iter().chain(set.into_iter().flatten()) {
                     if let Some(l) = terms.light(light, p, n) {
