@@ -101,15 +101,13 @@ impl Scene {
 
     /// Instance `instance` as a world sphere or box, when its hits' interactions are the
     /// `Fast::Sphere` or `Fast::Cuboid` arm of [`Scene::interaction`] (an analytic shape
-    /// found to be one at build time, a box's half-extents all positive and finite, with a
-    /// material in the description): the centre, the form, and whether the instance is
-    /// convex ([`Scene::leaves_convex`]). Texture and per-part colours are the caller's to
-    /// rule out. For the block's camera hits shaded in lanes.
+    /// found to be one at build time, a box's half-extents all positive and finite): the
+    /// centre, the form, and whether the instance is convex ([`Scene::leaves_convex`]). The
+    /// colour's material (present, untextured, without per-part colours) is the caller's to
+    /// check. For the block's camera hits shaded in lanes.
     #[inline(always)]
     pub(crate) fn world_shape(&self, instance: u32) -> Option<WorldShape> {
         let p = self.placed_of(instance)?;
-        let inst = self.desc.instances.get(instance as usize)?;
-        self.desc.materials.get(inst.material.0 as usize)?;
         let (centre, form) = match (p.kind, p.fast) {
             (Kind::Analytic(_), Fast::Sphere { centre, radius }) => {
                 (centre, WorldForm::Sphere { radius })

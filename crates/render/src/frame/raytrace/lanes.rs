@@ -94,13 +94,6 @@ struct LightLanes {
     dir: [[f32; 8]; 3],
 }
 
-/// The eight hits' interactions, as arrays to read lane by lane.
-struct HitLanes {
-    p: [[f32; 8]; 3],
-    n: [[f32; 8]; 3],
-    p_error: [[f32; 8]; 3],
-}
-
 /// What the lanes gather of a hit's instance.
 #[derive(Clone, Copy)]
 struct LaneInput {
@@ -279,6 +272,8 @@ impl Tracer<'_> {
         let convex = M8::from_bits(convex);
         let att = self.ctx.attenuation();
 
+        // Options, not zeroed records: zeroing four records of 300 floats for each eight
+        // hits cost spheres.iv's frame 2.3 % more instructions.
         let mut per_light: [Option<LightLanes>; LANE_LIGHTS] = [None; LANE_LIGHTS];
         for (slot, light) in per_light.iter_mut().zip(lane_lights.as_slice()) {
             let lc = light.color;
@@ -342,11 +337,8 @@ impl Tracer<'_> {
                 dir: arrays3(&dir),
             });
         }
-        let out = HitLanes {
-            p: arrays3(&p),
-            n: arrays3(&n),
-            p_error: arrays3(&p_error),
-        };
+        // The interactions, as arrays to read lane by lane.
+        let (p, n, p_error) = (arrays3(&p), arrays3(&n), arrays3(&p_error));
         for k in 0..8 {
             let (Some(hit), Some(Some(input))) = (hits[k], table.get(slot[k] as usize)) else {
                 self.push_camera_hit(&rays[k], hits[k], pending, lights);
@@ -385,16 +377,16 @@ impl Tracer<'_> {
                     },
                 });
             }
-            let n = lane3(&out.n, k);
+            let n = lane3(&n, k);
             pending.push(Some(Pending {
                 hit,
                 it: Interaction {
-                    p: lane3(&out.p, k),
+                    p: lane3(&p, k),
                     n_geom: n,
                     n_shading: n,
                     color: input.surface.color,
                     instance: hit.instance,
-                    p_error: lane3(&out.p_error, k),
+                    p_error: lane3(&p_error, k),
                     uv: Vec2::ZERO,
                     duv: [Vec3::ZERO; 2],
                 },
@@ -411,8 +403,7 @@ mod tests {
     use glam::{Affine3A, Quat, Vec3};
 
     use super::super::{LightTerm, Pending, Tracer};
-    use crate::accel::Scene;
-    use crate::accel::WorldForm;
+    use crate::accel::{Scene, WorldForm};
     use crate::fixtures::SplitMix64;
     use crate::frame::film::RenderSettings;
     use crate::ray::{Hit, Ray};
