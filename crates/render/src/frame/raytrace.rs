@@ -145,9 +145,31 @@ pub struct PixelTrace {
 /// [`Tracer::shadows`]).
 const TRANSPARENT_BUNDLE: usize = 16;
 
-/// One camera-ray hit of a block, waiting for its shadow rays.
+/// One camera ray of a block, waiting for its shadow rays.
 #[derive(Clone, Copy, Debug)]
-struct Pending {
+enum Pending {
+    /// The ray met nothing: the background.
+    Miss,
+    /// A hit on an opaque surface that is no mirror and has no texture, whose colour is
+    /// therefore its base and light terms, fogged at the hit ([`Tracer::opaque_colour`]'s
+    /// case, known before the shadow rays). Most camera hits are this; a third of the
+    /// [`Waiting`] record's bytes.
+    Lit {
+        /// The hit point and the geometric normal (the overlay's depth test).
+        p: Vec3,
+        n_geom: Vec3,
+        /// Emissive + ambient, before the light terms are added.
+        base: Vec3,
+        /// This hit's light terms in `BlockScratch::lights`.
+        lights: (u32, u32),
+    },
+    /// Any other hit, coloured from its whole interaction ([`Tracer::surface`]).
+    Surface(Waiting),
+}
+
+/// A camera hit that [`Pending::Lit`] does not describe.
+#[derive(Clone, Copy, Debug)]
+struct Waiting {
     hit: Hit,
     it: Interaction,
     /// Emissive + ambient, before the light terms are added.
@@ -171,10 +193,24 @@ struct LightTerm {
     transmittance: f32,
 }
 
+/// A camera hit's local colour before the clamp: its base plus its light terms
+/// `lights` of `terms`, each scaled by its shadow ray's transmittance.
+#[inline(always)]
+fn lit(base: Vec3, lights: (u32, u32), terms: &[LightTerm]) -> Vec3 {
+    let mut c = base;
+    for l in terms
+        .get(lights.0 as usize..lights.1 as usize)
+        .unwrap_or_default()
+    {
+        c += l.transmittance * l.color;
+    }
+    c
+}
+
 /// Buffers of [`Tracer::block`], reused from block to block.
 #[derive(Default)]
 pub(crate) struct BlockScratch {
-    pending: Vec<Option<Pending>>,
+    pending: Vec<Pending>,
     lights: Vec<LightTerm>,
     /// (light key << 32 | request index), sorted: the requests grouped by light.
     order: Vec<u64>,
@@ -187,11 +223,12 @@ impl BlockScratch {
     /// The first surface camera ray `i` of the last [`Tracer::block`] met (for the overlay's
     /// depth test), `None` for a miss.
     pub(crate) fn first_surface(&self, i: usize) -> Option<crate::frame::overlay::SurfaceAt> {
-        let p = self.pending.get(i)?.as_ref()?;
-        Some(crate::frame::overlay::SurfaceAt {
-            p: p.it.p,
-            n: p.it.n_geom,
-        })
+        let (p, n) = match self.pending.get(i)? {
+            Pending::Miss => return None,
+            Pending::Lit { p, n_geom, .. } => (*p, *n_geom),
+            Pending::Surface(w) => (w.it.p, w.it.n_geom),
+        };
+        Some(crate::frame::overlay::SurfaceAt { p, n })
     }
 }
 
@@ -651,27 +688,31 @@ impl<'a> Tracer<'a> {
             self.push_camera_hit(ray, hit, &mut scratch.pending, &mut scratch.lights);
         }
         self.shadows::<AVX>(scratch, counts);
-        for (i, ray) in beam.rays().iter().enumerate() {
-            let Some(Some(p)) = scratch.pending.get(i) else {
-                continue;
+        for ((pending, o), ray) in scratch.pending.iter().zip(out.iter_mut()).zip(rays) {
+            let p = match pending {
+                Pending::Surface(w) => w,
+                Pending::Lit {
+                    p, base, lights, ..
+                } => {
+                    // `opaque_colour` of a primary ray: the local colour fogged at p.
+                    let local = saturate(lit(*base, *lights, &scratch.lights));
+                    *o = self.ctx.fog_segment(local, *p, None);
+                    continue;
+                }
+                Pending::Miss => continue,
             };
-            let mut c = p.base;
             let mut textured_it;
             let mut it = &p.it;
-            for l in scratch
-                .lights
-                .get(p.lights.0 as usize..p.lights.1 as usize)
-                .unwrap_or_default()
-            {
-                c += l.transmittance * l.color;
-            }
-            let mut local = saturate(c);
+            let mut local = saturate(lit(p.base, p.lights, &scratch.lights));
+            let mut opaque = None;
             if self.textured {
                 textured_it = p.it;
                 local = self.apply_texture(&mut textured_it, ray, p.hit.t, self.cone, local);
                 it = &textured_it;
+                // A texture may have made the surface opaque; without one, it is not
+                // (else it would be `Lit`).
+                opaque = self.opaque_colour(ray, &p.hit, it, local, RayKind::Primary);
             }
-            let opaque = self.opaque_colour(ray, &p.hit, it, local, RayKind::Primary);
             let color = opaque.unwrap_or_else(|| {
                 self.surface(
                     ray,
@@ -687,13 +728,11 @@ impl<'a> Tracer<'a> {
                     self.cone,
                 )
             });
-            if let Some(o) = out.get_mut(i) {
-                *o = color;
-            }
+            *o = color;
         }
     }
 
-    /// Pushes the pending record of camera ray `ray` on `pending`: `None` for a miss, else
+    /// Pushes the pending record of camera ray `ray` on `pending`: [`Pending::Miss`] for a miss, else
     /// its hit `hit`'s record, with its light terms pushed on `lights` with their shadow
     /// rays (traced later, bundled per light). The record is made where it is pushed:
     /// returned through a call, it was copied twice (teapot.iv +7 % instructions).
@@ -702,11 +741,11 @@ impl<'a> Tracer<'a> {
         &self,
         ray: &Ray,
         hit: Option<Hit>,
-        pending: &mut Vec<Option<Pending>>,
+        pending: &mut Vec<Pending>,
         lights: &mut Vec<LightTerm>,
     ) {
         let Some(hit) = hit else {
-            pending.push(None);
+            pending.push(Pending::Miss);
             return;
         };
         let it = self.scene.interaction_inline(ray, &hit);
@@ -725,12 +764,28 @@ impl<'a> Tracer<'a> {
                     shadow,
                 });
             });
-        pending.push(Some(Pending {
-            hit,
-            it,
-            base: self.ctx.local_base_of(surface.material, &it),
-            lights: (first, lights.len() as u32),
-        }));
+        let base = self.ctx.local_base_of(surface.material, &it);
+        let lights = (first, lights.len() as u32);
+        let m = surface.material;
+        // `opaque_colour`'s test, and no texture to change the colour or τ.
+        if m.texture.is_none()
+            && saturate1(it.color[3]) == 0.0
+            && saturate(m.reflective) == Vec3::ZERO
+        {
+            pending.push(Pending::Lit {
+                p: it.p,
+                n_geom: it.n_geom,
+                base,
+                lights,
+            });
+        } else {
+            pending.push(Pending::Surface(Waiting {
+                hit,
+                it,
+                base,
+                lights,
+            }));
+        }
     }
 
     /// Traces the shadow rays gathered in `scratch.lights`, one bundle per light.

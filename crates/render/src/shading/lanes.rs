@@ -5,7 +5,7 @@
 
 use glam::Vec3;
 
-use super::{FrameLight, ShadeContext};
+use super::{saturate, saturate1, FrameLight, ShadeContext};
 use crate::scene::{LightKind, Lighting, Sidedness};
 
 /// The most lights (the headlight included) a set may have for its hits to be shaded in
@@ -88,6 +88,9 @@ pub(crate) struct LaneSurface {
     pub two_sided: bool,
     /// The instance's light set.
     pub light_set: u32,
+    /// Opaque and no mirror: the hit's colour is its local colour alone
+    /// (`Tracer::opaque_colour`'s test of the same material).
+    pub opaque: bool,
 }
 
 impl ShadeContext<'_> {
@@ -110,6 +113,7 @@ impl ShadeContext<'_> {
             base: self.lit_base(m),
             two_sided: inst.sidedness == Sidedness::TwoSided,
             light_set: inst.lights.0,
+            opaque: saturate1(m.transparency) == 0.0 && saturate(m.reflective) == Vec3::ZERO,
         })
     }
 

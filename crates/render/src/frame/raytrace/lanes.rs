@@ -14,7 +14,7 @@
 
 use glam::{Vec2, Vec3};
 
-use super::{light_key, LightTerm, Pending, Tracer};
+use super::{light_key, LightTerm, Pending, Tracer, Waiting};
 use crate::accel::{Filter, WorldForm, WorldShape};
 use crate::geometry::shapes::cuboid_face;
 use crate::ray::{gamma, Hit, Interaction, Ray};
@@ -117,7 +117,7 @@ impl Tracer<'_> {
     }
 
     /// Pushes the pending records of eight camera rays `rays` with closest hits `hits` on
-    /// `pending` (`None` for a miss), and their light terms on `lights`, in ray order and
+    /// `pending` ([`Pending::Miss`] for a miss), and their light terms on `lights`, in ray order and
     /// the same records as [`Tracer::push_camera_hit`] makes one ray at a time. Pushes nothing
     /// and returns false when none of the hits takes the lanes: the caller's scalar loop
     /// then makes the records.
@@ -126,7 +126,7 @@ impl Tracer<'_> {
         &self,
         rays: &[Ray; 8],
         hits: &[Option<Hit>; 8],
-        pending: &mut Vec<Option<Pending>>,
+        pending: &mut Vec<Pending>,
         lights: &mut Vec<LightTerm>,
     ) -> bool {
         // Gather: neighbouring rays mostly hit the same instance, looked up once into
@@ -378,7 +378,17 @@ impl Tracer<'_> {
                 });
             }
             let n = lane3(&n, k);
-            pending.push(Some(Pending {
+            let (base, lights) = (input.surface.base, (first, lights.len() as u32));
+            if input.surface.opaque {
+                pending.push(Pending::Lit {
+                    p: lane3(&p, k),
+                    n_geom: n,
+                    base,
+                    lights,
+                });
+                continue;
+            }
+            pending.push(Pending::Surface(Waiting {
                 hit,
                 it: Interaction {
                     p: lane3(&p, k),
@@ -390,8 +400,8 @@ impl Tracer<'_> {
                     uv: Vec2::ZERO,
                     duv: [Vec3::ZERO; 2],
                 },
-                base: input.surface.base,
-                lights: (first, lights.len() as u32),
+                base,
+                lights,
             }));
         }
         true
@@ -577,7 +587,7 @@ mod tests {
         tracer: &Tracer<'_>,
         rays: &[Ray; 8],
         hits: &[Option<Hit>; 8],
-    ) -> (Vec<Option<Pending>>, Vec<LightTerm>) {
+    ) -> (Vec<Pending>, Vec<LightTerm>) {
         let (mut pending, mut lights) = (Vec::new(), Vec::new());
         if !tracer.camera_hits_in_lanes(rays, hits, &mut pending, &mut lights) {
             for (r, h) in rays.iter().zip(hits) {
