@@ -1,7 +1,7 @@
 //! Rays and the two records of the two-phase intersection: a small [`Hit`] found by traversal,
 //! and the full [`Interaction`] built once for the closest hit.
 
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3, Vec3A};
 
 /// A ray `origin + t·dir`. `dir` need not be unit length: `t` is measured in units of `dir`.
 /// Laid out as six f32s, origin then direction (`repr(C)`), which the packets' transposition
@@ -95,6 +95,24 @@ pub(crate) fn inverse_mapping_error(
     p: Vec3,
 ) -> Vec3 {
     abs_linear(world_from_object) * transformed_error(object_from_world, p, Vec3::ZERO)
+}
+
+/// [`transformed_error`] in 128-bit lanes: each lane the same operations in the same order,
+/// so the same bits.
+#[inline(always)]
+pub(crate) fn transformed_error_a(m: &glam::Affine3A, p: Vec3A, p_err: Vec3A) -> Vec3A {
+    let abs = abs_linear(m);
+    gamma(3) * (abs * p.abs() + m.translation.abs()) + (1.0 + gamma(3)) * (abs * p_err)
+}
+
+/// [`inverse_mapping_error`] in 128-bit lanes, as [`transformed_error_a`].
+#[inline(always)]
+pub(crate) fn inverse_mapping_error_a(
+    world_from_object: &glam::Affine3A,
+    object_from_world: &glam::Affine3A,
+    p: Vec3A,
+) -> Vec3A {
+    abs_linear(world_from_object) * transformed_error_a(object_from_world, p, Vec3A::ZERO)
 }
 
 /// |M| element by element, of the linear part of `m`.

@@ -1,11 +1,14 @@
 //! The second phase of a query: the surface record (`Interaction`) of a hit, its point,
 //! normals, colour and texture coordinates, and its curvature.
 
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3, Vec3A};
 
 use super::{Fast, Kind, Scene};
 use crate::geometry::shapes::Analytic;
-use crate::ray::{gamma, inverse_mapping_error, transformed_error, Hit, Interaction, Ray};
+use crate::ray::{
+    gamma, inverse_mapping_error, inverse_mapping_error_a, transformed_error, transformed_error_a,
+    Hit, Interaction, Ray,
+};
 use crate::scene::Shape;
 use crate::shading::texture::{self, TexCoord};
 
@@ -252,6 +255,14 @@ impl Scene {
                 let Some([a, b, c]) = corners(&mesh.positions, *idx) else {
                     return fallback();
                 };
+                let Some(normal_m) = self.world_normal_from_object.get(hit.instance as usize)
+                else {
+                    return fallback();
+                };
+                // In 128-bit lanes: each lane the scalar operation, in the same order (the
+                // products, sums, cross product, square root and quotient of `Vec3`'s).
+                let (a, b, c) = (Vec3A::from(a), Vec3A::from(b), Vec3A::from(c));
+                let to_world_n = |n: Vec3A| (*normal_m * n).normalize_or_zero();
                 let w = [1.0 - hit.u - hit.v, hit.u, hit.v];
                 let p_obj = w[0] * a + w[1] * b + w[2] * c;
                 let n_geom = to_world_n((b - a).cross(c - a));
@@ -262,8 +273,9 @@ impl Scene {
                         #[inline(always)]
                         |&ci| {
                             let [na, nb, nc] = corners(&mesh.normals, ci)?;
+                            let (na, nb, nc) = (Vec3A::from(na), Vec3A::from(nb), Vec3A::from(nc));
                             let n = to_world_n(w[0] * na + w[1] * nb + w[2] * nc);
-                            (n != Vec3::ZERO && n.is_finite()).then_some(n)
+                            (n != Vec3A::ZERO && n.is_finite()).then_some(n)
                         },
                     )
                     .unwrap_or(n_geom);
@@ -285,23 +297,31 @@ impl Scene {
                 // vertex offset from the origin (pbrt-v4's δt, §6.8.4), so the origin must
                 // clear the plane by more than that.
                 let m = &inst.world_from_object;
-                let p_world = m.transform_point3(p_obj);
+                let p_world = m.transform_point3a(p_obj);
                 let tex = match material.and_then(|mat| mat.texture.as_ref()) {
                     None => TexCoord::default(),
                     Some(map) => {
                         let world = [
-                            m.transform_point3(a),
-                            m.transform_point3(b),
-                            m.transform_point3(c),
+                            m.transform_point3a(a).into(),
+                            m.transform_point3a(b).into(),
+                            m.transform_point3a(c).into(),
                         ];
-                        let normal_m = &self.world_normal_from_object[hit.instance as usize];
-                        texture::mesh_coords(map, mesh, hit.prim, w, p_obj, world, normal_m, n_geom)
+                        texture::mesh_coords(
+                            map,
+                            mesh,
+                            hit.prim,
+                            w,
+                            p_obj.into(),
+                            world,
+                            normal_m,
+                            n_geom.into(),
+                        )
                     }
                 };
                 Interaction {
-                    p: p_world,
-                    n_geom,
-                    n_shading,
+                    p: p_world.into(),
+                    n_geom: n_geom.into(),
+                    n_shading: n_shading.into(),
                     color,
                     instance: hit.instance,
                     uv: tex.uv,
@@ -314,9 +334,10 @@ impl Scene {
                             .max_element();
                         let e_obj = gamma(7)
                             * ((w[0] * a).abs() + (w[1] * b).abs() + (w[2] * c).abs())
-                            + Vec3::splat(gamma(12) * reach);
-                        transformed_error(m, p_obj, e_obj)
-                            + inverse_mapping_error(m, &p.object_from_world, p_world)
+                            + Vec3A::splat(gamma(12) * reach);
+                        (transformed_error_a(m, p_obj, e_obj)
+                            + inverse_mapping_error_a(m, &p.object_from_world, p_world))
+                        .into()
                     } else {
                         Vec3::ZERO
                     },
