@@ -188,7 +188,7 @@ pub(super) mod avx {
     use crate::accel::{Beam, Best, Fast, Filter, Kind, MeshAccel, Placed, Scene};
     use crate::bvh::packet::each;
     use crate::bvh::wide::BeamLeaf;
-    use crate::geometry::shapes::LaneRays;
+    use crate::geometry::shapes::{self, Analytic, LaneRays};
     use crate::geometry::triangle::{self, Tri4, TriRay};
     use crate::ray::Ray;
     use crate::simd::avx::{object_lanes, F8, M8};
@@ -254,25 +254,34 @@ pub(super) mod avx {
                             crate::geometry::shapes::cuboid_lanes(&rays, half, p.cull_back);
                         offer_lanes(p, hit, &t, &face, best)
                     }
-                    _ => {
-                        let mut changed = 0u32;
-                        for l in each(want) {
-                            let Some(ray) = beam.rays.get(q.first + l) else {
-                                continue;
+                    Fast::General => match p.kind {
+                        // Turned, scaled or sheared spheres and boxes: the rays in object
+                        // space as `intersect_placed` transforms one, then the shape's lane
+                        // test (its scalar test lane by lane).
+                        Kind::Analytic(a @ (Analytic::Sphere { .. } | Analytic::Cuboid { .. })) => {
+                            let (o, d) = object_lanes(&p.object_from_world, &world.o, &world.d);
+                            let rays = LaneRays {
+                                o,
+                                d,
+                                t_min: &q.t_min,
+                                t_max: &tmax,
+                                lanes: want,
                             };
-                            let before = (best[l].t, best[l].instance, best[l].prim);
-                            s.intersect_placed::<true>(
-                                p,
-                                ray,
-                                q.t_min[l],
-                                q.filter[l],
-                                &mut best[l],
-                            );
-                            let after = (best[l].t, best[l].instance, best[l].prim);
-                            changed |= u32::from(after != before) << l;
+                            match a {
+                                Analytic::Cuboid { half } => {
+                                    let (hit, t, face) =
+                                        shapes::cuboid_lanes(&rays, half, p.cull_back);
+                                    offer_lanes(p, hit, &t, &face, best)
+                                }
+                                Analytic::Sphere { radius } => {
+                                    let (hit, t) = shapes::sphere_lanes(&rays, radius, p.cull_back);
+                                    offer_lanes(p, hit, &t, &[0; LANES], best)
+                                }
+                                _ => 0,
+                            }
                         }
-                        changed
-                    }
+                        _ => lane_by_lane(s, p, beam, q, want, best),
+                    },
                 },
             };
             for l in each(changed) {
@@ -285,6 +294,30 @@ pub(super) mod avx {
                 return;
             }
         }
+    }
+
+    /// Instance `p` tested for the lanes `want` one ray at a time (`intersect_placed`): the
+    /// lanes whose closest hit it changed.
+    #[inline(always)]
+    fn lane_by_lane(
+        s: &Scene,
+        p: &Placed,
+        beam: &Beam,
+        q: &Query,
+        want: u32,
+        best: &mut [Best; LANES],
+    ) -> u32 {
+        let mut changed = 0u32;
+        for l in each(want) {
+            let Some(ray) = beam.rays.get(q.first + l) else {
+                continue;
+            };
+            let before = (best[l].t, best[l].instance, best[l].prim);
+            s.intersect_placed::<true>(p, ray, q.t_min[l], q.filter[l], &mut best[l]);
+            let after = (best[l].t, best[l].instance, best[l].prim);
+            changed |= u32::from(after != before) << l;
+        }
+        changed
     }
 
     /// A packet's world-space rays, one register per coordinate.

@@ -222,7 +222,7 @@ fn field(seed: u64) -> Scene {
     let instances = (0..300)
         .map(|i| {
             let at = rng.vec3(-8.0, 8.0);
-            let (shape, m) = match i % 5 {
+            let (shape, m) = match i % 6 {
                 0 => (
                     Shape::Sphere {
                         radius: rng.range(0.1, 0.8),
@@ -257,6 +257,20 @@ fn field(seed: u64) -> Scene {
                     // Sheared: the general object-space test.
                     Affine3A::from_mat3_translation(
                         Mat3::from_cols(Vec3::X, Vec3::new(0.4, 1.0, 0.2), Vec3::Z),
+                        at,
+                    ),
+                ),
+                4 => (
+                    Shape::Cuboid {
+                        half: rng.vec3(0.1, 0.6),
+                    },
+                    // Turned and scaled unevenly: the general object-space test.
+                    Affine3A::from_scale_rotation_translation(
+                        rng.vec3(0.5, 1.5),
+                        Quat::from_axis_angle(
+                            rng.vec3(-1.0, 1.0).normalize(),
+                            rng.range(-3.0, 3.0),
+                        ),
                         at,
                     ),
                 ),
