@@ -78,41 +78,24 @@ pub(crate) fn gamma(n: u32) -> f32 {
 }
 
 /// Error bound of `m·p + t` computed in f32 where `p` itself is off by up to `p_err`:
-/// γ(3)·(|M|·|p| + |t|) + (1 + γ(3))·|M|·p_err (pbrt-v4 §6.8.6).
-#[inline]
-pub(crate) fn transformed_error(m: &glam::Affine3A, p: Vec3, p_err: Vec3) -> Vec3 {
+/// γ(3)·(|M|·|p| + |t|) + (1 + γ(3))·|M|·p_err (pbrt-v4 §6.8.6). In 128-bit lanes, each the
+/// scalar operation in the scalar order.
+#[inline(always)]
+pub(crate) fn transformed_error(m: &glam::Affine3A, p: Vec3A, p_err: Vec3A) -> Vec3A {
     let abs = abs_linear(m);
-    gamma(3) * (abs * p.abs() + Vec3::from(m.translation).abs()) + (1.0 + gamma(3)) * (abs * p_err)
+    gamma(3) * (abs * p.abs() + m.translation.abs()) + (1.0 + gamma(3)) * (abs * p_err)
 }
 
 /// The error, pulled back to world space by `world_from_object`, with which
 /// `object_from_world` (computed in f32) maps the world point `p`: what the object-space tests
 /// see of a ray origin at `p`.
-#[inline]
+#[inline(always)]
 pub(crate) fn inverse_mapping_error(
-    world_from_object: &glam::Affine3A,
-    object_from_world: &glam::Affine3A,
-    p: Vec3,
-) -> Vec3 {
-    abs_linear(world_from_object) * transformed_error(object_from_world, p, Vec3::ZERO)
-}
-
-/// [`transformed_error`] in 128-bit lanes: each lane the same operations in the same order,
-/// so the same bits.
-#[inline(always)]
-pub(crate) fn transformed_error_a(m: &glam::Affine3A, p: Vec3A, p_err: Vec3A) -> Vec3A {
-    let abs = abs_linear(m);
-    gamma(3) * (abs * p.abs() + m.translation.abs()) + (1.0 + gamma(3)) * (abs * p_err)
-}
-
-/// [`inverse_mapping_error`] in 128-bit lanes, as [`transformed_error_a`].
-#[inline(always)]
-pub(crate) fn inverse_mapping_error_a(
     world_from_object: &glam::Affine3A,
     object_from_world: &glam::Affine3A,
     p: Vec3A,
 ) -> Vec3A {
-    abs_linear(world_from_object) * transformed_error_a(object_from_world, p, Vec3A::ZERO)
+    abs_linear(world_from_object) * transformed_error(object_from_world, p, Vec3A::ZERO)
 }
 
 /// |M| element by element, of the linear part of `m`.

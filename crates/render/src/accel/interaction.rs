@@ -5,10 +5,7 @@ use glam::{Vec2, Vec3, Vec3A};
 
 use super::{Fast, Kind, Scene};
 use crate::geometry::shapes::Analytic;
-use crate::ray::{
-    gamma, inverse_mapping_error, inverse_mapping_error_a, transformed_error, transformed_error_a,
-    Hit, Interaction, Ray,
-};
+use crate::ray::{gamma, inverse_mapping_error, transformed_error, Hit, Interaction, Ray};
 use crate::scene::Shape;
 use crate::shading::texture::{self, TexCoord};
 
@@ -203,18 +200,22 @@ impl Scene {
                         (centre + p_rel, n, e)
                     }
                     Fast::General => {
-                        let o = p.object_from_world.transform_point3(ray.origin);
-                        let d = p.object_from_world.transform_vector3(ray.dir);
-                        let (p_obj, n_obj) = a.surface_point(o + hit.t * d, hit.prim);
+                        // In 128-bit lanes, as the mesh arm below.
+                        let inv = &p.object_from_world;
+                        let o = inv.transform_point3a(ray.origin.into());
+                        let d = inv.transform_vector3a(ray.dir.into());
+                        let (p_obj, n_obj) = a.surface_point((o + hit.t * d).into(), hit.prim);
                         let m = &inst.world_from_object;
-                        let p_world = m.transform_point3(p_obj);
+                        let p_obj = Vec3A::from(p_obj);
+                        let p_world = m.transform_point3a(p_obj);
                         let e = if ERR {
-                            transformed_error(m, p_obj, gamma(2) * p_obj.abs())
-                                + inverse_mapping_error(m, &p.object_from_world, p_world)
+                            (transformed_error(m, p_obj, gamma(2) * p_obj.abs())
+                                + inverse_mapping_error(m, inv, p_world))
+                            .into()
                         } else {
                             Vec3::ZERO
                         };
-                        (p_world, to_world_n(n_obj), e)
+                        (p_world.into(), to_world_n(n_obj), e)
                     }
                 };
                 let color = match material {
@@ -335,8 +336,8 @@ impl Scene {
                         let e_obj = gamma(7)
                             * ((w[0] * a).abs() + (w[1] * b).abs() + (w[2] * c).abs())
                             + Vec3A::splat(gamma(12) * reach);
-                        (transformed_error_a(m, p_obj, e_obj)
-                            + inverse_mapping_error_a(m, &p.object_from_world, p_world))
+                        (transformed_error(m, p_obj, e_obj)
+                            + inverse_mapping_error(m, &p.object_from_world, p_world))
                         .into()
                     } else {
                         Vec3::ZERO
