@@ -37,7 +37,7 @@ use crate::frame::sampler::Sampler;
 use crate::ray::{Hit, Interaction, Ray};
 use crate::scene::Camera;
 use crate::shading::texture::RayCone;
-use crate::shading::{saturate, saturate1, LightSample, ShadeContext};
+use crate::shading::{only_local, saturate, saturate1, LightSample, ShadeContext};
 
 /// Most surfaces a shadow ray is continued through (transparent ones); a ray that still
 /// meets surfaces after these is taken as blocked. Far above any sample scene's layering.
@@ -529,7 +529,7 @@ impl<'a> Tracer<'a> {
         kind: RayKind,
     ) -> Option<Vec3> {
         let material = self.ctx.material(it.instance);
-        if saturate1(it.color[3]) != 0.0 || saturate(material.reflective) != Vec3::ZERO {
+        if !only_local(it.color[3], material.reflective) {
             return None;
         }
         let secondary = (kind != RayKind::Primary).then(|| hit.t * ray.dir.length());
@@ -732,9 +732,9 @@ impl<'a> Tracer<'a> {
         }
     }
 
-    /// Pushes the pending record of camera ray `ray` on `pending`: [`Pending::Miss`] for a miss, else
-    /// its hit `hit`'s record, with its light terms pushed on `lights` with their shadow
-    /// rays (traced later, bundled per light). The record is made where it is pushed:
+    /// Pushes the pending record of camera ray `ray` on `pending`: [`Pending::Miss`] for a
+    /// miss, else its hit `hit`'s record, with its light terms pushed on `lights` with their
+    /// shadow rays (traced later, bundled per light). The record is made where it is pushed:
     /// returned through a call, it was copied twice (teapot.iv +7 % instructions).
     #[inline(always)]
     fn push_camera_hit(
@@ -768,10 +768,7 @@ impl<'a> Tracer<'a> {
         let lights = (first, lights.len() as u32);
         let m = surface.material;
         // `opaque_colour`'s test, and no texture to change the colour or τ.
-        if m.texture.is_none()
-            && saturate1(it.color[3]) == 0.0
-            && saturate(m.reflective) == Vec3::ZERO
-        {
+        if m.texture.is_none() && only_local(it.color[3], m.reflective) {
             pending.push(Pending::Lit {
                 p: it.p,
                 n_geom: it.n_geom,

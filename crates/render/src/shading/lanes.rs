@@ -5,7 +5,7 @@
 
 use glam::Vec3;
 
-use super::{saturate, saturate1, FrameLight, ShadeContext};
+use super::{only_local, FrameLight, ShadeContext};
 use crate::scene::{LightKind, Lighting, Sidedness};
 
 /// The most lights (the headlight included) a set may have for its hits to be shaded in
@@ -113,7 +113,7 @@ impl ShadeContext<'_> {
             base: self.lit_base(m),
             two_sided: inst.sidedness == Sidedness::TwoSided,
             light_set: inst.lights.0,
-            opaque: saturate1(m.transparency) == 0.0 && saturate(m.reflective) == Vec3::ZERO,
+            opaque: only_local(m.transparency, m.reflective),
         })
     }
 

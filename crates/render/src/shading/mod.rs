@@ -725,6 +725,14 @@ fn resolve_fog(env: &Environment, camera_far: f32, scene_far: f32) -> Option<Fog
     })
 }
 
+/// Whether a surface of transparency `transparency` and mirror reflectance `reflective`
+/// shows its local colour alone: opaque and no mirror (after the clamps the recursive model
+/// applies), so that no reflected or transmitted ray adds to it.
+#[inline(always)]
+pub(crate) fn only_local(transparency: f32, reflective: Vec3) -> bool {
+    saturate1(transparency) == 0.0 && saturate(reflective) == Vec3::ZERO
+}
+
 /// Clamp each channel to [0, 1]; NaN becomes 0 (f32::max returns the non-NaN operand).
 pub(crate) fn saturate(v: Vec3) -> Vec3 {
     v.max(Vec3::ZERO).min(Vec3::ONE)
