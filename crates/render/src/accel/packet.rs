@@ -250,35 +250,21 @@ pub(super) mod avx {
                     }
                     Fast::Cuboid { centre, half } => {
                         let rays = world.lanes(centre, q, &tmax, want);
-                        let (hit, t, face) =
-                            crate::geometry::shapes::cuboid_lanes(&rays, half, p.cull_back);
+                        let (hit, t, face) = shapes::cuboid_lanes(&rays, half, p.cull_back);
                         offer_lanes(p, hit, &t, &face, best)
                     }
+                    // Turned, scaled or sheared boxes and spheres: the lanes' rays in object
+                    // space, then the shape's lane test (its scalar test lane by lane).
                     Fast::General => match p.kind {
-                        // Turned, scaled or sheared spheres and boxes: the rays in object
-                        // space as `intersect_placed` transforms one, then the shape's lane
-                        // test (its scalar test lane by lane).
-                        Kind::Analytic(a @ (Analytic::Sphere { .. } | Analytic::Cuboid { .. })) => {
-                            let (o, d) = object_lanes(&p.object_from_world, &world.o, &world.d);
-                            let rays = LaneRays {
-                                o,
-                                d,
-                                t_min: &q.t_min,
-                                t_max: &tmax,
-                                lanes: want,
-                            };
-                            match a {
-                                Analytic::Cuboid { half } => {
-                                    let (hit, t, face) =
-                                        shapes::cuboid_lanes(&rays, half, p.cull_back);
-                                    offer_lanes(p, hit, &t, &face, best)
-                                }
-                                Analytic::Sphere { radius } => {
-                                    let (hit, t) = shapes::sphere_lanes(&rays, radius, p.cull_back);
-                                    offer_lanes(p, hit, &t, &[0; LANES], best)
-                                }
-                                _ => 0,
-                            }
+                        Kind::Analytic(Analytic::Cuboid { half }) => {
+                            let rays = world.object(p, q, &tmax, want);
+                            let (hit, t, face) = shapes::cuboid_lanes(&rays, half, p.cull_back);
+                            offer_lanes(p, hit, &t, &face, best)
+                        }
+                        Kind::Analytic(Analytic::Sphere { radius }) => {
+                            let rays = world.object(p, q, &tmax, want);
+                            let (hit, t) = shapes::sphere_lanes(&rays, radius, p.cull_back);
+                            offer_lanes(p, hit, &t, &[0; LANES], best)
                         }
                         _ => lane_by_lane(s, p, beam, q, want, best),
                     },
@@ -351,6 +337,26 @@ pub(super) mod avx {
             }
         }
 
+        /// The lanes `lanes` in instance `p`'s object space, as `intersect_placed` carries
+        /// one ray there ([`object_lanes`]), for a shape's lane test.
+        #[inline(always)]
+        fn object<'a>(
+            &self,
+            p: &Placed,
+            q: &'a Query,
+            t_max: &'a [f32; LANES],
+            lanes: u32,
+        ) -> LaneRays<'a> {
+            let (o, d) = object_lanes(&p.object_from_world, &self.o, &self.d);
+            LaneRays {
+                o,
+                d,
+                t_min: &q.t_min,
+                t_max,
+                lanes,
+            }
+        }
+
         /// The rays `first..first + LANES` of `all`, straight from the beam where it has
         /// them all; lanes past its end get a dummy ray (origin 0, direction +z), which no
         /// query of the packet uses.
@@ -408,7 +414,7 @@ pub(super) mod avx {
         if rays.lanes == 0 {
             return 0;
         }
-        let (hit, t) = crate::geometry::shapes::sphere_lanes(&rays, radius, p.cull_back);
+        let (hit, t) = shapes::sphere_lanes(&rays, radius, p.cull_back);
         offer_lanes(p, hit, &t, &[0; LANES], best)
     }
 

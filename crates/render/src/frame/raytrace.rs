@@ -765,7 +765,7 @@ impl<'a> Tracer<'a> {
                 });
             });
         let base = self.ctx.local_base_of(surface.material, &it);
-        let lights = (first, lights.len() as u32);
+        let terms = (first, lights.len() as u32);
         let m = surface.material;
         // `opaque_colour`'s test, and no texture to change the colour or τ.
         if m.texture.is_none() && only_local(it.color[3], m.reflective) {
@@ -773,14 +773,14 @@ impl<'a> Tracer<'a> {
                 p: it.p,
                 n_geom: it.n_geom,
                 base,
-                lights,
+                lights: terms,
             });
         } else {
             pending.push(Pending::Surface(Waiting {
                 hit,
                 it,
                 base,
-                lights,
+                lights: terms,
             }));
         }
     }

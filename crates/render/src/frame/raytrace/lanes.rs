@@ -117,10 +117,10 @@ impl Tracer<'_> {
     }
 
     /// Pushes the pending records of eight camera rays `rays` with closest hits `hits` on
-    /// `pending` ([`Pending::Miss`] for a miss), and their light terms on `lights`, in ray order and
-    /// the same records as [`Tracer::push_camera_hit`] makes one ray at a time. Pushes nothing
-    /// and returns false when none of the hits takes the lanes: the caller's scalar loop
-    /// then makes the records.
+    /// `pending` ([`Pending::Miss`] for a miss), and their light terms on `lights`, in ray
+    /// order and the same records as [`Tracer::push_camera_hit`] makes one ray at a time.
+    /// Pushes nothing and returns false when none of the hits takes the lanes: the caller's
+    /// scalar loop then makes the records.
     #[inline(always)]
     pub(super) fn camera_hits_in_lanes(
         &self,
@@ -378,13 +378,13 @@ impl Tracer<'_> {
                 });
             }
             let n = lane3(&n, k);
-            let (base, lights) = (input.surface.base, (first, lights.len() as u32));
+            let (base, terms) = (input.surface.base, (first, lights.len() as u32));
             if input.surface.opaque {
                 pending.push(Pending::Lit {
                     p: lane3(&p, k),
                     n_geom: n,
                     base,
-                    lights,
+                    lights: terms,
                 });
                 continue;
             }
@@ -401,7 +401,7 @@ impl Tracer<'_> {
                     duv: [Vec3::ZERO; 2],
                 },
                 base,
-                lights,
+                lights: terms,
             }));
         }
         true
